@@ -1,6 +1,8 @@
 # mrseat firmware build (driven by `mrseat fw build|size`; usable directly: `make -C firmware host`).
 #
-#   host        build/host/libmrseat.so: core + gen + port/host/mrs_host.c, loaded with ctypes (--impl c)
+#   host        build/host/libmrseat.so: core + gen + port/common + port/host/mrs_host.c, loaded with ctypes
+#               (--impl c), and build/host/mrseat-node (host-node)
+#   host-node   build/host/mrseat-node: the host firmware executable (CAN over UDP or SocketCAN)
 #   host-tests  build and run tests/*.c under AddressSanitizer + UndefinedBehaviorSanitizer
 #   stm32f405   build/stm32f405/mrseat.elf + .bin (+ .map) for the STM32F405 (Cortex-M4F)
 #   size        arm-none-eabi-size of the core + generated objects and of the whole image
@@ -15,6 +17,7 @@ CORE_DIR ?= $(FW_DIR)/core
 GEN_DIR ?= $(FW_DIR)/gen
 BUILD ?= $(FW_DIR)/build
 HOST_PORT := $(FW_DIR)/port/host
+COMMON_PORT := $(FW_DIR)/port/common
 STM32_PORT := $(FW_DIR)/port/stm32f405
 TEST_DIR := $(FW_DIR)/tests
 
@@ -33,11 +36,13 @@ CSTD := -std=c99
 WARN := -Wall -Wextra -Werror -Wconversion -Wdouble-promotion -Wshadow -pedantic
 FPFLAGS := -ffp-contract=off -fno-math-errno
 DEPFLAGS = -MMD -MP
-INC := -I$(CORE_DIR) -I$(GEN_DIR)
+INC := -I$(CORE_DIR) -I$(GEN_DIR) -I$(COMMON_PORT)
 
 CORE_SRCS := $(wildcard $(CORE_DIR)/*.c)
 GEN_SRCS := $(wildcard $(GEN_DIR)/*.c)
+COMMON_SRCS := $(wildcard $(COMMON_PORT)/*.c)
 HOST_SRCS := $(HOST_PORT)/mrs_host.c
+HOST_NODE_SRCS := $(HOST_PORT)/mrs_node_main.c
 STM32_SRCS := $(wildcard $(STM32_PORT)/*.c)
 TEST_SRCS := $(wildcard $(TEST_DIR)/*.c)
 LDSCRIPT := $(STM32_PORT)/stm32f405.ld
@@ -54,23 +59,38 @@ HOST_CFLAGS := $(CSTD) -O2 -fPIC $(FPFLAGS) $(WARN) $(INC)
 HOST_OBJ := $(BUILD)/host/obj
 HOST_OBJS := $(patsubst $(CORE_DIR)/%.c,$(HOST_OBJ)/core/%.o,$(CORE_SRCS)) \
              $(patsubst $(GEN_DIR)/%.c,$(HOST_OBJ)/gen/%.o,$(GEN_SRCS)) \
+             $(patsubst $(COMMON_PORT)/%.c,$(HOST_OBJ)/common/%.o,$(COMMON_SRCS)) \
              $(patsubst $(HOST_PORT)/%.c,$(HOST_OBJ)/port/%.o,$(HOST_SRCS))
 HOST_LIB := $(BUILD)/host/libmrseat.so
+# The executable links the same objects as the library minus mrs_host.o (the ctypes helpers).
+HOST_NODE_OBJS := $(filter-out $(HOST_OBJ)/port/%,$(HOST_OBJS)) \
+                  $(patsubst $(HOST_PORT)/%.c,$(HOST_OBJ)/port/%.o,$(HOST_NODE_SRCS))
+HOST_NODE := $(BUILD)/host/mrseat-node
 
-.PHONY: all host host-tests stm32f405 size cppcheck clean
+.PHONY: all host host-node host-tests stm32f405 size cppcheck clean
 all: host
 
-host: $(HOST_LIB)
+host: $(HOST_LIB) $(HOST_NODE)
+
+host-node: $(HOST_NODE)
 
 # Linked under a temporary name and renamed: a process that has the library loaded keeps its copy.
 $(HOST_LIB): $(HOST_OBJS)
 	$(HOST_CC) -shared -o $@.tmp $^ -lm
 	mv -f $@.tmp $@
 
+# Same: a running node keeps its executable.
+$(HOST_NODE): $(HOST_NODE_OBJS)
+	$(HOST_CC) -o $@.tmp $^ -lm
+	mv -f $@.tmp $@
+
 $(HOST_OBJ)/core/%.o: $(CORE_DIR)/%.c
 	@mkdir -p $(@D)
 	$(HOST_CC) $(HOST_CFLAGS) $(DEPFLAGS) -c $< -o $@
 $(HOST_OBJ)/gen/%.o: $(GEN_DIR)/%.c
+	@mkdir -p $(@D)
+	$(HOST_CC) $(HOST_CFLAGS) $(DEPFLAGS) -c $< -o $@
+$(HOST_OBJ)/common/%.o: $(COMMON_PORT)/%.c
 	@mkdir -p $(@D)
 	$(HOST_CC) $(HOST_CFLAGS) $(DEPFLAGS) -c $< -o $@
 $(HOST_OBJ)/port/%.o: $(HOST_PORT)/%.c
@@ -84,7 +104,8 @@ SAN := -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=al
 TEST_CFLAGS := $(CSTD) -O1 $(FPFLAGS) $(WARN) $(INC) -I$(TEST_DIR) $(SAN)
 TEST_OBJ := $(BUILD)/host-tests-obj
 TEST_LIB_OBJS := $(patsubst $(CORE_DIR)/%.c,$(TEST_OBJ)/core/%.o,$(CORE_SRCS)) \
-                 $(patsubst $(GEN_DIR)/%.c,$(TEST_OBJ)/gen/%.o,$(GEN_SRCS))
+                 $(patsubst $(GEN_DIR)/%.c,$(TEST_OBJ)/gen/%.o,$(GEN_SRCS)) \
+                 $(patsubst $(COMMON_PORT)/%.c,$(TEST_OBJ)/common/%.o,$(COMMON_SRCS))
 TEST_BINS := $(patsubst $(TEST_DIR)/%.c,$(BUILD)/host-tests/%,$(TEST_SRCS))
 
 host-tests: $(TEST_BINS)
@@ -100,6 +121,9 @@ $(TEST_OBJ)/core/%.o: $(CORE_DIR)/%.c
 	@mkdir -p $(@D)
 	$(HOST_CC) $(TEST_CFLAGS) $(DEPFLAGS) -c $< -o $@
 $(TEST_OBJ)/gen/%.o: $(GEN_DIR)/%.c
+	@mkdir -p $(@D)
+	$(HOST_CC) $(TEST_CFLAGS) $(DEPFLAGS) -c $< -o $@
+$(TEST_OBJ)/common/%.o: $(COMMON_PORT)/%.c
 	@mkdir -p $(@D)
 	$(HOST_CC) $(TEST_CFLAGS) $(DEPFLAGS) -c $< -o $@
 
@@ -118,14 +142,17 @@ ARM_LDEXTRA ?=
 ARM_OBJ := $(BUILD)/stm32f405/obj
 ARM_CORE_GEN_OBJS := $(patsubst $(CORE_DIR)/%.c,$(ARM_OBJ)/core/%.o,$(CORE_SRCS)) \
                      $(patsubst $(GEN_DIR)/%.c,$(ARM_OBJ)/gen/%.o,$(GEN_SRCS))
+# port/common is linked into the image (and dropped by --gc-sections while the board's main does not call it);
+# it is not part of the core + generated budget that `size` reports first.
+ARM_COMMON_OBJS := $(patsubst $(COMMON_PORT)/%.c,$(ARM_OBJ)/common/%.o,$(COMMON_SRCS))
 ARM_PORT_OBJS := $(patsubst $(STM32_PORT)/%.c,$(ARM_OBJ)/port/%.o,$(STM32_SRCS))
 ELF := $(BUILD)/stm32f405/mrseat.elf
 BIN := $(BUILD)/stm32f405/mrseat.bin
 
 stm32f405: $(ELF) $(BIN)
 
-$(ELF): $(ARM_CORE_GEN_OBJS) $(ARM_PORT_OBJS) $(LDSCRIPT)
-	$(ARM_CC) $(ARM_LDFLAGS) $(ARM_LDEXTRA) -o $@ $(ARM_PORT_OBJS) $(ARM_CORE_GEN_OBJS) -lm -lc -lgcc
+$(ELF): $(ARM_CORE_GEN_OBJS) $(ARM_COMMON_OBJS) $(ARM_PORT_OBJS) $(LDSCRIPT)
+	$(ARM_CC) $(ARM_LDFLAGS) $(ARM_LDEXTRA) -o $@ $(ARM_PORT_OBJS) $(ARM_COMMON_OBJS) $(ARM_CORE_GEN_OBJS) -lm -lc -lgcc
 $(BIN): $(ELF)
 	$(ARM_OBJCOPY) -O binary $< $@
 
@@ -133,6 +160,9 @@ $(ARM_OBJ)/core/%.o: $(CORE_DIR)/%.c
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_CFLAGS) $(DEPFLAGS) -c $< -o $@
 $(ARM_OBJ)/gen/%.o: $(GEN_DIR)/%.c
+	@mkdir -p $(@D)
+	$(ARM_CC) $(ARM_CFLAGS) $(DEPFLAGS) -c $< -o $@
+$(ARM_OBJ)/common/%.o: $(COMMON_PORT)/%.c
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_CFLAGS) $(DEPFLAGS) -c $< -o $@
 $(ARM_OBJ)/port/%.o: $(STM32_PORT)/%.c
@@ -160,9 +190,11 @@ size: $(ELF) $(STATE_PROBE)
 # No suppression is needed for the cantools output as generated today (cantools 45); if a future cantools
 # version trips a style check, suppress that check for $(GEN_DIR)/mrs_can_gen.c only, here, with the reason.
 CPPCHECK_FLAGS := --std=c99 --enable=warning,style,performance,portability --error-exitcode=1 --inline-suppr \
-                  --quiet -I$(CORE_DIR) -I$(GEN_DIR) -D__GNUC__ -D__ARM_ARCH_7EM__
+                  --quiet -I$(CORE_DIR) -I$(GEN_DIR) -I$(COMMON_PORT) -D__GNUC__ -D__ARM_ARCH_7EM__
+# The host executable once more as on Linux, so its SocketCAN part is analysed too.
 cppcheck:
-	$(CPPCHECK) $(CPPCHECK_FLAGS) $(CORE_SRCS) $(GEN_SRCS) $(wildcard $(HOST_PORT)/*.c) $(STM32_SRCS)
+	$(CPPCHECK) $(CPPCHECK_FLAGS) $(CORE_SRCS) $(GEN_SRCS) $(COMMON_SRCS) $(wildcard $(HOST_PORT)/*.c) $(STM32_SRCS)
+	$(CPPCHECK) $(CPPCHECK_FLAGS) -D__linux__ $(HOST_NODE_SRCS)
 
 clean:
 	rm -rf $(BUILD)

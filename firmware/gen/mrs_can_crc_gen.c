@@ -3,7 +3,7 @@
  * Frame integrity of the mrseat CAN set: every 8-byte frame carries a 4-bit rolling counter
  * (byte 6, bits 4..7) and, in byte 7, a CRC-8 SAE J1850 over bytes 0..6:
  * polynomial 0x1D, init 0xFF, xorout 0xFF, not reflected; check value of "123456789" 0x4B
- * (mrseat.codegen.can_crc.crc8_j1850). Messages: SENSORS 0x100, SENSORS_AUX 0x101, VEHICLE 0x110, COMMAND 0x200, STATUS 0x300.
+ * (mrseat.codegen.can_crc.crc8_j1850). Messages: SYNC 0x080, SENSORS 0x100, SENSORS_AUX 0x101, VEHICLE 0x110, COMMAND 0x200, STATUS 0x300.
  */
 #include "mrs_can_crc_gen.h"
 

@@ -127,6 +127,115 @@ static uint64_t cantools_unsigned_from_double(double value)
     return (uint64_t)value;
 }
 
+int mrs_can_sync_pack(
+    uint8_t *dst_p,
+    const struct mrs_can_sync_t *src_p,
+    size_t size)
+{
+    if (size < 8u) {
+        return (-EINVAL);
+    }
+
+    memset(&dst_p[0], 0, 8);
+
+    dst_p[0] |= pack_left_shift_u16(src_p->tick, 0u, 0xffu);
+    dst_p[1] |= pack_right_shift_u16(src_p->tick, 8u, 0xffu);
+    dst_p[6] |= pack_left_shift_u8(src_p->counter, 4u, 0xf0u);
+    dst_p[7] |= pack_left_shift_u8(src_p->crc, 0u, 0xffu);
+
+    return (8);
+}
+
+int mrs_can_sync_unpack(
+    struct mrs_can_sync_t *dst_p,
+    const uint8_t *src_p,
+    size_t size)
+{
+    if (size < 8u) {
+        return (-EINVAL);
+    }
+
+    dst_p->tick = unpack_right_shift_u16(src_p[0], 0u, 0xffu);
+    dst_p->tick |= unpack_left_shift_u16(src_p[1], 8u, 0xffu);
+    dst_p->counter = unpack_right_shift_u8(src_p[6], 4u, 0xf0u);
+    dst_p->crc = unpack_right_shift_u8(src_p[7], 0u, 0xffu);
+
+    return (0);
+}
+
+int mrs_can_sync_init(struct mrs_can_sync_t *msg_p)
+{
+    if (msg_p == NULL) return -1;
+
+    memset(msg_p, 0, sizeof(struct mrs_can_sync_t));
+
+    return 0;
+}
+
+uint16_t mrs_can_sync_tick_encode(float value)
+{
+    return (uint16_t)(cantools_unsigned_from_double(roundf(value)));
+}
+
+float mrs_can_sync_tick_decode(uint16_t value)
+{
+    return ((float)value);
+}
+
+bool mrs_can_sync_tick_is_in_range(uint16_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool mrs_can_sync_tick_is_in_phys_range(float value)
+{
+    return ((value >= 0.0f) && (value <= 65535.0f));
+}
+
+uint8_t mrs_can_sync_counter_encode(float value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(roundf(value)));
+}
+
+float mrs_can_sync_counter_decode(uint8_t value)
+{
+    return ((float)value);
+}
+
+bool mrs_can_sync_counter_is_in_range(uint8_t value)
+{
+    return (value <= 15u);
+}
+
+bool mrs_can_sync_counter_is_in_phys_range(float value)
+{
+    return ((value >= 0.0f) && (value <= 15.0f));
+}
+
+uint8_t mrs_can_sync_crc_encode(float value)
+{
+    return (uint8_t)(cantools_unsigned_from_double(roundf(value)));
+}
+
+float mrs_can_sync_crc_decode(uint8_t value)
+{
+    return ((float)value);
+}
+
+bool mrs_can_sync_crc_is_in_range(uint8_t value)
+{
+    (void)value;
+
+    return (true);
+}
+
+bool mrs_can_sync_crc_is_in_phys_range(float value)
+{
+    return ((value >= 0.0f) && (value <= 255.0f));
+}
+
 int mrs_can_sensors_pack(
     uint8_t *dst_p,
     const struct mrs_can_sensors_t *src_p,
@@ -695,7 +804,10 @@ int mrs_can_command_pack(
     current_cmd_a = (uint16_t)src_p->current_cmd_a;
     dst_p[2] |= pack_left_shift_u16(current_cmd_a, 0u, 0xffu);
     dst_p[3] |= pack_right_shift_u16(current_cmd_a, 8u, 0xffu);
-    dst_p[4] |= pack_left_shift_u8(src_p->mode, 0u, 0xffu);
+    dst_p[4] |= pack_left_shift_u8(src_p->mode, 0u, 0x07u);
+    dst_p[4] |= pack_left_shift_u32(src_p->yield_cmd_n, 3u, 0xf8u);
+    dst_p[5] |= pack_right_shift_u32(src_p->yield_cmd_n, 5u, 0xffu);
+    dst_p[6] |= pack_right_shift_u32(src_p->yield_cmd_n, 13u, 0x0fu);
     dst_p[6] |= pack_left_shift_u8(src_p->counter, 4u, 0xf0u);
     dst_p[7] |= pack_left_shift_u8(src_p->crc, 0u, 0xffu);
 
@@ -720,7 +832,10 @@ int mrs_can_command_unpack(
     current_cmd_a = unpack_right_shift_u16(src_p[2], 0u, 0xffu);
     current_cmd_a |= unpack_left_shift_u16(src_p[3], 8u, 0xffu);
     dst_p->current_cmd_a = (int16_t)current_cmd_a;
-    dst_p->mode = unpack_right_shift_u8(src_p[4], 0u, 0xffu);
+    dst_p->mode = unpack_right_shift_u8(src_p[4], 0u, 0x07u);
+    dst_p->yield_cmd_n = unpack_right_shift_u32(src_p[4], 3u, 0xf8u);
+    dst_p->yield_cmd_n |= unpack_left_shift_u32(src_p[5], 5u, 0xffu);
+    dst_p->yield_cmd_n |= unpack_left_shift_u32(src_p[6], 13u, 0x0fu);
     dst_p->counter = unpack_right_shift_u8(src_p[6], 4u, 0xf0u);
     dst_p->crc = unpack_right_shift_u8(src_p[7], 0u, 0xffu);
 
@@ -794,6 +909,26 @@ bool mrs_can_command_mode_is_in_range(uint8_t value)
 bool mrs_can_command_mode_is_in_phys_range(float value)
 {
     return ((value >= 0.0f) && (value <= 4.0f));
+}
+
+uint32_t mrs_can_command_yield_cmd_n_encode(float value)
+{
+    return (uint32_t)(cantools_unsigned_from_double(roundf(value)));
+}
+
+float mrs_can_command_yield_cmd_n_decode(uint32_t value)
+{
+    return ((float)value);
+}
+
+bool mrs_can_command_yield_cmd_n_is_in_range(uint32_t value)
+{
+    return (value <= 131071u);
+}
+
+bool mrs_can_command_yield_cmd_n_is_in_phys_range(float value)
+{
+    return ((value >= 0.0f) && (value <= 131071.0f));
 }
 
 uint8_t mrs_can_command_counter_encode(float value)

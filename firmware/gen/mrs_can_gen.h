@@ -49,6 +49,7 @@ extern "C" {
 #endif
 
 /* Frame ids. */
+#define MRS_CAN_SYNC_FRAME_ID (0x80u)
 #define MRS_CAN_SENSORS_FRAME_ID (0x100u)
 #define MRS_CAN_SENSORS_AUX_FRAME_ID (0x101u)
 #define MRS_CAN_VEHICLE_FRAME_ID (0x110u)
@@ -56,6 +57,7 @@ extern "C" {
 #define MRS_CAN_STATUS_FRAME_ID (0x300u)
 
 /* Frame lengths in bytes. */
+#define MRS_CAN_SYNC_LENGTH (8u)
 #define MRS_CAN_SENSORS_LENGTH (8u)
 #define MRS_CAN_SENSORS_AUX_LENGTH (8u)
 #define MRS_CAN_VEHICLE_LENGTH (8u)
@@ -63,6 +65,7 @@ extern "C" {
 #define MRS_CAN_STATUS_LENGTH (8u)
 
 /* Extended or standard frame types. */
+#define MRS_CAN_SYNC_IS_EXTENDED (0)
 #define MRS_CAN_SENSORS_IS_EXTENDED (0)
 #define MRS_CAN_SENSORS_AUX_IS_EXTENDED (0)
 #define MRS_CAN_VEHICLE_IS_EXTENDED (0)
@@ -99,6 +102,7 @@ extern "C" {
 #define MRS_CAN_STATUS_V0_SOURCE_ONSET_CHOICE (3u)
 
 /* Frame Names. */
+#define MRS_CAN_SYNC_NAME "SYNC"
 #define MRS_CAN_SENSORS_NAME "SENSORS"
 #define MRS_CAN_SENSORS_AUX_NAME "SENSORS_AUX"
 #define MRS_CAN_VEHICLE_NAME "VEHICLE"
@@ -106,6 +110,9 @@ extern "C" {
 #define MRS_CAN_STATUS_NAME "STATUS"
 
 /* Signal Names. */
+#define MRS_CAN_SYNC_TICK_NAME "tick"
+#define MRS_CAN_SYNC_COUNTER_NAME "counter"
+#define MRS_CAN_SYNC_CRC_NAME "crc"
 #define MRS_CAN_SENSORS_LOAD_N_NAME "load_N"
 #define MRS_CAN_SENSORS_STROKE_M_NAME "stroke_m"
 #define MRS_CAN_SENSORS_SEAT_ACCEL_MS2_NAME "seat_accel_ms2"
@@ -126,6 +133,7 @@ extern "C" {
 #define MRS_CAN_COMMAND_DUTY_NAME "duty"
 #define MRS_CAN_COMMAND_CURRENT_CMD_A_NAME "current_cmd_A"
 #define MRS_CAN_COMMAND_MODE_NAME "mode"
+#define MRS_CAN_COMMAND_YIELD_CMD_N_NAME "yield_cmd_N"
 #define MRS_CAN_COMMAND_COUNTER_NAME "counter"
 #define MRS_CAN_COMMAND_CRC_NAME "crc"
 #define MRS_CAN_STATUS_MODE_NAME "mode"
@@ -138,9 +146,45 @@ extern "C" {
 #define MRS_CAN_STATUS_CRC_NAME "crc"
 
 /**
+ * Signals in message SYNC.
+ *
+ * Bench only (lockstep, never on a vehicle bus): the plant's tick. The plant sends SENSORS_AUX (when due), VEHICLE (when due), SENSORS, then SYNC; the firmware runs one control step per SYNC with whatever arrived since the last one and answers with COMMAND (and STATUS when due), so a lost SENSORS frame is a stale tick, as on the free-running device. mrseat can busload counts it apart from the message set.
+ *
+ * All signal values are as on the CAN bus.
+ */
+struct mrs_can_sync_t {
+    /**
+     * Plant tick number mod 65536.
+     *
+     * Range: 0..65535 (0..65535 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint16_t tick;
+
+    /**
+     * Rolling counter, +1 per frame mod 16, high nibble of byte 6.
+     *
+     * Range: 0..15 (0..15 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t counter;
+
+    /**
+     * CRC-8 SAE J1850 (0x1D, init 0xFF, xorout 0xFF) over bytes 0..6.
+     *
+     * Range: 0..255 (0..255 -)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint8_t crc;
+};
+
+/**
  * Signals in message SENSORS.
  *
- * Plant to firmware, every control tick. Load 17 bits signed at 1 N (raw capacity -65536..65535 N), stroke 16 bits signed at 0.1 mm (-3.2768..3.2767 m), seat acceleration 16 bits signed at 0.05 m/s^2 (-1638.4..1638.35 m/s^2). Bits 49..51 spare.
+ * Plant to firmware, every control tick. Load 17 bits signed at 1 N (raw capacity -65536..65535 N), stroke 16 bits signed at 0.1 mm (-3.2768..3.2767 m), seat acceleration 16 bits signed at 0.05 m/s^2 (-1638.4..1638.35 m/s^2). Bits 49..51 spare. Not available: the lowest raw value of a signed sensor signal (load -65536, stroke and acceleration -32768) means the sensor has no valid reading; the firmware decodes it as NaN (a sensor fault).
  *
  * All signal values are as on the CAN bus.
  */
@@ -194,7 +238,7 @@ struct mrs_can_sensors_t {
 /**
  * Signals in message SENSORS_AUX.
  *
- * Plant to firmware, every control tick (or a lower rate: see the bus-load note in ARCHITECTURE.md). Coil current 16 bits signed at 1 mA (-32.768..32.767 A), floor acceleration 16 bits signed at 0.05 m/s^2, status 8 bits. Bits 40..51 spare.
+ * Plant to firmware, every control tick (or a lower rate: see the bus-load note in ARCHITECTURE.md). Coil current 16 bits signed at 1 mA (-32.768..32.767 A; raw -32768 = not available), floor acceleration 16 bits signed at 0.05 m/s^2, status 8 bits. Bits 40..51 spare.
  *
  * All signal values are as on the CAN bus.
  */
@@ -248,7 +292,7 @@ struct mrs_can_sensors_aux_t {
 /**
  * Signals in message VEHICLE.
  *
- * Vehicle to firmware, 100 Hz. Sink rate 16 bits signed at 2 mm/s (-65.536..65.534 m/s), occupant mass 16 bits unsigned at 20 g (0..1310.7 kg), arm request and two valid bits. Bits 35..51 spare.
+ * Vehicle to firmware, 100 Hz. Sink rate 16 bits signed at 2 mm/s (-65.536..65.534 m/s; raw -32768 = not available), occupant mass 16 bits unsigned at 20 g (0..1310.68 kg; raw 65535 = not available), arm request and two valid bits. Bits 35..51 spare.
  *
  * All signal values are as on the CAN bus.
  */
@@ -320,7 +364,7 @@ struct mrs_can_vehicle_t {
 /**
  * Signals in message COMMAND.
  *
- * Firmware to plant, every control tick (the answer to every SENSORS frame). Duty 16 bits signed at 1e-4 (-3.2768..3.2767, used -1..1), commanded current 16 bits signed at 1 mA, mode 8 bits. Bits 40..51 spare.
+ * Firmware to plant, every control tick (the answer to every SYNC in lockstep). Duty 16 bits signed at 1e-4 (-3.2768..3.2767, used -1..1), commanded current 16 bits signed at 1 mA, mode 3 bits, yield force command 17 bits unsigned at 1 N. No spare bits.
  *
  * All signal values are as on the CAN bus.
  */
@@ -351,6 +395,15 @@ struct mrs_can_command_t {
      * Offset: 0
      */
     uint8_t mode;
+
+    /**
+     * Yield force the scheme asks of the absorber (0 when it asks none). 1 N per bit, 17 bits unsigned.
+     *
+     * Range: 0..131071 (0..131071 N)
+     * Scale: 1
+     * Offset: 0
+     */
+    uint32_t yield_cmd_n;
 
     /**
      * Rolling counter, +1 per frame mod 16, high nibble of byte 6.
@@ -451,6 +504,163 @@ struct mrs_can_status_t {
      */
     uint8_t crc;
 };
+
+/**
+ * Pack message SYNC.
+ *
+ * @param[out] dst_p Buffer to pack the message into.
+ * @param[in] src_p Data to pack.
+ * @param[in] size Size of dst_p.
+ *
+ * @return Size of packed data, or negative error code.
+ */
+int mrs_can_sync_pack(
+    uint8_t *dst_p,
+    const struct mrs_can_sync_t *src_p,
+    size_t size);
+
+/**
+ * Unpack message SYNC.
+ *
+ * @param[out] dst_p Object to unpack the message into.
+ * @param[in] src_p Message to unpack.
+ * @param[in] size Size of src_p.
+ *
+ * @return zero(0) or negative error code.
+ */
+int mrs_can_sync_unpack(
+    struct mrs_can_sync_t *dst_p,
+    const uint8_t *src_p,
+    size_t size);
+
+/**
+ * Init message fields to default values from SYNC.
+ *
+ * @param[in] msg_p Message to init.
+ *
+ * @return zero(0) on success or (-1) in case of nullptr argument.
+ */
+int mrs_can_sync_init(struct mrs_can_sync_t *msg_p);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint16_t mrs_can_sync_tick_encode(float value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+float mrs_can_sync_tick_decode(uint16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool mrs_can_sync_tick_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool mrs_can_sync_tick_is_in_phys_range(float value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t mrs_can_sync_counter_encode(float value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+float mrs_can_sync_counter_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool mrs_can_sync_counter_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool mrs_can_sync_counter_is_in_phys_range(float value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint8_t mrs_can_sync_crc_encode(float value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+float mrs_can_sync_crc_decode(uint8_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool mrs_can_sync_crc_is_in_range(uint8_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool mrs_can_sync_crc_is_in_phys_range(float value);
 
 /**
  * Pack message SENSORS.
@@ -1399,6 +1609,46 @@ bool mrs_can_command_mode_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool mrs_can_command_mode_is_in_phys_range(float value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint32_t mrs_can_command_yield_cmd_n_encode(float value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+float mrs_can_command_yield_cmd_n_decode(uint32_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool mrs_can_command_yield_cmd_n_is_in_range(uint32_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool mrs_can_command_yield_cmd_n_is_in_phys_range(float value);
 
 /**
  * Encode given signal by applying scaling and offset.

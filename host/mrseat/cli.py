@@ -9,6 +9,7 @@ from pathlib import Path
 from .codegen.cli import add_parser as _codegen_parser, run as cmd_codegen
 from .fw import add_parser as _fw_parser, run as cmd_fw
 from .config import ConfigError
+from .results import to_json
 from .physics.absorber import ABSORBER_MODELS, DEVICES
 from .physics.occupant import OCCUPANTS
 from .physics.scenarios import SCENARIOS, InputError
@@ -110,6 +111,38 @@ def _verify_parser(sub) -> None:
     b.add_argument("--config", metavar="DIR", type=Path)
 
 
+def _campaign_parser(sub) -> None:
+    p = sub.add_parser("campaign", help="SIL campaigns over CAN: the plant node and the firmware in lockstep")
+    tool = p.add_subparsers(dest="tool", required=True)
+    r = tool.add_parser("run", help="run a campaign file (config/scenarios/*.toml); writes results.json, a report, "
+                        "and per run a record, CSV traces, a .blf CAN log and a plot")
+    r.add_argument("file", type=Path, metavar="FILE.toml")
+    r.add_argument("--impl", default="c", choices=("python", "c", "c-process"),
+                   help="controller node: Python mirror or C in this process, or the C host executable in its own "
+                   "process (default c)")
+    r.add_argument("--bus", default="virtual", metavar="URL",
+                   help="virtual (default), udp://127.0.0.1:PORT[?peer=PORT] (PORT 0: free ports per run), "
+                   "socketcan://vcan0")
+    r.add_argument("--out", type=Path, metavar="DIR", help="default results/<campaign>-<timestamp>")
+    r.add_argument("--workers", type=int, default=1, help="runs in parallel (processes; default 1)")
+    r.add_argument("--json", action="store_true", help="print results.json to stdout")
+    r.add_argument("--config", metavar="DIR", type=Path)
+    y = tool.add_parser("replay", help="feed a run's logged plant frames to a controller; compare its commands")
+    y.add_argument("log", type=Path, metavar="LOG.blf")
+    y.add_argument("--impl", default="c", choices=("python", "c"))
+    y.add_argument("--setup", type=Path, help="the run's can.setup.json (default: beside the log)")
+    y.add_argument("--json", action="store_true")
+
+
+def _can_parser(sub) -> None:
+    p = sub.add_parser("can", help="the CAN message set")
+    tool = p.add_subparsers(dest="tool", required=True)
+    b = tool.add_parser("busload", help="frames per second and worst-case bus load of a schedule; refuses > max_load")
+    b.add_argument("--config", type=Path, metavar="FILE", help="a bus schedule (default config/can/bus.toml)")
+    b.add_argument("--rate", type=float, help="control rate in Hz (default CTL_RATE_HZ of config/params.toml)")
+    b.add_argument("--json", action="store_true")
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mrseat", description="Adaptive crashworthy seat: physics, firmware, SIL")
     sub = parser.add_subparsers(dest="command", required=True)
@@ -119,6 +152,8 @@ def build_parser() -> argparse.ArgumentParser:
     _codegen_parser(sub)
     _verify_parser(sub)
     _fw_parser(sub)
+    _campaign_parser(sub)
+    _can_parser(sub)
     return parser
 
 
@@ -313,11 +348,72 @@ def cmd_verify(args) -> int:
     return 0 if report["pass"] else 1
 
 
+def cmd_campaign(args) -> int:
+    from mrseat_hil.bus import BusUnavailable, BusUrlError
+    from mrseat_hil.replay import ReplayError
+
+    try:
+        if args.tool == "replay":
+            from mrseat_hil.replay import replay
+
+            result = replay(args.log, args.impl, args.setup)
+            if args.json:
+                print(json.dumps(result, indent=2))
+            else:
+                print(f"{result['frames']} plant frames fed, {result['commands_matched']}/{result['commands_logged']} "
+                      f"commands reproduced" + ("" if result["first_mismatch"] is None
+                                                else f"; first mismatch {result['first_mismatch']}"))
+            return 0 if result["reproduced"] else 1
+        from mrseat_hil.campaign import campaign_ok, run_campaign
+
+        if args.workers < 1:
+            raise UsageError("--workers must be at least 1")
+        results = run_campaign(args.file, args.impl, args.bus, args.out, args.workers, args.config)
+    except (BusUrlError, ReplayError) as exc:
+        raise UsageError(str(exc)) from None
+    except BusUnavailable as exc:
+        print(f"mrseat campaign: bus unavailable: {exc}", file=sys.stderr)
+        return 3
+    head = results["campaign"]
+    if args.json:
+        print(to_json(results))
+    print(f"campaign {head['name']}: {head['runs']} runs, {head['errors']} errors, checks "
+          f"{'passed' if head['checks_passed'] else 'FAILED'}"
+          + (f", expected outcomes met {head['expected_outcomes_met']}/{head['expected_outcomes']}"
+             if head["expected_outcomes"] else "") + f", {head['wall_s']:.1f} s", file=sys.stderr)
+    print(f"report: {head['report']}", file=sys.stderr)
+    return 0 if campaign_ok(results) else 1
+
+
+def cmd_can(args) -> int:
+    from .canmsg import bus_load, load_schedule
+    from .control.impl import resolve_params
+
+    schedule = load_schedule(file=args.config) if args.config else load_schedule()
+    rate = args.rate if args.rate is not None else float(resolve_params({}).ctl_rate_hz)
+    if not 1.0 <= rate <= 100e3:
+        raise UsageError(f"--rate {rate:g} is outside [1, 100000] Hz")
+    load = bus_load(schedule, rate)
+    if args.json:
+        print(json.dumps(load, indent=2))
+    else:
+        for name, row in load["messages"].items():
+            print(f"{name:12s} {row['frames_per_s']:8.0f} frames/s  {100 * row['bus_load']:5.1f}%"
+                  + ("  (lockstep only, not counted)" if name == "SYNC" else ""))
+        print(f"total        {load['frames_per_s']:8.0f} frames/s  {100 * load['bus_load']:5.1f}% of "
+              f"{load['bitrate_bps'] / 1e3:g} kbit/s (limit {100 * load['max_load']:.0f}%)")
+    if not load["ok"]:
+        print(f"mrseat can busload: refused: bus load {100 * load['bus_load']:.1f}% is above the "
+              f"{100 * load['max_load']:.0f}% limit of {load['file']}", file=sys.stderr)
+        return 2
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     commands = {"sim": cmd_sim, "tune": cmd_tune, "absorber": cmd_absorber, "codegen": cmd_codegen,
-                "verify": cmd_verify, "fw": cmd_fw}
+                "verify": cmd_verify, "fw": cmd_fw, "campaign": cmd_campaign, "can": cmd_can}
     try:
         return commands[args.command](args)
     except (InputError, UsageError) as exc:

@@ -1,12 +1,17 @@
 /* Host helpers of the shared library build/host/libmrseat.so (loaded with ctypes by
- * host/mrseat/control/cimpl.py): the size of the opaque state, initialisation from the generated defaults,
- * and the layout (sizeof/offsetof) of every struct the binding mirrors, so Python checks its ctypes
- * Structures against the compiler's layout instead of trusting them. */
+ * host/mrseat/control/cimpl.py and cnode.py): the sizes of the opaque state and CAN node, initialisation
+ * from the generated defaults, and the layout (sizeof/offsetof) of every struct the binding mirrors, so
+ * Python checks its ctypes Structures against the compiler's layout instead of trusting them. */
 #include "mrs_host.h"
 
 size_t mrs_state_size(void)
 {
     return sizeof(mrs_state_t);
+}
+
+size_t mrs_node_size(void)
+{
+    return sizeof(mrs_node_t);
 }
 
 /* Start from the generated defaults, their CRC and the generated lookup table. */
@@ -65,6 +70,19 @@ static const mrs_host_field_t LAYOUT[] = {
     MRS_FIELD(mrs_param_meta_t, def),
     MRS_FIELD(mrs_param_meta_t, min),
     MRS_FIELD(mrs_param_meta_t, max),
+    MRS_STRUCT(mrs_frame_t),
+    MRS_FIELD(mrs_frame_t, id),
+    MRS_FIELD(mrs_frame_t, len),
+    MRS_FIELD(mrs_frame_t, data),
+    MRS_STRUCT(mrs_node_stats_t),
+    MRS_FIELD(mrs_node_stats_t, rx_frames),
+    MRS_FIELD(mrs_node_stats_t, rx_crc_errors),
+    MRS_FIELD(mrs_node_stats_t, rx_bad_length),
+    MRS_FIELD(mrs_node_stats_t, rx_ignored),
+    MRS_FIELD(mrs_node_stats_t, rx_lost),
+    MRS_FIELD(mrs_node_stats_t, steps),
+    MRS_FIELD(mrs_node_stats_t, tx_command),
+    MRS_FIELD(mrs_node_stats_t, tx_status),
 };
 
 const mrs_host_field_t *mrs_host_layout(uint32_t *count)

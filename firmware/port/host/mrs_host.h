@@ -6,6 +6,7 @@
 #include <stdint.h>
 
 #include "mrs_core.h"
+#include "mrs_node.h"
 
 /* One row of the layout table: the compiler's sizeof/offsetof of a struct the ctypes binding mirrors. */
 typedef struct {
@@ -17,6 +18,8 @@ typedef struct {
 
 /* sizeof(mrs_state_t): the binding keeps the state as an opaque buffer of this size. */
 size_t mrs_state_size(void);
+/* sizeof(mrs_node_t): the binding keeps the node (firmware/port/common/mrs_node.h) as an opaque buffer too. */
+size_t mrs_node_size(void);
 /* mrs_init from the generated defaults, their CRC and the generated lookup table MRS_LUT. */
 void mrs_host_init_defaults(mrs_state_t *s);
 /* &MRS_LUT */

@@ -19,6 +19,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 from scipy.optimize import fsolve
 
+from ..canmsg import BusSchedule, command_view, load_schedule, message_set
 from ..config import load_named
 from ..control import core
 from ..physics import injury
@@ -49,15 +50,26 @@ class FirmwareSetup:
     table_variant: str
     pre_impact_s: float
     vehicle_period_s: float
+    schedule: BusSchedule  # config/can/bus.toml: which messages go out on which tick
     vehicle_sink_m_s: float | None  # VEHICLE sink rate sent before the impact (None: no VEHICLE messages)
     vehicle_mass_kg: float | None
     notes: tuple[str, ...] = field(default=())
 
 
 class Controller(Protocol):
-    """What the loop needs of an implementation: step(inputs) -> outputs (core.Inputs / core.Outputs)."""
+    """What the loop needs of an implementation: step(inputs) -> outputs (core.Inputs / core.Outputs), or
+    the plant's view of them (command_view keys) from a controller that answers over CAN."""
 
-    def step(self, inputs: core.Inputs) -> core.Outputs: ...
+    def step(self, inputs: core.Inputs) -> core.Outputs | dict[str, float | int]: ...
+
+
+def plant_view(outputs: core.Outputs | dict[str, float | int], config: Path | None = None) -> dict[str, float | int]:
+    """What the plant reads of a controller step, as COMMAND and STATUS carry it."""
+    if isinstance(outputs, dict):
+        return outputs
+    return command_view(float(outputs.duty), float(outputs.current_cmd_A), float(outputs.yield_cmd_N),
+                        int(outputs.mode), int(outputs.faults), float(outputs.v0_est_m_s), int(outputs.v0_source),
+                        float(outputs.mass_est_kg), config)
 
 
 def quadratic_fit(law, max_current_A: float) -> dict[str, float]:
@@ -124,7 +136,8 @@ def setup(scenario: Scenario, controller: str, current_A: float | None, override
                 notes.append(f"high-pulse gains G1 = {params['FF_G1']}, G2 = {params['FF_G2']} (SPEC §4.1)")
     timing = load_named("controller/firmware_mode.toml", config)
     pre_impact = timing.sub("timing").quantity("pre_impact", "time", 0.0, 1.0)
-    vehicle_period = 1.0 / timing.sub("vehicle").number("rate_hz", 1.0, 1000.0)
+    schedule = load_schedule(config)
+    vehicle_period = message_set(config)["VEHICLE"].message.cycle_time / 1000.0
     if scenario.name == "drop-tower":
         friction = timing.sub("drop_tower").number("friction_share_of_g", 0.0, 1.0)
         params["EST_FF_GAIN"] = 1.0 - friction  # speed after a fall against carriage friction
@@ -142,7 +155,7 @@ def setup(scenario: Scenario, controller: str, current_A: float | None, override
     if vehicle is None and scenario.name in ("sink-rate", "far-27-562"):
         vehicle = (scenario.v0_m_s, total)
     sink, mass = vehicle if vehicle is not None else (None, None)
-    return FirmwareSetup(scenario, params, scenario.name, "rigid", pre_impact, vehicle_period, sink, mass,
+    return FirmwareSetup(scenario, params, scenario.name, "rigid", pre_impact, vehicle_period, schedule, sink, mass,
                          tuple(notes))
 
 
@@ -253,6 +266,11 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
     vehicle_every = max(1, int(round(fw.vehicle_period_s / tick_s)))
     quiet_ticks = int(round(settings.settle_s / tick_s))
     send_vehicle = fw.vehicle_sink_m_s is not None
+    observe = getattr(controller, "observe", None)
+    vehicle_signals = message_set(config)["VEHICLE"].signals
+    if send_vehicle:  # what the firmware decodes from VEHICLE
+        vehicle_sink = vehicle_signals["sink_rate_m_s"].quantised(fw.vehicle_sink_m_s)
+        vehicle_mass = vehicle_signals["occupant_mass_kg"].quantised(fw.vehicle_mass_kg or 0.0)
     samples: list[tuple[float, Any, float]] = []
     tick_rows: list[dict[str, float]] = []
     duty = 0.0
@@ -271,25 +289,26 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
                 plant.set_velocity(floor_velocity_m_s=0.0)
         out = plant.outputs()
         true = plant.sensed(out)
+        if observe is not None:  # a CAN link also sends the floor accelerometer (specific force)
+            observe(float(out.floor_accel_ms2[0]) + phase.true_gravity)
         read = sensors.read(rng, **true)
+        fresh = (core.FRESH_SENSORS if fw.schedule.due("SENSORS", k) else 0) | \
+            (core.FRESH_AUX if fw.schedule.due("SENSORS_AUX", k) else 0)
         inputs = core.Inputs(load_N=read["load_N"], stroke_m=read["stroke_m"], seat_accel_ms2=read["seat_accel_ms2"],
                              coil_current_A=read["coil_current_A"], sink_rate_m_s=0.0, vehicle_mass_kg=0.0,
-                             fresh=core.FRESH_SENSORS | core.FRESH_AUX, vehicle_flags=0)
+                             fresh=fresh, vehicle_flags=0)
         if send_vehicle and k < impact_tick and k % vehicle_every == 0:
             flags = core.VEH_SINK_VALID | (core.VEH_MASS_VALID if fw.vehicle_mass_kg is not None else 0)
-            inputs = replace(inputs, sink_rate_m_s=fw.vehicle_sink_m_s, vehicle_mass_kg=fw.vehicle_mass_kg or 0.0,
+            inputs = replace(inputs, sink_rate_m_s=vehicle_sink, vehicle_mass_kg=vehicle_mass,
                              fresh=inputs.fresh | core.FRESH_VEHICLE, vehicle_flags=flags)
         if inject is not None:
             inputs = inject(k, inputs)
         outputs = controller.step(inputs) if inputs is not None else controller.step(
             core.Inputs(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0))
-        duty = float(outputs.duty)
+        view = plant_view(outputs, config)
+        duty = float(view["duty"])
         tick_rows.append({"load_N": read["load_N"], "stroke_m": read["stroke_m"], "seat_accel_ms2": read["seat_accel_ms2"],
-                          "coil_current_A": read["coil_current_A"], "duty": duty,
-                          "current_cmd_A": float(outputs.current_cmd_A), "yield_cmd_N": float(outputs.yield_cmd_N),
-                          "mode": int(outputs.mode), "faults": int(outputs.faults),
-                          "v0_est_m_s": float(outputs.v0_est_m_s), "v0_source": int(outputs.v0_source),
-                          "mass_est_kg": float(outputs.mass_est_kg), "field_A": plant.field_current_A})
+                          "coil_current_A": read["coil_current_A"], **view, "field_A": plant.field_current_A})
         samples.extend(plant.tick(duty))
         k += 1
         if k > impact_tick:
@@ -397,13 +416,12 @@ def lut_for(fw: FirmwareSetup, settings: StepSettings, config: Path | None = Non
     return Lut.build(g.v0_min_m_s, g.v0_step_m_s, g.mass_min_kg, g.mass_step_kg, table.current_A)
 
 
-def simulate_firmware(scenario: Scenario, controller: str, impl: str, settings: StepSettings,
-                      current_A: float | None = None, overrides: dict[str, float] | None = None,
-                      config: Path | None = None, inject=None, max_after_impact_s: float | None = None,
-                      vehicle: tuple[float, float] | None = None):
-    """One firmware-mode run: (setup, trace, record)."""
-    from ..control.impl import make_controller, resolve_params
-
+def prepare(scenario: Scenario, controller: str, settings: StepSettings, current_A: float | None = None,
+            overrides: dict[str, float] | None = None, config: Path | None = None,
+            vehicle: tuple[float, float] | None = None):
+    """The set-up of one firmware-mode run: (FirmwareSetup, Params, Lut), overrides checked against
+    config/params.toml."""
+    from ..control.impl import resolve_params
     from ..control.params import load_metadata
 
     ranges = {m.name: (float(m.min), float(m.max)) for m in load_metadata(config)}
@@ -418,7 +436,22 @@ def simulate_firmware(scenario: Scenario, controller: str, impl: str, settings: 
         params = resolve_params(fw.params, config)
     except KeyError as exc:
         raise InputError("--set", str(exc)) from None
-    lut = lut_for(fw, settings, config)
+    return fw, params, lut_for(fw, settings, config)
+
+
+def impact_tick(fw: FirmwareSetup, tick_s: float) -> int:
+    """The control tick at which the scenario's impact happens (run_loop's tick numbering)."""
+    return int(round(_Phase(fw).impact_s / tick_s))
+
+
+def simulate_firmware(scenario: Scenario, controller: str, impl: str, settings: StepSettings,
+                      current_A: float | None = None, overrides: dict[str, float] | None = None,
+                      config: Path | None = None, inject=None, max_after_impact_s: float | None = None,
+                      vehicle: tuple[float, float] | None = None):
+    """One firmware-mode run: (setup, trace, record)."""
+    from ..control.impl import make_controller
+
+    fw, params, lut = prepare(scenario, controller, settings, current_A, overrides, config, vehicle)
     ctl = make_controller(impl, params, lut, config)
     tick_s = 1.0 / float(params.ctl_rate_hz)
     trace = run_loop(fw, ctl, settings, tick_s, max_after_impact_s, inject, config)

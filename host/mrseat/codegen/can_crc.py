@@ -7,35 +7,10 @@ mrs_crc8 / mrs_can_seal / mrs_can_crc_ok in firmware/gen/mrs_can_crc_gen.c.
 """
 from __future__ import annotations
 
-CRC_BYTE = 7
-COUNTER_BYTE, COUNTER_SHIFT = 6, 4
-CHECK_VALUE = 0x4B  # crc8_j1850(b"123456789")
+from ..canmsg import CHECK_VALUE, COUNTER_BYTE, COUNTER_SHIFT, CRC_BYTE, counter, crc8_j1850, crc_ok, seal
 
-
-def crc8_j1850(data: bytes | bytearray) -> int:
-    """CRC-8 SAE J1850, bitwise (the same loop as mrs_crc8)."""
-    crc = 0xFF
-    for byte in data:
-        crc ^= byte
-        for _ in range(8):
-            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
-    return crc ^ 0xFF
-
-
-def seal(frame: bytes | bytearray) -> bytes:
-    """The 8-byte frame with byte 7 set to the CRC of bytes 0..6."""
-    if len(frame) != 8:
-        raise ValueError(f"expected an 8-byte frame, got {len(frame)} bytes")
-    return bytes(frame[:CRC_BYTE]) + bytes([crc8_j1850(frame[:CRC_BYTE])])
-
-
-def crc_ok(frame: bytes | bytearray) -> bool:
-    """True when an 8-byte frame carries the right CRC in byte 7."""
-    return len(frame) == 8 and frame[CRC_BYTE] == crc8_j1850(frame[:CRC_BYTE])
-
-
-def counter(frame: bytes | bytearray) -> int:
-    return (frame[COUNTER_BYTE] >> COUNTER_SHIFT) & 0xF
+__all__ = ["CHECK_VALUE", "COUNTER_BYTE", "COUNTER_SHIFT", "CRC_BYTE", "counter", "crc8_j1850", "crc_ok", "encode",
+           "seal"]
 
 
 def encode(message, values: dict, count: int) -> bytes:

@@ -1,10 +1,11 @@
 """ctypes binding of the C controller core: firmware/build/host/libmrseat.so (`--impl c`).
 
-The library is firmware/core + firmware/gen + firmware/port/host/mrs_host.c, built by
+The library is firmware/core + firmware/gen + firmware/port/common + firmware/port/host/mrs_host.c, built by
 `make -C firmware host` (library_path() runs it when the library is missing or older than its
 sources, so a clean checkout works). The Structures below mirror mrs_inputs_t, mrs_outputs_t,
-mrs_params_t, mrs_lut_t and mrs_param_meta_t field for field; the state (mrs_state_t) is an
-opaque, suitably aligned buffer of mrs_state_size() bytes. On loading, every Structure is checked
+mrs_params_t, mrs_lut_t, mrs_param_meta_t, and the CAN node's mrs_frame_t and mrs_node_stats_t
+(firmware/port/common/mrs_node.h, bound by cnode.py) field for field; the state (mrs_state_t) and
+the node (mrs_node_t) are opaque, suitably aligned buffers of mrs_state_size() / mrs_node_size() bytes. On loading, every Structure is checked
 against the compiler's sizeof/offsetof (mrs_host_layout(), and MRS_PARAM_META's offsetof for the
 parameters): a header change that the binding does not follow fails loudly instead of corrupting
 memory.
@@ -118,6 +119,26 @@ class MrsParamMeta(ctypes.Structure):
     ]
 
 
+class MrsFrame(ctypes.Structure):
+    """mrs_frame_t (firmware/port/common/mrs_node.h): a classic CAN frame, standard id"""
+
+    _fields_ = [
+        ("id", ctypes.c_uint32),
+        ("len", ctypes.c_uint8),
+        ("data", ctypes.c_uint8 * 8),
+    ]
+
+
+NODE_STATS = ("rx_frames", "rx_crc_errors", "rx_bad_length", "rx_ignored", "rx_lost", "steps", "tx_command",
+              "tx_status")
+
+
+class MrsNodeStats(ctypes.Structure):
+    """mrs_node_stats_t (firmware/port/common/mrs_node.h)"""
+
+    _fields_ = [(name, ctypes.c_uint32) for name in NODE_STATS]
+
+
 class MrsHostField(ctypes.Structure):
     """mrs_host_field_t (firmware/port/host/mrs_host.h)"""
 
@@ -131,7 +152,7 @@ class MrsHostField(ctypes.Structure):
 
 # Structures checked field by field against mrs_host_layout().
 _CHECKED = {"mrs_inputs_t": MrsInputs, "mrs_outputs_t": MrsOutputs, "mrs_lut_t": MrsLut,
-            "mrs_param_meta_t": MrsParamMeta}
+            "mrs_param_meta_t": MrsParamMeta, "mrs_frame_t": MrsFrame, "mrs_node_stats_t": MrsNodeStats}
 
 _INPUT_NAMES = tuple(name for name, _ in MrsInputs._fields_)
 _OUTPUT_FLOATS = ("duty", "current_cmd_A", "yield_cmd_N", "force_target_N", "v0_est_m_s", "mass_est_kg")
@@ -144,6 +165,7 @@ def _sources() -> list[Path]:
     """The files the host library is built from (a newer one means a rebuild)."""
     files = [FIRMWARE_DIR / "Makefile"]
     for folder, patterns in ((FIRMWARE_DIR / "core", ("*.c", "*.h")), (FIRMWARE_DIR / "gen", ("*.c", "*.h")),
+                             (FIRMWARE_DIR / "port" / "common", ("*.c", "*.h")),
                              (FIRMWARE_DIR / "port" / "host", ("mrs_host.c", "mrs_host.h"))):
         for pattern in patterns:
             files.extend(sorted(folder.glob(pattern)))
@@ -225,6 +247,17 @@ def _declare(lib: ctypes.CDLL) -> None:
     lib.mrs_current_for_yield_A.restype = ctypes.c_float
     lib.mrs_viscous_force_N.argtypes = [ctypes.POINTER(MrsParams), ctypes.c_float]
     lib.mrs_viscous_force_N.restype = ctypes.c_float
+    # the CAN node (firmware/port/common/mrs_node.h); the node itself is an opaque buffer
+    lib.mrs_node_size.argtypes = []
+    lib.mrs_node_size.restype = ctypes.c_size_t
+    lib.mrs_node_init.argtypes = [ctypes.c_void_p, ctypes.POINTER(MrsParams), ctypes.c_uint32, ctypes.POINTER(MrsLut)]
+    lib.mrs_node_init.restype = None
+    lib.mrs_node_receive.argtypes = [ctypes.c_void_p, ctypes.POINTER(MrsFrame)]
+    lib.mrs_node_receive.restype = ctypes.c_int
+    lib.mrs_node_step.argtypes = [ctypes.c_void_p, ctypes.POINTER(MrsFrame), ctypes.c_uint32]
+    lib.mrs_node_step.restype = ctypes.c_uint32
+    lib.mrs_node_stats.argtypes = [ctypes.c_void_p, ctypes.POINTER(MrsNodeStats)]
+    lib.mrs_node_stats.restype = None
 
 
 def c_layout(lib: ctypes.CDLL) -> dict[str, dict[str | None, tuple[int, int]]]:

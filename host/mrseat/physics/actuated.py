@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..canmsg import SENSOR_SIGNALS, message_set
 from ..config import load_named
 from .integrate import StepSettings, rk4_step, substep_for
 from .plant import Outputs, SeatSystem
@@ -20,52 +21,40 @@ COIL_STATES = 2  # coil current, field-equivalent current
 
 @dataclass(frozen=True)
 class SensorModel:
-    """Gaussian noise (seeded) and quantisation of each sensor the controller reads."""
+    """Gaussian noise (seeded) on each sensor the controller reads; the reading is then what the firmware
+    decodes from its CAN signal (resolution, saturation: mrseat.canmsg), so the in-process loop and the
+    SIL bench over CAN see the same values."""
 
     seed: int
     load_noise_N: float
-    load_quantum_N: float
     stroke_noise_m: float
-    stroke_quantum_m: float
     accel_noise_ms2: float
-    accel_quantum_ms2: float
     current_noise_A: float
-    current_quantum_A: float
+    config: Path | None = None
 
     def generator(self) -> np.random.Generator:
         return np.random.default_rng(self.seed)
 
-    @staticmethod
-    def _quantise(value: float, quantum: float) -> float:
-        return float(np.round(value / quantum) * quantum) if quantum > 0.0 else float(value)
-
     def read(self, rng: np.random.Generator, load_N: float, stroke_m: float, seat_accel_ms2: float,
              coil_current_A: float) -> dict[str, float]:
         noise = rng.standard_normal(4)
-        return {
-            "load_N": self._quantise(load_N + self.load_noise_N * noise[0], self.load_quantum_N),
-            "stroke_m": self._quantise(stroke_m + self.stroke_noise_m * noise[1], self.stroke_quantum_m),
-            "seat_accel_ms2": self._quantise(seat_accel_ms2 + self.accel_noise_ms2 * noise[2],
-                                             self.accel_quantum_ms2),
-            "coil_current_A": self._quantise(coil_current_A + self.current_noise_A * noise[3],
-                                             self.current_quantum_A),
-        }
+        noisy = {"load_N": load_N + self.load_noise_N * noise[0], "stroke_m": stroke_m + self.stroke_noise_m * noise[1],
+                 "seat_accel_ms2": seat_accel_ms2 + self.accel_noise_ms2 * noise[2],
+                 "coil_current_A": coil_current_A + self.current_noise_A * noise[3]}
+        messages = message_set(self.config)
+        return {key: messages.signal(*SENSOR_SIGNALS[key]).quantised(float(value)) for key, value in noisy.items()}
 
 
 def load_sensor_model(config: Path | None = None) -> SensorModel:
     section = load_named("controller/firmware_mode.toml", config).sub("sensors")
-    section.check_keys(["seed", "load_noise", "load_quantum", "stroke_noise", "stroke_quantum", "accel_noise",
-                        "accel_quantum", "current_noise", "current_quantum"])
+    section.check_keys(["seed", "load_noise", "stroke_noise", "accel_noise", "current_noise"])
     return SensorModel(
         seed=section.integer("seed", 0, 2 ** 31 - 1),
         load_noise_N=section.quantity("load_noise", "force", 0.0, 1e4),
-        load_quantum_N=section.quantity("load_quantum", "force", 0.0, 1e3),
         stroke_noise_m=section.quantity("stroke_noise", "length", 0.0, 0.01),
-        stroke_quantum_m=section.quantity("stroke_quantum", "length", 0.0, 0.01),
         accel_noise_ms2=section.quantity("accel_noise", "acceleration", 0.0, 100.0),
-        accel_quantum_ms2=section.quantity("accel_quantum", "acceleration", 0.0, 10.0),
         current_noise_A=section.quantity("current_noise", "current", 0.0, 1.0),
-        current_quantum_A=section.quantity("current_quantum", "current", 0.0, 0.1),
+        config=config,
     )
 
 

@@ -1,0 +1,920 @@
+/* mrseat-node: the host firmware executable. The controller core behind mrs_node (port/common) on a CAN
+ * bus: UDP datagrams on 127.0.0.1 (one Linux struct can_frame each, little-endian; the SIL bench) or a
+ * SocketCAN interface. Lockstep by default (one step per SYNC), or free-running at CTL_RATE_HZ.
+ *
+ *   mrseat-node --bus udp:LOCAL_PORT:PEER_PORT | --bus socketcan:IFNAME --params FILE [--lut FILE]
+ *               [--free-run] [--idle-timeout S] [--max-ticks N] [--params-crc HEX]
+ *
+ * Exits 0 with one JSON line of counters on stdout after --idle-timeout seconds without a frame, after
+ * --max-ticks steps, or on SIGTERM/SIGINT; 2 on a bad command line, parameter or table file; 1 when the
+ * bus cannot be opened or fails. No heap of its own: every buffer is fixed. */
+#define _POSIX_C_SOURCE 200809L
+
+#include <ctype.h>
+#include <errno.h>
+#include <inttypes.h>
+#include <poll.h>
+#include <signal.h>
+#include <stdint.h>
+#include <stdio.h>
+#include <stdlib.h>
+#include <string.h>
+#include <time.h>
+#include <unistd.h>
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <sys/types.h>
+
+#if defined(__linux__)
+#include <linux/can.h>
+#include <linux/can/raw.h>
+#include <net/if.h>
+#endif
+
+#include "mrs_core.h"
+#include "mrs_lut.h"
+#include "mrs_node.h"
+#include "mrs_params.h"
+
+#define EXIT_USAGE 2
+#define EXIT_BUS 1
+
+#define WIRE_FRAME_SIZE 16u   /* struct can_frame */
+#define RECV_BUFFER_SIZE 2048u /* larger than any frame: an oversize datagram is seen whole, and refused */
+#define LINE_MAX_CHARS 1024u
+#define TOKEN_MAX_CHARS 64u
+#define POLL_SLICE_MS 100     /* a signal between the flag check and poll() is seen this late at most */
+#define NS_PER_S 1000000000LL
+
+typedef enum { BUS_NONE = 0, BUS_UDP, BUS_SOCKETCAN } bus_kind_t;
+
+typedef struct {
+    bus_kind_t bus;
+    uint32_t local_port;
+    uint32_t peer_port;
+    const char *ifname;
+    const char *params_file;
+    const char *lut_file;
+    int free_run;
+    int64_t idle_timeout_ns;
+    uint32_t max_ticks; /* 0 = no limit */
+    int have_params_crc;
+    uint32_t params_crc;
+} options_t;
+
+typedef struct {
+    bus_kind_t kind;
+    int fd;
+    struct sockaddr_in peer;
+    int send_error_reported;
+} bus_t;
+
+/* Everything large is static: the state, the table and the receive buffer never sit on the stack. */
+static mrs_node_t node;
+static mrs_lut_t lut_file_table;
+static mrs_params_t params;
+static uint8_t rx_buffer[RECV_BUFFER_SIZE];
+static volatile sig_atomic_t stop_requested;
+
+static void on_signal(int signo)
+{
+    (void)signo;
+    stop_requested = 1;
+}
+
+static void usage(void)
+{
+    fprintf(stderr,
+            "usage: mrseat-node --bus udp:LOCAL_PORT:PEER_PORT | --bus socketcan:IFNAME --params FILE [--lut FILE]\n"
+            "                   [--free-run] [--idle-timeout S] [--max-ticks N] [--params-crc HEX]\n");
+}
+
+static int64_t now_ns(void)
+{
+    struct timespec ts;
+    (void)clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (int64_t)ts.tv_sec * NS_PER_S + (int64_t)ts.tv_nsec;
+}
+
+/* ------------------------------------------------------------------ number parsing */
+
+/* An unsigned number in base 10 or 16 that is all of text (no sign, no trailing characters) and <= max. */
+static int parse_u32(const char *text, int base, uint32_t max, uint32_t *out)
+{
+    char *end = NULL;
+    unsigned long value;
+    if (text == NULL || !isxdigit((unsigned char)text[0])) {
+        return -1;
+    }
+    errno = 0;
+    value = strtoul(text, &end, base);
+    if (errno != 0 || end == text || *end != '\0' || value > (unsigned long)max) {
+        return -1;
+    }
+    *out = (uint32_t)value;
+    return 0;
+}
+
+/* A float32 that is all of text: 0, -1 when it does not parse, 1 when it overflows float32. "nan" and "inf"
+ * written as such parse (the core refuses them: the loader only reads). */
+static int parse_f32(const char *text, float *out)
+{
+    char *end = NULL;
+    float value;
+    if (text == NULL || text[0] == '\0') {
+        return -1;
+    }
+    errno = 0;
+    value = strtof(text, &end);
+    if (end == text || *end != '\0') {
+        return -1;
+    }
+    if (errno == ERANGE && (value > 1.0f || value < -1.0f)) {
+        return 1;
+    }
+    *out = value;
+    return 0;
+}
+
+/* A signed integer in base 10 that is all of text, in [lo, hi]. 1 = parses but outside [lo, hi]. */
+static int parse_long(const char *text, long lo, long hi, long *out)
+{
+    char *end = NULL;
+    long value;
+    if (text == NULL || text[0] == '\0') {
+        return -1;
+    }
+    errno = 0;
+    value = strtol(text, &end, 10);
+    if (end == text || *end != '\0') {
+        return -1;
+    }
+    if (errno == ERANGE || value < lo || value > hi) {
+        return 1;
+    }
+    *out = value;
+    return 0;
+}
+
+/* Seconds as a positive number up to a million (so the nanoseconds fit an int64). */
+static int parse_seconds(const char *text, int64_t *out_ns)
+{
+    char *end = NULL;
+    double value;
+    if (text == NULL || text[0] == '\0') {
+        return -1;
+    }
+    errno = 0;
+    value = strtod(text, &end);
+    if (errno != 0 || end == text || *end != '\0' || !(value > 0.0 && value <= 1e6)) {
+        return -1;
+    }
+    *out_ns = (int64_t)(value * 1e9);
+    return (*out_ns > 0) ? 0 : -1;
+}
+
+/* ------------------------------------------------------------------ tokens */
+
+/* The next whitespace-separated token of a line, terminated in place; NULL at the end of the line. */
+static char *next_token(char **cursor)
+{
+    char *p = *cursor;
+    char *start;
+    while (*p != '\0' && isspace((unsigned char)*p)) {
+        p++;
+    }
+    if (*p == '\0') {
+        *cursor = p;
+        return NULL;
+    }
+    start = p;
+    while (*p != '\0' && !isspace((unsigned char)*p)) {
+        p++;
+    }
+    if (*p != '\0') {
+        *p = '\0';
+        p++;
+    }
+    *cursor = p;
+    return start;
+}
+
+/* One line into buf; 1 = a line, 0 = end of file, -1 = longer than the buffer. */
+static int read_line(FILE *f, char *buf, size_t size)
+{
+    size_t len;
+    if (fgets(buf, (int)size, f) == NULL) {
+        return 0;
+    }
+    len = strlen(buf);
+    if (len + 1u == size && buf[len - 1u] != '\n' && !feof(f)) {
+        return -1;
+    }
+    return 1;
+}
+
+/* ------------------------------------------------------------------ --params FILE */
+
+/* Start from the defaults; every `NAME VALUE` line sets one field as written. A value outside the
+ * parameter's [min, max] is kept (mrs_init then starts in FAULT with MRS_FAULT_PARAM: the defined safe
+ * state) with a warning; what cannot be read at all is refused. 0, or -1 after the message. */
+static int load_params(const char *path, mrs_params_t *p)
+{
+    char line[LINE_MAX_CHARS];
+    char upper[TOKEN_MAX_CHARS];
+    unsigned int lineno = 0u;
+    int status = 0;
+    int got;
+    FILE *f = fopen(path, "r");
+    if (f == NULL) {
+        fprintf(stderr, "%s: cannot open: %s\n", path, strerror(errno));
+        return -1;
+    }
+    mrs_params_defaults(p);
+    while (status == 0 && (got = read_line(f, line, sizeof line)) != 0) {
+        char *cursor = line;
+        char *hash;
+        const char *name;
+        const char *value;
+        const mrs_param_meta_t *meta;
+        float as_float = 0.0f;
+        int index;
+        lineno++;
+        if (got < 0) {
+            fprintf(stderr, "%s:%u: line longer than %u characters\n", path, lineno, LINE_MAX_CHARS - 2u);
+            status = -1;
+            break;
+        }
+        hash = strchr(line, '#');
+        if (hash != NULL) {
+            *hash = '\0';
+        }
+        name = next_token(&cursor);
+        if (name == NULL) {
+            continue; /* blank or comment */
+        }
+        value = next_token(&cursor);
+        if (value == NULL) {
+            fprintf(stderr, "%s:%u: %s: missing value\n", path, lineno, name);
+            status = -1;
+            break;
+        }
+        if (next_token(&cursor) != NULL) {
+            fprintf(stderr, "%s:%u: %s: trailing text after the value\n", path, lineno, name);
+            status = -1;
+            break;
+        }
+        /* the table's names are upper snake case; either case is accepted */
+        index = -1;
+        if (strlen(name) < sizeof upper) {
+            size_t k;
+            for (k = 0u; name[k] != '\0'; k++) {
+                upper[k] = (char)toupper((unsigned char)name[k]);
+            }
+            upper[k] = '\0';
+            index = mrs_param_find(upper);
+        }
+        if (index < 0 || index >= (int)MRS_PARAM_COUNT) {
+            fprintf(stderr, "%s:%u: unknown parameter %s\n", path, lineno, name);
+            status = -1;
+            break;
+        }
+        meta = &MRS_PARAM_META[index];
+        if (meta->type == (uint8_t)MRS_PARAM_F32 && (size_t)meta->offset + sizeof(float) <= sizeof *p) {
+            const int parsed = parse_f32(value, &as_float);
+            if (parsed != 0) {
+                fprintf(stderr, "%s:%u: %s: '%s' %s\n", path, lineno, meta->name, value,
+                        parsed > 0 ? "does not fit a float32" : "is not a float32 number");
+                status = -1;
+                break;
+            }
+            memcpy((unsigned char *)p + meta->offset, &as_float, sizeof as_float);
+        } else if ((meta->type == (uint8_t)MRS_PARAM_U16 && (size_t)meta->offset + sizeof(uint16_t) <= sizeof *p) ||
+                   (meta->type == (uint8_t)MRS_PARAM_U8 && (size_t)meta->offset + sizeof(uint8_t) <= sizeof *p)) {
+            const int is_u8 = meta->type == (uint8_t)MRS_PARAM_U8;
+            long number = 0;
+            const int parsed = parse_long(value, 0L, is_u8 ? 0xFFL : 0xFFFFL, &number);
+            if (parsed < 0) {
+                fprintf(stderr, "%s:%u: %s: '%s' is not an integer\n", path, lineno, meta->name, value);
+                status = -1;
+                break;
+            }
+            if (parsed > 0) {
+                fprintf(stderr, "%s:%u: %s: %s does not fit a %s\n", path, lineno, meta->name, value,
+                        is_u8 ? "uint8_t" : "uint16_t");
+                status = -1;
+                break;
+            }
+            if (is_u8) {
+                const uint8_t v8 = (uint8_t)number;
+                memcpy((unsigned char *)p + meta->offset, &v8, sizeof v8);
+            } else {
+                const uint16_t v16 = (uint16_t)number;
+                memcpy((unsigned char *)p + meta->offset, &v16, sizeof v16);
+            }
+            as_float = (float)number;
+        } else {
+            fprintf(stderr, "%s:%u: %s: parameter table entry of unknown type %u\n", path, lineno, meta->name,
+                    (unsigned int)meta->type);
+            status = -1;
+            break;
+        }
+        if (!(as_float >= meta->min && as_float <= meta->max)) {
+            fprintf(stderr, "%s:%u: %s=%s outside [%g, %g]: the core will fault\n", path, lineno, meta->name, value,
+                    (double)meta->min, (double)meta->max);
+        }
+    }
+    if (status == 0 && ferror(f)) {
+        fprintf(stderr, "%s: read error\n", path);
+        status = -1;
+    }
+    (void)fclose(f);
+    return status;
+}
+
+/* ------------------------------------------------------------------ --lut FILE */
+
+/* Whitespace-separated tokens over lines, with the line number of the last one read. */
+typedef struct {
+    FILE *f;
+    unsigned int line;
+} token_reader_t;
+
+/* 1 = a token in buf, 0 = end of file, -1 = a token longer than the buffer. */
+static int read_token(token_reader_t *r, char *buf, size_t size)
+{
+    size_t len = 0u;
+    int c = fgetc(r->f);
+    while (c != EOF && isspace(c)) {
+        if (c == '\n') {
+            r->line++;
+        }
+        c = fgetc(r->f);
+    }
+    if (c == EOF) {
+        return 0;
+    }
+    while (c != EOF && !isspace(c)) {
+        if (len + 1u >= size) {
+            buf[len] = '\0';
+            return -1;
+        }
+        buf[len] = (char)c;
+        len++;
+        c = fgetc(r->f);
+    }
+    buf[len] = '\0';
+    if (c != EOF) {
+        (void)ungetc(c, r->f); /* the newline is counted with the next token */
+    }
+    return 1;
+}
+
+/* First line `n_v n_m v0_min_m_s v0_step_m_s mass_min_kg mass_step_kg crc_hex`, then n_v * n_m currents
+ * in the order of mrs_lut_t.current_A (row-major, index iv * n_m + im). The CRC is kept as written: the core
+ * checks the table (a wrong one starts in FAULT with MRS_FAULT_LUT). 0, or -1 after the message. */
+static int load_lut(const char *path, mrs_lut_t *lut)
+{
+    static const char *const header_names[7] = {"n_v", "n_m", "v0_min_m_s", "v0_step_m_s", "mass_min_kg",
+                                                 "mass_step_kg", "crc_hex"};
+    char line[LINE_MAX_CHARS];
+    char token[TOKEN_MAX_CHARS];
+    char *fields[7];
+    char *cursor = line;
+    token_reader_t reader;
+    uint32_t n_v = 0u;
+    uint32_t n_m = 0u;
+    uint32_t count;
+    uint32_t k;
+    uint32_t crc = 0u;
+    float axes[4];
+    int got;
+    int status = 0;
+    FILE *f = fopen(path, "r");
+    if (f == NULL) {
+        fprintf(stderr, "%s: cannot open: %s\n", path, strerror(errno));
+        return -1;
+    }
+    memset(lut, 0, sizeof *lut);
+    got = read_line(f, line, sizeof line);
+    if (got <= 0) {
+        fprintf(stderr, "%s:1: %s\n", path, got == 0 ? "empty file: expected the header line" : "header line too long");
+        (void)fclose(f);
+        return -1;
+    }
+    for (k = 0u; k < 7u; k++) {
+        fields[k] = next_token(&cursor);
+        if (fields[k] == NULL) {
+            fprintf(stderr, "%s:1: header: missing %s (expected n_v n_m v0_min_m_s v0_step_m_s mass_min_kg "
+                            "mass_step_kg crc_hex)\n", path, header_names[k]);
+            (void)fclose(f);
+            return -1;
+        }
+    }
+    if (next_token(&cursor) != NULL) {
+        fprintf(stderr, "%s:1: header: trailing text after crc_hex\n", path);
+        (void)fclose(f);
+        return -1;
+    }
+    if (parse_u32(fields[0], 10, 0xFFFFu, &n_v) != 0 || parse_u32(fields[1], 10, 0xFFFFu, &n_m) != 0) {
+        fprintf(stderr, "%s:1: header: n_v and n_m must be unsigned integers, got '%s' '%s'\n", path, fields[0],
+                fields[1]);
+        (void)fclose(f);
+        return -1;
+    }
+    if (n_v > MRS_LUT_MAX_V || n_m > MRS_LUT_MAX_M) {
+        fprintf(stderr, "%s:1: header: %" PRIu32 " x %" PRIu32 " is larger than the table's %u x %u "
+                        "(MRS_LUT_MAX_V x MRS_LUT_MAX_M)\n", path, n_v, n_m, (unsigned int)MRS_LUT_MAX_V,
+                (unsigned int)MRS_LUT_MAX_M);
+        (void)fclose(f);
+        return -1;
+    }
+    for (k = 0u; k < 4u; k++) {
+        if (parse_f32(fields[2u + k], &axes[k]) != 0) {
+            fprintf(stderr, "%s:1: header: %s '%s' is not a float32 number\n", path, header_names[2u + k],
+                    fields[2u + k]);
+            (void)fclose(f);
+            return -1;
+        }
+    }
+    if (parse_u32(fields[6], 16, 0xFFFFFFFFu, &crc) != 0) {
+        fprintf(stderr, "%s:1: header: crc_hex '%s' is not a 32-bit hexadecimal number\n", path, fields[6]);
+        (void)fclose(f);
+        return -1;
+    }
+    lut->n_v = (uint16_t)n_v;
+    lut->n_m = (uint16_t)n_m;
+    lut->v0_min_m_s = axes[0];
+    lut->v0_step_m_s = axes[1];
+    lut->mass_min_kg = axes[2];
+    lut->mass_step_kg = axes[3];
+    lut->crc = crc;
+    count = n_v * n_m;
+    reader.f = f;
+    reader.line = 2u; /* the header's newline was read with it */
+    for (k = 0u; k < count && status == 0; k++) {
+        got = read_token(&reader, token, sizeof token);
+        if (got == 0) {
+            fprintf(stderr, "%s:%u: %" PRIu32 " values expected (n_v x n_m), found %" PRIu32 "\n", path,
+                    reader.line, count, k);
+            status = -1;
+        } else if (got < 0 || parse_f32(token, &lut->current_A[k]) != 0) {
+            fprintf(stderr, "%s:%u: value %" PRIu32 ": '%s%s' is not a float32 number\n", path, reader.line, k,
+                    token, got < 0 ? "..." : "");
+            status = -1;
+        }
+    }
+    if (status == 0 && read_token(&reader, token, sizeof token) != 0) {
+        fprintf(stderr, "%s:%u: more than the %" PRIu32 " values of a %" PRIu32 " x %" PRIu32 " table\n", path,
+                reader.line, count, n_v, n_m);
+        status = -1;
+    }
+    if (status == 0 && ferror(f)) {
+        fprintf(stderr, "%s: read error\n", path);
+        status = -1;
+    }
+    (void)fclose(f);
+    return status;
+}
+
+/* ------------------------------------------------------------------ command line */
+
+static int parse_bus(const char *spec, options_t *opt)
+{
+    if (strncmp(spec, "udp:", 4u) == 0) {
+        char ports[32];
+        char *colon;
+        if (strlen(spec + 4) >= sizeof ports) {
+            return -1;
+        }
+        strcpy(ports, spec + 4);
+        colon = strchr(ports, ':');
+        if (colon == NULL) {
+            return -1;
+        }
+        *colon = '\0';
+        /* LOCAL_PORT 0: an ephemeral port, reported on stderr before "ready" */
+        if (parse_u32(ports, 10, 65535u, &opt->local_port) != 0 ||
+            parse_u32(colon + 1, 10, 65535u, &opt->peer_port) != 0 || opt->peer_port == 0u) {
+            return -1;
+        }
+        opt->bus = BUS_UDP;
+        return 0;
+    }
+    if (strncmp(spec, "socketcan:", 10u) == 0 && spec[10] != '\0') {
+        opt->bus = BUS_SOCKETCAN;
+        opt->ifname = spec + 10;
+        return 0;
+    }
+    return -1;
+}
+
+static int parse_args(int argc, char **argv, options_t *opt)
+{
+    int i;
+    memset(opt, 0, sizeof *opt);
+    opt->idle_timeout_ns = 10LL * NS_PER_S;
+    for (i = 1; i < argc; i++) {
+        const char *arg = argv[i];
+        const char *value = (i + 1 < argc) ? argv[i + 1] : NULL;
+        if (strcmp(arg, "--free-run") == 0) {
+            opt->free_run = 1;
+            continue;
+        }
+        if (strcmp(arg, "--help") == 0 || strcmp(arg, "-h") == 0) {
+            usage();
+            exit(0);
+        }
+        if (strcmp(arg, "--bus") != 0 && strcmp(arg, "--params") != 0 && strcmp(arg, "--lut") != 0 &&
+            strcmp(arg, "--idle-timeout") != 0 && strcmp(arg, "--max-ticks") != 0 &&
+            strcmp(arg, "--params-crc") != 0) {
+            fprintf(stderr, "mrseat-node: unknown option %s\n", arg);
+            return -1;
+        }
+        if (value == NULL) {
+            fprintf(stderr, "mrseat-node: %s needs a value\n", arg);
+            return -1;
+        }
+        i++;
+        if (strcmp(arg, "--bus") == 0) {
+            if (parse_bus(value, opt) != 0) {
+                fprintf(stderr, "mrseat-node: --bus %s: expected udp:LOCAL_PORT:PEER_PORT (ports 0..65535, peer "
+                                "1..65535) or socketcan:IFNAME\n", value);
+                return -1;
+            }
+        } else if (strcmp(arg, "--params") == 0) {
+            opt->params_file = value;
+        } else if (strcmp(arg, "--lut") == 0) {
+            opt->lut_file = value;
+        } else if (strcmp(arg, "--idle-timeout") == 0) {
+            if (parse_seconds(value, &opt->idle_timeout_ns) != 0) {
+                fprintf(stderr, "mrseat-node: --idle-timeout %s: expected seconds in (0, 1e6]\n", value);
+                return -1;
+            }
+        } else if (strcmp(arg, "--max-ticks") == 0) {
+            if (parse_u32(value, 10, 0xFFFFFFFFu, &opt->max_ticks) != 0 || opt->max_ticks == 0u) {
+                fprintf(stderr, "mrseat-node: --max-ticks %s: expected an integer 1..4294967295\n", value);
+                return -1;
+            }
+        } else {
+            if (parse_u32(value, 16, 0xFFFFFFFFu, &opt->params_crc) != 0) {
+                fprintf(stderr, "mrseat-node: --params-crc %s: expected a 32-bit hexadecimal number\n", value);
+                return -1;
+            }
+            opt->have_params_crc = 1;
+        }
+    }
+    if (opt->bus == BUS_NONE || opt->params_file == NULL) {
+        fprintf(stderr, "mrseat-node: --bus and --params are required\n");
+        return -1;
+    }
+    return 0;
+}
+
+/* ------------------------------------------------------------------ bus */
+
+static int open_udp(bus_t *bus, const options_t *opt)
+{
+    struct sockaddr_in local;
+    socklen_t local_len = (socklen_t)sizeof local;
+    const int rcvbuf = 1 << 22;
+    bus->fd = socket(AF_INET, SOCK_DGRAM, 0);
+    if (bus->fd < 0) {
+        fprintf(stderr, "mrseat-node: udp: socket: %s\n", strerror(errno));
+        return -1;
+    }
+    /* a burst of frames must not be dropped while a step runs (capped by net.core.rmem_max) */
+    (void)setsockopt(bus->fd, SOL_SOCKET, SO_RCVBUF, &rcvbuf, (socklen_t)sizeof rcvbuf);
+    /* loopback only: the frames carry no authentication */
+    memset(&local, 0, sizeof local);
+    local.sin_family = AF_INET;
+    local.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    local.sin_port = htons((uint16_t)opt->local_port);
+    if (bind(bus->fd, (const struct sockaddr *)&local, (socklen_t)sizeof local) != 0) {
+        fprintf(stderr, "mrseat-node: udp: cannot bind 127.0.0.1:%" PRIu32 ": %s\n", opt->local_port,
+                strerror(errno));
+        (void)close(bus->fd);
+        return -1;
+    }
+    if (opt->local_port == 0u) {
+        if (getsockname(bus->fd, (struct sockaddr *)&local, &local_len) != 0) {
+            fprintf(stderr, "mrseat-node: udp: getsockname: %s\n", strerror(errno));
+            (void)close(bus->fd);
+            return -1;
+        }
+        fprintf(stderr, "mrseat-node: bound udp 127.0.0.1:%u\n", (unsigned int)ntohs(local.sin_port));
+    }
+    memset(&bus->peer, 0, sizeof bus->peer);
+    bus->peer.sin_family = AF_INET;
+    bus->peer.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    bus->peer.sin_port = htons((uint16_t)opt->peer_port);
+    bus->kind = BUS_UDP;
+    return 0;
+}
+
+#if defined(__linux__)
+static int open_socketcan(bus_t *bus, const char *ifname)
+{
+    struct sockaddr_can addr;
+    unsigned int index;
+    if (strlen(ifname) >= (size_t)IF_NAMESIZE) {
+        fprintf(stderr, "mrseat-node: socketcan: interface name '%s' longer than %d characters\n", ifname,
+                IF_NAMESIZE - 1);
+        return -1;
+    }
+    index = if_nametoindex(ifname);
+    if (index == 0u) {
+        fprintf(stderr, "mrseat-node: socketcan: no network interface '%s' (%s); a virtual one: "
+                        "ip link add dev %s type vcan && ip link set up %s\n", ifname, strerror(errno), ifname,
+                ifname);
+        return -1;
+    }
+    bus->fd = socket(PF_CAN, SOCK_RAW, CAN_RAW);
+    if (bus->fd < 0) {
+        fprintf(stderr, "mrseat-node: socketcan: cannot open a CAN_RAW socket: %s (is the can_raw module loaded?)\n",
+                strerror(errno));
+        return -1;
+    }
+    memset(&addr, 0, sizeof addr);
+    addr.can_family = AF_CAN;
+    addr.can_ifindex = (int)index;
+    if (bind(bus->fd, (const struct sockaddr *)&addr, (socklen_t)sizeof addr) != 0) {
+        fprintf(stderr, "mrseat-node: socketcan: cannot bind to '%s': %s (is it a CAN interface?)\n", ifname,
+                strerror(errno));
+        (void)close(bus->fd);
+        return -1;
+    }
+    bus->kind = BUS_SOCKETCAN;
+    return 0;
+}
+#endif
+
+/* struct can_frame: can_id u32, len u8, 3 padding bytes, data[8]. UDP carries it little-endian (the bench's
+ * fixed format); SocketCAN in the host's byte order (the kernel ABI). */
+static void frame_from_wire(const uint8_t *b, bus_kind_t kind, mrs_frame_t *f)
+{
+    if (kind == BUS_UDP) {
+        f->id = (uint32_t)b[0] | ((uint32_t)b[1] << 8) | ((uint32_t)b[2] << 16) | ((uint32_t)b[3] << 24);
+    } else {
+        memcpy(&f->id, b, sizeof f->id);
+    }
+    f->len = b[4];
+    memcpy(f->data, b + 8, sizeof f->data);
+}
+
+static void frame_to_wire(const mrs_frame_t *f, bus_kind_t kind, uint8_t *b)
+{
+    memset(b, 0, WIRE_FRAME_SIZE);
+    if (kind == BUS_UDP) {
+        b[0] = (uint8_t)(f->id & 0xFFu);
+        b[1] = (uint8_t)((f->id >> 8) & 0xFFu);
+        b[2] = (uint8_t)((f->id >> 16) & 0xFFu);
+        b[3] = (uint8_t)((f->id >> 24) & 0xFFu);
+    } else {
+        memcpy(b, &f->id, sizeof f->id);
+    }
+    b[4] = f->len;
+    memcpy(b + 8, f->data, sizeof f->data);
+}
+
+/* 1 = a frame, 2 = a datagram that is not a frame (wrong size), 0 = nothing queued, -1 = the bus failed. */
+static int bus_recv(bus_t *bus, mrs_frame_t *f)
+{
+    for (;;) {
+        const ssize_t got = recv(bus->fd, rx_buffer, sizeof rx_buffer, MSG_DONTWAIT);
+        if (got < 0) {
+            /* ECONNREFUSED: the ICMP answer to an earlier datagram nobody listened to; reading clears it */
+            if (errno == EINTR || errno == ECONNREFUSED) {
+                continue;
+            }
+            if (errno == EAGAIN || errno == EWOULDBLOCK) {
+                return 0;
+            }
+            fprintf(stderr, "mrseat-node: receive failed: %s\n", strerror(errno));
+            return -1;
+        }
+        if ((size_t)got != WIRE_FRAME_SIZE) {
+            return 2;
+        }
+        frame_from_wire(rx_buffer, bus->kind, f);
+        return 1;
+    }
+}
+
+/* A lost frame is the receiver's business (it counts gaps): send errors are reported once, not fatal. */
+static void bus_send(bus_t *bus, const mrs_frame_t *f)
+{
+    uint8_t wire[WIRE_FRAME_SIZE];
+    ssize_t sent;
+    int attempt;
+    frame_to_wire(f, bus->kind, wire);
+    for (attempt = 0; attempt < 3; attempt++) {
+        if (bus->kind == BUS_UDP) {
+            sent = sendto(bus->fd, wire, sizeof wire, 0, (const struct sockaddr *)&bus->peer,
+                          (socklen_t)sizeof bus->peer);
+        } else {
+            sent = write(bus->fd, wire, sizeof wire);
+        }
+        if (sent == (ssize_t)sizeof wire) {
+            return;
+        }
+        if (sent >= 0 || (errno != EINTR && errno != ECONNREFUSED)) {
+            break;
+        }
+    }
+    if (!bus->send_error_reported) {
+        fprintf(stderr, "mrseat-node: send failed: %s (further send errors are not reported)\n",
+                sent < 0 ? strerror(errno) : "short write");
+        bus->send_error_reported = 1;
+    }
+}
+
+/* ------------------------------------------------------------------ main loop */
+
+/* One control step and its frames; 1 when --max-ticks is reached. */
+static int step_and_send(bus_t *bus, const options_t *opt)
+{
+    mrs_frame_t out[MRS_NODE_MAX_OUT];
+    const uint32_t count = mrs_node_step(&node, out, MRS_NODE_MAX_OUT);
+    uint32_t k;
+    for (k = 0u; k < count; k++) {
+        bus_send(bus, &out[k]);
+    }
+    return opt->max_ticks != 0u && node.stats.steps >= opt->max_ticks;
+}
+
+typedef enum { EXIT_IDLE = 0, EXIT_MAX_TICKS, EXIT_SIGNAL, EXIT_ERROR } exit_reason_t;
+
+static exit_reason_t run_lockstep(bus_t *bus, const options_t *opt, uint32_t *bad_datagrams)
+{
+    struct pollfd pfd;
+    int64_t last_rx = now_ns();
+    pfd.fd = bus->fd;
+    pfd.events = POLLIN;
+    for (;;) {
+        int64_t idle_left;
+        int timeout_ms;
+        int ready;
+        int got;
+        mrs_frame_t frame;
+        if (stop_requested) {
+            return EXIT_SIGNAL;
+        }
+        idle_left = opt->idle_timeout_ns - (now_ns() - last_rx);
+        if (idle_left <= 0) {
+            return EXIT_IDLE;
+        }
+        timeout_ms = (idle_left >= (int64_t)POLL_SLICE_MS * 1000000LL) ? POLL_SLICE_MS
+                                                                        : (int)((idle_left + 999999LL) / 1000000LL);
+        pfd.revents = 0;
+        ready = poll(&pfd, 1u, timeout_ms);
+        if (ready < 0) {
+            if (errno == EINTR) {
+                continue;
+            }
+            fprintf(stderr, "mrseat-node: poll failed: %s\n", strerror(errno));
+            return EXIT_ERROR;
+        }
+        if (ready == 0) {
+            continue;
+        }
+        while ((got = bus_recv(bus, &frame)) > 0) {
+            last_rx = now_ns();
+            if (got == 2) {
+                *bad_datagrams = *bad_datagrams + 1u;
+            } else if (mrs_node_receive(&node, &frame) == 1 && step_and_send(bus, opt)) {
+                return EXIT_MAX_TICKS;
+            }
+            if (stop_requested) {
+                return EXIT_SIGNAL;
+            }
+        }
+        if (got < 0) {
+            return EXIT_ERROR;
+        }
+    }
+}
+
+static void timespec_add_ns(struct timespec *t, int64_t ns)
+{
+    int64_t total = (int64_t)t->tv_nsec + ns;
+    t->tv_sec += (time_t)(total / NS_PER_S);
+    t->tv_nsec = (long)(total % NS_PER_S);
+}
+
+static exit_reason_t run_free(bus_t *bus, const options_t *opt, uint32_t *bad_datagrams)
+{
+    /* the rate the core runs at: its own checked copy (the defaults when the set was refused) */
+    const double rate_hz = (double)node.core.p.ctl_rate_hz;
+    const int64_t period_ns = (rate_hz > 0.0) ? (int64_t)(1e9 / rate_hz) : NS_PER_S / 2000;
+    int64_t last_rx = now_ns();
+    struct timespec next;
+    (void)clock_gettime(CLOCK_MONOTONIC, &next);
+    for (;;) {
+        int got;
+        int rc;
+        int64_t now;
+        mrs_frame_t frame;
+        if (stop_requested) {
+            return EXIT_SIGNAL;
+        }
+        /* whatever arrived since the last tick; SYNC carries no meaning here */
+        while ((got = bus_recv(bus, &frame)) > 0) {
+            last_rx = now_ns();
+            if (got == 2) {
+                *bad_datagrams = *bad_datagrams + 1u;
+            } else {
+                (void)mrs_node_receive(&node, &frame);
+            }
+        }
+        if (got < 0) {
+            return EXIT_ERROR;
+        }
+        now = now_ns();
+        if (now - last_rx >= opt->idle_timeout_ns) {
+            return EXIT_IDLE;
+        }
+        if (step_and_send(bus, opt)) {
+            return EXIT_MAX_TICKS;
+        }
+        timespec_add_ns(&next, period_ns);
+        /* more than a period late (a stall): skip the missed ticks instead of running them in a burst */
+        if ((int64_t)next.tv_sec * NS_PER_S + (int64_t)next.tv_nsec < now_ns() - period_ns) {
+            (void)clock_gettime(CLOCK_MONOTONIC, &next);
+        }
+        do {
+            rc = clock_nanosleep(CLOCK_MONOTONIC, TIMER_ABSTIME, &next, NULL);
+        } while (rc == EINTR && !stop_requested);
+    }
+}
+
+int main(int argc, char **argv)
+{
+    static const char *const reasons[] = {"idle", "max-ticks", "signal", "error"};
+    options_t opt;
+    bus_t bus;
+    struct sigaction action;
+    const mrs_lut_t *lut = &MRS_LUT;
+    uint32_t params_crc;
+    uint32_t bad_datagrams = 0u;
+    exit_reason_t reason;
+    mrs_node_stats_t st;
+
+    if (parse_args(argc, argv, &opt) != 0) {
+        usage();
+        return EXIT_USAGE;
+    }
+    if (load_params(opt.params_file, &params) != 0) {
+        return EXIT_USAGE;
+    }
+    if (opt.lut_file != NULL) {
+        if (load_lut(opt.lut_file, &lut_file_table) != 0) {
+            return EXIT_USAGE;
+        }
+        lut = &lut_file_table;
+    }
+    params_crc = opt.have_params_crc ? opt.params_crc : mrs_params_crc(&params);
+    mrs_node_init(&node, &params, params_crc, lut);
+
+    memset(&bus, 0, sizeof bus);
+    bus.fd = -1;
+    if (opt.bus == BUS_UDP) {
+        if (open_udp(&bus, &opt) != 0) {
+            return EXIT_BUS;
+        }
+    } else {
+#if defined(__linux__)
+        if (open_socketcan(&bus, opt.ifname) != 0) {
+            return EXIT_BUS;
+        }
+#else
+        fprintf(stderr, "mrseat-node: --bus socketcan is not available on this system (Linux only)\n");
+        return EXIT_USAGE;
+#endif
+    }
+
+    /* no SA_RESTART: poll() and clock_nanosleep() return on the signal and the loop sees the flag */
+    memset(&action, 0, sizeof action);
+    action.sa_handler = on_signal;
+    (void)sigemptyset(&action.sa_mask);
+    action.sa_flags = 0;
+    (void)sigaction(SIGTERM, &action, NULL);
+    (void)sigaction(SIGINT, &action, NULL);
+
+    fprintf(stderr, "mrseat-node: ready\n");
+    (void)fflush(stderr);
+
+    reason = opt.free_run ? run_free(&bus, &opt, &bad_datagrams) : run_lockstep(&bus, &opt, &bad_datagrams);
+    (void)close(bus.fd);
+
+    mrs_node_stats(&node, &st);
+    printf("{\"steps\":%" PRIu32 ",\"rx_frames\":%" PRIu32 ",\"rx_crc_errors\":%" PRIu32 ",\"rx_bad_length\":%" PRIu32
+           ",\"rx_ignored\":%" PRIu32 ",\"rx_lost\":%" PRIu32 ",\"tx_command\":%" PRIu32 ",\"tx_status\":%" PRIu32
+           ",\"bad_datagrams\":%" PRIu32 ",\"exit\":\"%s\"}\n",
+           st.steps, st.rx_frames, st.rx_crc_errors, st.rx_bad_length, st.rx_ignored, st.rx_lost, st.tx_command,
+           st.tx_status, bad_datagrams, reasons[reason]);
+    (void)fflush(stdout);
+    return (reason == EXIT_ERROR) ? EXIT_BUS : 0;
+}

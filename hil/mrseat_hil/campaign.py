@@ -1,0 +1,374 @@
+"""Campaigns (config/scenarios/*.toml): a matrix of drop and sled tests run over CAN, with a record,
+a CSV trace, a .blf CAN log and a plot per run, and results.json plus a report for the campaign.
+
+A campaign file:
+  [campaign]   name, description, scenario (sink-rate | drop-tower | sled | far-27-562)
+  [defaults]   inputs every run starts from (the `mrseat sim` inputs: payload_mass = "240 lb", ...,
+               controller, current, set = {PARAM = value}, max_after_impact)
+  [matrix]     lists whose product makes runs (optional)
+  [[runs]]     single runs (optional): name, inputs, fault = {...}, expect = {...}
+  [expect]     the expected outcome of every run unless a run has its own
+  [[checks]]   campaign checks shown in the report (range of a metric over some runs; a comparison)
+"""
+from __future__ import annotations
+
+import itertools
+import json
+import math
+import multiprocessing
+import sys
+import time
+import uuid
+from dataclasses import dataclass, field
+from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+
+from mrseat.analysis.firmware import SCHEMES, impact_tick, prepare, record as firmware_record, run_loop
+from mrseat.canmsg import check_bus_load, load_schedule
+from mrseat.config import ConfigError, Section, load
+from mrseat.physics.integrate import load_step_settings
+from mrseat.physics.scenarios import ACCEPTS, COMMON, InputError, build
+from mrseat.results import plain, plot_run, to_json, write_csv
+
+from .bus import open_bus, parse_bus_url, with_free_ports
+from .faults import Expectation, Fault, Wire, judge, sensor_injector, window_of
+from .link import PlantLink, hold_ticks_for
+from .nodes import IMPLS, InProcessNode, ProcessNode, bus_arg_for_process, make_node
+
+DIMENSIONS = {"v0": "velocity", "stroke": "length", "seat_mass": "mass", "payload_mass": "mass",
+              "drop_height": "length", "pulse_g": "dimensionless", "pulse_dv": "velocity", "limit_load": "force"}
+STRINGS = ("occupant", "device", "absorber_model")
+RUN_KEYS = ("name", "controller", "current", "set", "max_after_impact", "fault", "expect", "vehicle")
+CAMPAIGN_SCENARIOS = tuple(ACCEPTS)
+RECORD_KEYS = ("name", "scheme", "impl", "bus", "frames_sent", "frames_lost", "frames_corrupt", "fault_codes")
+HOLD_S = 0.005  # the plant's H-bridge holds a lost command this long, then coasts
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    name: str
+    scenario: str
+    inputs: dict[str, Any]  # scenario overrides, SI
+    shown: dict[str, Any]  # the inputs as written in the file (for the report)
+    controller: str
+    current_A: float | None = None
+    overrides: dict[str, float] = field(default_factory=dict)
+    max_after_impact_s: float | None = None
+    fault: Fault | None = None
+    expect: Expectation | None = None
+    vehicle: bool | None = None  # VEHICLE messages with the true sink rate (None: the scenario's default)
+
+
+@dataclass(frozen=True)
+class Campaign:
+    file: str
+    name: str
+    description: str
+    scenario: str
+    runs: tuple[RunSpec, ...]
+    checks: tuple[dict[str, Any], ...]
+
+
+def _label(value: Any) -> str:
+    return str(value).replace(" ", "").replace("/", "_")
+
+
+def _run_spec(table: Section, scenario: str, campaign_expect: Expectation | None, name: str | None) -> RunSpec:
+    allowed = set(ACCEPTS[scenario]) | COMMON | set(RUN_KEYS)
+    table.check_keys(sorted(allowed))
+    inputs: dict[str, Any] = {}
+    shown: dict[str, Any] = {}
+    for key in table.keys():
+        if key in DIMENSIONS:
+            inputs[key] = table.quantity(key, DIMENSIONS[key], 0.0, 1e6, lo_open=True)
+            shown[key] = table.raw(key)
+        elif key in STRINGS:
+            inputs[key] = shown[key] = table.string(key)
+    controller = table.string("controller", sorted(SCHEMES))
+    shown["controller"] = controller
+    current = table.quantity("current", "current", 0.0, 20.0) if table.has("current") else None
+    overrides = {}
+    if table.has("set"):
+        sets = table.sub("set")
+        overrides = {key.upper(): sets.number(key) for key in sets.keys()}
+    max_after = table.quantity("max_after_impact", "time", 0.01, 5.0) if table.has("max_after_impact") else None
+    fault = Fault.from_section(table.sub("fault")) if table.has("fault") else None
+    expect = Expectation.from_section(table.sub("expect")) if table.has("expect") else campaign_expect
+    run_name = table.string("name") if table.has("name") else name
+    vehicle = table.boolean("vehicle") if table.has("vehicle") else None
+    return RunSpec(run_name or "run", scenario, inputs, shown, controller, current, overrides, max_after, fault, expect,
+                   vehicle)
+
+
+def load_campaign(path: str | Path) -> Campaign:
+    top = load(path)
+    top.check_keys(["campaign", "defaults", "matrix", "runs", "expect", "checks"])
+    head = top.sub("campaign")
+    head.check_keys(["name", "description", "scenario"])
+    scenario = head.string("scenario", CAMPAIGN_SCENARIOS)
+    defaults = top.raw("defaults", {})
+    if not isinstance(defaults, dict):
+        raise top.error("defaults", "expected a table")
+    expect = Expectation.from_section(top.sub("expect")) if top.has("expect") else None
+    runs: list[RunSpec] = []
+    if top.has("matrix"):
+        matrix = top.sub("matrix")
+        keys = list(matrix.keys())
+        for key in keys:
+            values = matrix.raw(key)
+            if not isinstance(values, list) or not values:
+                raise matrix.error(key, "expected a non-empty list of values")
+        for combo in itertools.product(*(matrix.raw(k) for k in keys)):
+            data = {**defaults, **dict(zip(keys, combo))}
+            name = "-".join(_label(v) for v in combo)
+            runs.append(_run_spec(Section(data, top.file, f"matrix[{name}]"), scenario, expect, name))
+    if top.has("runs"):
+        for i, table in enumerate(top.subs("runs")):
+            data = {**defaults, **table.data}
+            runs.append(_run_spec(Section(data, top.file, table.prefix), scenario, expect, f"run{i}"))
+    if not runs:
+        raise top.error("matrix", "a campaign needs a [matrix] or [[runs]]")
+    names = [r.name for r in runs]
+    duplicates = sorted({n for n in names if names.count(n) > 1})
+    if duplicates:
+        raise top.error("runs", f"run names must be unique: {duplicates}")
+    checks = tuple(_check(c) for c in top.subs("checks")) if top.has("checks") else ()
+    return Campaign(str(path), head.string("name"), head.string("description", default=""), scenario, tuple(runs),
+                    checks)
+
+
+def _check(section: Section) -> dict[str, Any]:
+    section.check_keys(["description", "kind", "schemes", "metric", "min", "max", "where", "scheme", "than",
+                        "ratio_max", "end_stop_impact"])
+    kind = section.string("kind", ("range", "compare"))
+    check = {"description": section.string("description"), "kind": kind,
+             "metric": section.string("metric", ("stroke_in", "stroke_fraction", "peak_stroking_load_N",
+                                                 "pelvis_peak_g", "lumbar_peak_N"))}
+    if kind == "range":
+        check.update(schemes=section.raw("schemes"), min=section.number("min"), max=section.number("max"),
+                     end_stop_impact=section.boolean("end_stop_impact", default=False))
+    else:
+        check.update(scheme=section.string("scheme"), than=section.string("than"),
+                     ratio_max=section.number("ratio_max", 0.0, 10.0), where=section.raw("where", {}))
+    return check
+
+
+# ---------------------------------------------------------------- one run
+
+def run_one(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, config: Path | None = None,
+            write_files: bool = True) -> dict[str, Any]:
+    """One run over CAN: plant node + controller node in lockstep. Returns the result record."""
+    if impl not in IMPLS:
+        raise InputError("--impl", f"{impl!r} is not one of {list(IMPLS)}")
+    settings = load_step_settings(config)
+    scenario = build(spec.scenario, spec.inputs, config)
+    vehicle = (scenario.v0_m_s, None) if spec.vehicle else None
+    fw, params, lut = prepare(scenario, spec.controller, settings, spec.current_A, spec.overrides, config, vehicle)
+    tick_s = 1.0 / float(params.ctl_rate_hz)
+    schedule = load_schedule(config)
+    check_bus_load(schedule, float(params.ctl_rate_hz), config)
+    run_dir = (out_dir / spec.name) if out_dir is not None else None
+    if run_dir is not None:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    window = window_of(spec.fault, impact_tick(fw, tick_s), tick_s) if spec.fault else None
+    wire = Wire(spec.fault if spec.fault and spec.fault.kind in ("lost-frames", "corrupt-crc", "delayed-frames",
+                                                                  "lost-command-link") else None, window, tick_s)
+    log = can.BLFWriter(str(run_dir / "can.blf")) if (run_dir is not None and write_files) else None
+    node = process = None
+    parsed = parse_bus_url(bus_url)
+    try:
+        if impl == "c-process":
+            plant_url, node_arg = bus_arg_for_process(bus_url)
+            plant_bus = open_bus(plant_url, role="plant")
+            process = ProcessNode(node_arg, params, lut, (run_dir or Path("/tmp")) / "node", schedule.process_timeout_s)
+            pump = None
+        else:
+            url = f"virtual:mrseat-{uuid.uuid4().hex[:12]}" if parsed.scheme == "virtual" else with_free_ports(bus_url)
+            plant_bus = open_bus(url, role="plant")
+            node = InProcessNode(make_node(impl, params, lut, config), open_bus(url, role="firmware"),
+                                 wait_s=0.0 if parsed.scheme == "virtual" else schedule.command_timeout_s)
+            pump = node.service
+        link = PlantLink(plant_bus, tick_s, schedule.command_timeout_s, pump, wire, log,
+                         hold_ticks_for(HOLD_S, tick_s), config)
+        started = time.perf_counter()
+        trace = run_loop(fw, link, settings, tick_s, spec.max_after_impact_s, sensor_injector(spec.fault, window),
+                         config)
+        wall = time.perf_counter() - started
+    finally:
+        node_stats = process.stop() if process is not None else (node.stats() if node is not None else {})
+        if node is not None:
+            node.close()
+        if "plant_bus" in locals():
+            plant_bus.shutdown()
+        if log is not None:
+            log.stop()
+    rec = firmware_record(fw, trace, settings, impl)
+    stats = link.stats
+    n_ticks = len(trace.tick_t_s)
+    rec.update({"name": spec.name, "bus": bus_url, "frames_sent": stats.frames_sent,
+                "frames_lost": stats.frames_lost + wire.counts["dropped"], "frames_corrupt": stats.frames_corrupt,
+                "frames_received": stats.frames_received, "commands_held": stats.commands_held,
+                "wire": dict(wire.counts), "controller_node": node_stats, "ticks": n_ticks,
+                "wall_s": wall, "ticks_per_s": n_ticks / wall if wall > 0 else None,
+                "real_time_factor": n_ticks * tick_s / wall if wall > 0 else None,
+                "inputs_as_written": spec.shown})
+    rec["frames_corrupt"] += int(node_stats.get("rx_crc_errors", 0)) if isinstance(node_stats, dict) else 0
+    if spec.fault is not None:
+        rec["fault"] = {"kind": spec.fault.kind, "description": spec.fault.describe()}
+    if spec.expect is not None:
+        met, outcome = judge(spec.expect, rec, trace.ticks["faults"], window, tick_s)
+        rec["expected_outcome"] = spec.expect.describe()
+        rec["expected_outcome_met"] = met
+        rec["outcome"] = outcome
+    if run_dir is not None and write_files:
+        _write_run_files(run_dir, spec, fw, params, lut, trace, rec)
+    return rec
+
+
+def _write_run_files(run_dir: Path, spec: RunSpec, fw, params, lut, trace, rec: dict[str, Any]) -> None:
+    t_s, signals = trace.t_s, trace.signals
+    write_csv(run_dir / "trace.csv", t_s, signals)
+    _write_ticks_csv(run_dir / "ticks.csv", trace)
+    shown = t_s >= -0.02
+    plot_run(run_dir / "plot.png", t_s[shown], {k: v[shown] for k, v in signals.items()}, rec,
+             title=f"{spec.name}: {rec['scheme']}, impl {rec['impl']}, {rec['bus']}")
+    setup = {"params": {k.upper(): v for k, v in params.as_dict().items()},
+             "lut": {"n_v": lut.n_v, "n_m": lut.n_m, "v0_min_m_s": lut.v0_min_m_s, "v0_step_m_s": lut.v0_step_m_s,
+                     "mass_min_kg": lut.mass_min_kg, "mass_step_kg": lut.mass_step_kg,
+                     "current_A": np.asarray(lut.current_A).tolist(), "crc": lut.crc}}
+    (run_dir / "can.setup.json").write_text(json.dumps(plain(setup), indent=1))
+    (run_dir / "record.json").write_text(to_json(rec))
+
+
+def _write_ticks_csv(path: Path, trace) -> None:
+    keys = list(trace.ticks)
+    rows = np.column_stack([trace.tick_t_s] + [trace.ticks[k] for k in keys])
+    np.savetxt(path, rows, delimiter=",", header=",".join(["t_s", *keys]), comments="", fmt="%.9g")
+
+
+# ---------------------------------------------------------------- the campaign
+
+def _worker(job: tuple[RunSpec, str, str, str | None, str | None]) -> dict[str, Any]:
+    spec, impl, bus, out, config = job
+    try:
+        return plain(run_one(spec, impl, bus, Path(out) if out else None, Path(config) if config else None))
+    except Exception as exc:  # one broken run is reported, the campaign goes on
+        return {"name": spec.name, "scheme": spec.controller, "impl": impl, "bus": bus,
+                "error": f"{type(exc).__name__}: {exc}"}
+
+
+class Progress:
+    """A progress bar on stderr (one line per run when stderr is not a terminal)."""
+
+    def __init__(self, total: int, stream=sys.stderr):
+        self.total, self.done, self.stream, self.started = total, 0, stream, time.perf_counter()
+        self.tty = getattr(stream, "isatty", lambda: False)()
+
+    def update(self, name: str) -> None:
+        self.done += 1
+        width = 30
+        filled = int(width * self.done / self.total)
+        line = (f"[{'#' * filled}{'.' * (width - filled)}] {self.done}/{self.total} "
+                f"{time.perf_counter() - self.started:6.1f} s  {name}")
+        if self.tty:
+            self.stream.write("\r" + line.ljust(100))
+            if self.done == self.total:
+                self.stream.write("\n")
+        else:
+            self.stream.write(line + "\n")
+        self.stream.flush()
+
+
+def run_campaign(path: str | Path, impl: str = "c", bus: str = "virtual", out: Path | None = None,
+                 workers: int = 1, config: Path | None = None, progress: bool = True) -> dict[str, Any]:
+    campaign = load_campaign(path)
+    parse_bus_url(bus)
+    if impl not in IMPLS:
+        raise InputError("--impl", f"{impl!r} is not one of {list(IMPLS)}")
+    if parse_bus_url(bus).scheme == "udp" and workers > 1 and parse_bus_url(bus).port != 0:
+        raise InputError("--workers", "a fixed udp:// port serves one run at a time; use udp://127.0.0.1:0 "
+                         "(free ports per run) or --workers 1")
+    if parse_bus_url(bus).scheme == "virtual" and impl == "c-process":
+        raise InputError("--bus", "--impl c-process runs in another process: the in-process virtual bus cannot "
+                         "reach it; use --bus udp://127.0.0.1:0 (or socketcan://vcan0)")
+    stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
+    out = Path(out) if out is not None else Path("results") / f"{campaign.name}-{stamp}"
+    out.mkdir(parents=True, exist_ok=True)
+    jobs = [(spec, impl, bus, str(out), str(config) if config else None) for spec in campaign.runs]
+    bar = Progress(len(jobs)) if progress else None
+    started = time.perf_counter()
+    records: dict[str, dict[str, Any]] = {}
+    if workers > 1 and len(jobs) > 1:
+        with multiprocessing.get_context("spawn").Pool(min(workers, len(jobs))) as pool:
+            for rec in pool.imap_unordered(_worker, jobs):
+                records[rec["name"]] = rec
+                if bar:
+                    bar.update(rec["name"])
+    else:
+        for job in jobs:
+            rec = _worker(job)
+            records[rec["name"]] = rec
+            if bar:
+                bar.update(rec["name"])
+    wall = time.perf_counter() - started
+    runs = [records[spec.name] for spec in campaign.runs]
+    checks = [evaluate_check(c, campaign, runs) for c in campaign.checks]
+    from .report import machine, write_report
+
+    head = {"name": campaign.name, "description": campaign.description, "file": campaign.file,
+            "scenario": campaign.scenario, "impl": impl, "bus": bus, "workers": workers, "wall_s": wall,
+            "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
+            "runs": len(runs), "errors": sum(1 for r in runs if "error" in r),
+            "expected_outcomes_met": sum(1 for r in runs if r.get("expected_outcome_met") is True),
+            "expected_outcomes": sum(1 for r in runs if "expected_outcome_met" in r),
+            "checks": checks, "checks_passed": all(c["passed"] for c in checks)}
+    results = {"campaign": head, "runs": runs}
+    (out / "results.json").write_text(to_json(results))
+    head["report"] = str(write_report(out, results))
+    (out / "results.json").write_text(to_json(results))
+    return results
+
+
+def _stroke_in(rec: dict[str, Any]) -> float:
+    return rec["stroke_m"] / 0.0254
+
+
+def evaluate_check(check: dict[str, Any], campaign: Campaign, runs: list[dict[str, Any]]) -> dict[str, Any]:
+    def metric(rec):
+        return _stroke_in(rec) if check["metric"] == "stroke_in" else rec[check["metric"]]
+
+    good = [r for r in runs if "error" not in r]
+    result = dict(check)
+    if check["kind"] == "range":
+        chosen = [r for r in good if r["scheme"] in check["schemes"]]
+        values = {r["name"]: metric(r) for r in chosen}
+        failing = [n for n, v in values.items() if not check["min"] <= v <= check["max"]]
+        if not check["end_stop_impact"]:
+            failing += [r["name"] for r in chosen if r["end_stop_impact"]]
+        result.update(values=values, failing=sorted(set(failing)), passed=bool(chosen) and not failing)
+        return result
+    specs = {s.name: s for s in campaign.runs}
+
+    def matches(rec):
+        shown = specs[rec["name"]].shown
+        return all(str(shown.get(k)) == str(v) for k, v in check["where"].items())
+
+    a = [r for r in good if r["scheme"] == check["scheme"] and matches(r)]
+    b = [r for r in good if r["scheme"] == check["than"] and matches(r)]
+    if not a or not b:
+        result.update(passed=False, failing=["no runs match"], values={})
+        return result
+    ratio = max(metric(r) for r in a) / min(metric(r) for r in b)
+    result.update(values={r["name"]: metric(r) for r in a + b}, ratio=ratio, passed=ratio <= check["ratio_max"],
+                  failing=[] if ratio <= check["ratio_max"] else [f"ratio {ratio:.2f}"])
+    return result
+
+
+def campaign_ok(results: dict[str, Any]) -> bool:
+    head = results["campaign"]
+    return head["errors"] == 0 and head["checks_passed"] and head["expected_outcomes_met"] == head["expected_outcomes"]
+

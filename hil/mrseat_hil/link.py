@@ -1,0 +1,180 @@
+"""The plant node's end of the bus, in lockstep (ARCHITECTURE.md).
+
+Each tick the plant sends SENSORS_AUX and VEHICLE when due, SENSORS, then SYNC; the controller node
+steps on SYNC and answers STATUS (when due) and COMMAND. The plant waits for COMMAND (wall-clock
+timeout), then integrates the tick with it. A missing or corrupt COMMAND is counted and the last good
+one held; after `hold_ticks` without one the H-bridge driver coasts (duty 0): its own fail-safe.
+
+PlantLink.step(inputs) has the shape of a controller (analysis.firmware.run_loop calls it), so the loop
+over CAN is the same loop as `mrseat sim --mode firmware` and reproduces it tick for tick.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Callable
+
+import can
+
+from mrseat import canmsg
+from mrseat.canmsg import COMMAND, SENSORS, SENSORS_AUX, STATUS, SYNC, VEHICLE
+from mrseat.control import core
+
+from .faults import Wire
+
+
+@dataclass
+class LinkStats:
+    frames_sent: int = 0  # by the plant, as put on the bus
+    frames_received: int = 0
+    frames_lost: int = 0  # COMMANDs that did not come (timeout) or were dropped by the wire
+    frames_corrupt: int = 0  # received with a bad CRC or length
+    frames_ignored: int = 0  # other ids
+    commands_held: int = 0  # ticks run on a held command
+    wall_s: float = 0.0
+
+    def as_dict(self) -> dict[str, float | int]:
+        return dict(self.__dict__)
+
+
+@dataclass
+class _Status:
+    mode: int = 0
+    faults: int = 0
+    v0_est_m_s: float = 0.0
+    v0_source: int = 0
+    mass_est_kg: float = 0.0
+    scheme: int = 0
+
+
+@dataclass
+class PlantLink:
+    """bus: the plant's python-can bus. pump: called after the tick's frames are sent (an in-process
+    controller node services its bus there); None for a controller in another process."""
+
+    bus: can.BusABC
+    tick_s: float
+    timeout_s: float
+    pump: Callable[[], None] | None = None
+    wire: Wire = field(default_factory=Wire)
+    log: can.Listener | None = None
+    hold_ticks: int = 10
+    config: Path | None = None
+    stats: LinkStats = field(default_factory=LinkStats)
+
+    def __post_init__(self):
+        self.messages = canmsg.message_set(self.config)
+        self.tick = 0
+        self.tx_counter = {SYNC: 0, SENSORS: 0, SENSORS_AUX: 0, VEHICLE: 0}
+        self.status = _Status()
+        self.command = {"duty": 0.0, "current_cmd_A": 0.0, "yield_cmd_N": 0.0, "mode": 0}
+        self.ticks_without_command = 0
+        self.floor_accel_ms2 = 0.0
+
+    # -- frames out
+    def _frame(self, frame_id: int, name: str, values: dict[str, float], extra: dict[str, int] | None = None):
+        codec = self.messages[name]
+        raw = {key: codec.signals[key].raw_of(value) for key, value in values.items()}
+        raw.update(extra or {})
+        count = self.tx_counter[frame_id]
+        self.tx_counter[frame_id] = (count + 1) & 0xF
+        return can.Message(arbitration_id=frame_id, data=codec.pack(raw, count), is_extended_id=False)
+
+    def frames_for(self, inputs: core.Inputs) -> list[can.Message]:
+        frames = []
+        if inputs.fresh & core.FRESH_AUX:
+            frames.append(self._frame(SENSORS_AUX, "SENSORS_AUX", {"coil_current_A": float(inputs.coil_current_A),
+                                                                   "floor_accel_ms2": self.floor_accel_ms2},
+                                      {"status": 0x3F}))
+        if inputs.fresh & core.FRESH_VEHICLE:
+            flags = inputs.vehicle_flags
+            frames.append(self._frame(VEHICLE, "VEHICLE", {"sink_rate_m_s": float(inputs.sink_rate_m_s),
+                                                           "occupant_mass_kg": float(inputs.vehicle_mass_kg)},
+                                      {"arm_request": 1, "sink_valid": int(bool(flags & core.VEH_SINK_VALID)),
+                                       "mass_valid": int(bool(flags & core.VEH_MASS_VALID))}))
+        if inputs.fresh & core.FRESH_SENSORS:
+            frames.append(self._frame(SENSORS, "SENSORS", {"load_N": float(inputs.load_N),
+                                                           "stroke_m": float(inputs.stroke_m),
+                                                           "seat_accel_ms2": float(inputs.seat_accel_ms2)}))
+        frames.append(self._frame(SYNC, "SYNC", {}, {"tick": self.tick & 0xFFFF}))
+        return frames
+
+    def observe(self, floor_accel_ms2: float) -> None:
+        """The floor accelerometer's reading for SENSORS_AUX (not used by the controller)."""
+        self.floor_accel_ms2 = floor_accel_ms2
+
+    def _stamp(self, msg: can.Message, rx: bool) -> None:
+        if self.log is not None:
+            msg.timestamp = self.tick * self.tick_s
+            msg.is_rx = rx
+            msg.channel = 0
+            self.log.on_message_received(msg)
+
+    # -- one tick
+    def step(self, inputs: core.Inputs) -> dict[str, float | int]:
+        started = time.perf_counter()
+        for msg in self.wire.outgoing(self.tick, self.frames_for(inputs)):
+            self.bus.send(msg)
+            self.stats.frames_sent += 1
+            self._stamp(msg, rx=False)
+        if self.pump is not None:
+            self.pump()
+        got_command = False
+        deadline = time.perf_counter() + self.timeout_s
+        while True:
+            remaining = 0.0 if self.pump is not None else max(0.0, deadline - time.perf_counter())
+            msg = self.bus.recv(timeout=remaining)
+            if msg is None:
+                break
+            self.stats.frames_received += 1
+            self._stamp(msg, rx=True)
+            for kept in self.wire.incoming(self.tick, msg):
+                got_command |= self._take(kept)
+            if got_command:
+                break
+        for kept in self.wire.release(self.tick):
+            got_command |= self._take(kept)
+        if got_command:
+            self.ticks_without_command = 0
+        else:
+            self.stats.frames_lost += 1
+            self.stats.commands_held += 1
+            self.ticks_without_command += 1
+            if self.ticks_without_command > self.hold_ticks:
+                self.command = dict(self.command, duty=0.0)  # the H-bridge's own fail-safe: coast
+        self.tick += 1
+        self.stats.wall_s += time.perf_counter() - started
+        s = self.status
+        return {"duty": self.command["duty"], "current_cmd_A": self.command["current_cmd_A"],
+                "yield_cmd_N": self.command["yield_cmd_N"], "mode": self.command["mode"], "faults": s.faults,
+                "v0_est_m_s": s.v0_est_m_s, "v0_source": s.v0_source, "mass_est_kg": s.mass_est_kg}
+
+    def _take(self, msg: can.Message) -> bool:
+        """Use one received frame; True when it is a good COMMAND."""
+        data = bytes(msg.data)
+        if msg.arbitration_id not in (COMMAND, STATUS):
+            self.stats.frames_ignored += 1
+            return False
+        if msg.dlc != canmsg.FRAME_LENGTH or not canmsg.crc_ok(data):
+            self.stats.frames_corrupt += 1
+            return False
+        if msg.arbitration_id == STATUS:
+            codec = self.messages["STATUS"]
+            raw = codec.unpack(data)
+            self.status = _Status(raw["mode"], raw["faults"], codec.signals["v0_est_m_s"].value_of(raw["v0_est_m_s"]),
+                                  raw["v0_source"], codec.signals["mass_est_kg"].value_of(raw["mass_est_kg"]),
+                                  raw["scheme"])
+            return False
+        codec = self.messages["COMMAND"]
+        raw = codec.unpack(data)
+        sig = codec.signals
+        self.command = {"duty": sig["duty"].value_of(raw["duty"]),
+                        "current_cmd_A": sig["current_cmd_A"].value_of(raw["current_cmd_A"]),
+                        "yield_cmd_N": sig["yield_cmd_N"].value_of(raw["yield_cmd_N"]), "mode": raw["mode"]}
+        return True
+
+
+def hold_ticks_for(hold_s: float, tick_s: float) -> int:
+    return max(0, int(math.floor(hold_s / tick_s + 1e-9)))

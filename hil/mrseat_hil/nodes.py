@@ -1,0 +1,191 @@
+"""Controller nodes on the bus: the firmware's CAN side in three forms.
+
+  python      the Python mirror (mrseat.control.node.Node) in this process
+  c           the C node (firmware/port/common/mrs_node.c in libmrseat.so, through ctypes) in this process
+  c-process   the host firmware executable build/host/mrseat-node (the same C) in its own process, on
+              UDP loopback or SocketCAN
+
+An in-process node is serviced by the plant link after each tick's frames (lockstep in one thread); the
+process steps by itself on each SYNC.
+"""
+from __future__ import annotations
+
+import json
+import os
+import select
+import subprocess
+import time
+from pathlib import Path
+from typing import Any
+
+import can
+import numpy as np
+
+from mrseat.control.cimpl import FIRMWARE_DIR, DEFAULT_BUILD_DIR, BuildError
+from mrseat.control.lut import Lut
+from mrseat.control.params import Params
+
+from .bus import parse_bus_url, with_free_ports
+
+IMPLS = ("python", "c", "c-process")
+NODE_NAME = "mrseat-node"
+
+
+class InProcessNode:
+    """A node object (Node or CNode: receive(id, data) -> bool, step() -> frames) serviced on a bus."""
+
+    def __init__(self, node: Any, bus: can.BusABC, wait_s: float = 0.0):
+        self.node = node
+        self.bus = bus
+        self.wait_s = wait_s  # 0 on the virtual bus (delivery is immediate); > 0 on sockets
+
+    def service(self) -> None:
+        """Take every frame waiting; step on SYNC and send the answer. Stops after a step, or when the
+        bus is quiet for wait_s."""
+        deadline = time.perf_counter() + self.wait_s
+        while True:
+            msg = self.bus.recv(timeout=max(0.0, deadline - time.perf_counter()))
+            if msg is None:
+                return
+            if msg.is_error_frame or msg.is_remote_frame:
+                continue
+            if self.node.receive(msg.arbitration_id | (0x80000000 if msg.is_extended_id else 0), bytes(msg.data)):
+                for frame_id, data in self.node.step():
+                    self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+                return
+
+    def stats(self) -> dict[str, int]:
+        return self.node.stats()
+
+    def close(self) -> None:
+        self.bus.shutdown()
+
+
+def make_node(impl: str, params: Params, lut: Lut, config: Path | None = None):
+    """The node object of an in-process implementation."""
+    if impl == "python":
+        from mrseat.control.node import Node
+
+        return Node(params, lut, config)
+    if impl == "c":
+        from mrseat.control.cnode import CNode
+
+        return CNode({k.upper(): v for k, v in params.as_dict().items()}, lut)
+    raise ValueError(f"impl {impl!r} is not an in-process node; one of {list(IMPLS)}")
+
+
+# ---------------------------------------------------------------- the separate process
+
+def _node_sources() -> list[Path]:
+    files = [FIRMWARE_DIR / "Makefile"]
+    for folder in ("core", "gen", "port/common", "port/host"):
+        files.extend(sorted((FIRMWARE_DIR / folder).glob("*.[ch]")))
+    return files
+
+
+def node_executable(build_dir: Path | None = None) -> Path:
+    """build/host/mrseat-node, built with `make -C firmware host-node` when missing or stale.
+    MRSEAT_NODE names a prebuilt executable to use as it is."""
+    override = os.environ.get("MRSEAT_NODE")
+    if override:
+        return Path(override)
+    build_dir = Path(build_dir) if build_dir is not None else DEFAULT_BUILD_DIR
+    exe = build_dir / "host" / NODE_NAME
+    if exe.is_file() and all(src.stat().st_mtime <= exe.stat().st_mtime for src in _node_sources()):
+        return exe
+    import fcntl
+
+    build_dir.mkdir(parents=True, exist_ok=True)
+    with open(build_dir / ".host-build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        proc = subprocess.run(["make", "-C", str(FIRMWARE_DIR), f"BUILD={build_dir}", "host-node"],
+                              capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise BuildError(f"make -C {FIRMWARE_DIR} host-node failed:\n{proc.stdout}{proc.stderr}")
+    return exe
+
+
+def write_params_file(path: Path, params: Params) -> Path:
+    """NAME VALUE lines (the executable's --params): float32 values in their shortest exact decimal."""
+    lines = ["# mrseat parameter set for mrseat-node (NAME VALUE)"]
+    for name, value in params.as_dict().items():
+        text = repr(float(np.float32(value))) if isinstance(value, (float, np.floating)) else str(int(value))
+        lines.append(f"{name.upper()} {text}")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def write_lut_file(path: Path, lut: Lut) -> Path:
+    """The executable's --lut: a header line, then the currents row by row (v0 rows, mass columns)."""
+    table = np.asarray(lut.current_A, dtype=np.float32).reshape(lut.n_v, lut.n_m)
+    lines = [f"{lut.n_v} {lut.n_m} {float(lut.v0_min_m_s)!r} {float(lut.v0_step_m_s)!r} {float(lut.mass_min_kg)!r} "
+             f"{float(lut.mass_step_kg)!r} {lut.crc:08x}"]
+    lines += [" ".join(repr(float(v)) for v in row) for row in table]
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+class ProcessNode:
+    """mrseat-node in its own process. bus_arg: `udp:LOCAL:PEER` or `socketcan:IFACE`."""
+
+    def __init__(self, bus_arg: str, params: Params, lut: Lut, workdir: Path, ready_timeout_s: float,
+                 idle_timeout_s: float = 5.0):
+        workdir.mkdir(parents=True, exist_ok=True)
+        self.params_file = write_params_file(workdir / "params.parm", params)
+        self.lut_file = write_lut_file(workdir / "lut.txt", lut)
+        exe = node_executable()
+        self.command = [str(exe), "--bus", bus_arg, "--params", str(self.params_file), "--lut", str(self.lut_file),
+                        "--idle-timeout", f"{idle_timeout_s:g}"]
+        self.proc = subprocess.Popen(self.command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self._wait_ready(ready_timeout_s)
+        self.result: dict[str, Any] | None = None
+
+    def _wait_ready(self, timeout_s: float) -> None:
+        deadline = time.monotonic() + timeout_s
+        seen = ""
+        while time.monotonic() < deadline:
+            if self.proc.poll() is not None:
+                raise RuntimeError(f"{NODE_NAME} exited with {self.proc.returncode}: {self.proc.stderr.read()}")
+            ready, _, _ = select.select([self.proc.stderr], [], [], max(0.0, deadline - time.monotonic()))
+            if ready:
+                line = self.proc.stderr.readline()
+                seen += line
+                if "ready" in line:
+                    return
+        self.stop()
+        raise RuntimeError(f"{NODE_NAME} did not say it was ready within {timeout_s:g} s: {seen!r}")
+
+    def service(self) -> None:  # steps by itself
+        return None
+
+    def stats(self) -> dict[str, Any]:
+        return self.stop()
+
+    def stop(self) -> dict[str, Any]:
+        if self.result is not None:
+            return self.result
+        if self.proc.poll() is None:
+            self.proc.terminate()
+        try:
+            out, err = self.proc.communicate(timeout=5.0)
+        except subprocess.TimeoutExpired:
+            self.proc.kill()
+            out, err = self.proc.communicate(timeout=5.0)
+        lines = [line for line in out.splitlines() if line.startswith("{")]
+        self.result = json.loads(lines[-1]) if lines else {"exit": f"no stats (return code {self.proc.returncode})"}
+        return self.result
+
+    def close(self) -> None:
+        self.stop()
+
+
+def bus_arg_for_process(url: str) -> tuple[str, str]:
+    """(the plant's bus URL, the executable's --bus) for a separate process on `url`."""
+    parsed = parse_bus_url(with_free_ports(url))
+    if parsed.scheme == "udp":
+        plant_port, node_port = parsed.ports_for("plant")
+        return parsed.url, f"udp:{node_port}:{plant_port}"
+    if parsed.scheme == "socketcan":
+        return url, f"socketcan:{parsed.channel}"
+    raise ValueError(f"--impl c-process needs --bus udp://127.0.0.1:PORT or socketcan://IFACE, not {url!r} "
+                     "(the virtual bus lives inside one process)")

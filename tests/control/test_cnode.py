@@ -1,0 +1,477 @@
+"""The firmware's CAN side (firmware/port/common/mrs_node.c): the ctypes binding CNode against the core
+driven directly (CController), and the host firmware executable mrseat-node over UDP on 127.0.0.1 against
+CNode in-process, tick for tick. Frames are built here with cantools from config/can/mrseat.dbc and a CRC-8
+written out below, independently of the C. Everything builds into a temporary directory; skips only when
+make or gcc is missing.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import select
+import shutil
+import signal
+import socket
+import struct
+import subprocess
+import time
+from pathlib import Path
+
+import cantools
+import numpy as np
+import pytest
+from mrseat.config import REPO_ROOT
+from mrseat.control import cimpl, core
+from mrseat.control.cnode import CNode
+from mrseat.control.lut import Lut
+
+F32 = np.float32
+FIRMWARE = REPO_ROOT / "firmware"
+DBC = cantools.database.load_file(str(REPO_ROOT / "config" / "can" / "mrseat.dbc"))
+SYNC, SENSORS, SENSORS_AUX, VEHICLE, COMMAND, STATUS = 0x080, 0x100, 0x101, 0x110, 0x200, 0x300
+WIRE = struct.Struct("<IB3x8s")  # struct can_frame, little-endian
+CAN_EFF_FLAG = 0x80000000
+STATUS_PERIOD = 20  # ticks at the default 2000 Hz
+TIMEOUT_S = 5.0  # bound of every wait on the executable
+
+
+def need(*tools: str) -> None:
+    for tool in tools:
+        if shutil.which(tool) is None:
+            pytest.skip(f"{tool} is not installed (apt-get install {tool})")
+
+
+@pytest.fixture(scope="module")
+def build(tmp_path_factory) -> Path:
+    need("make", "gcc")
+    out = tmp_path_factory.mktemp("fw-node")
+    proc = subprocess.run(["make", "-C", str(FIRMWARE), f"BUILD={out}", "host"], capture_output=True, text=True,
+                          check=False)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert (out / "host" / "mrseat-node").is_file()
+    return out
+
+
+@pytest.fixture(scope="module")
+def library(build) -> Path:
+    return build / "host" / "libmrseat.so"
+
+
+@pytest.fixture(scope="module")
+def node_exe(build) -> Path:
+    return build / "host" / "mrseat-node"
+
+
+# ---------------------------------------------------------------------------------------- frames
+
+def crc8_j1850(data: bytes) -> int:
+    crc = 0xFF
+    for byte in data:
+        crc ^= byte
+        for _ in range(8):
+            crc = ((crc << 1) ^ 0x1D) & 0xFF if crc & 0x80 else (crc << 1) & 0xFF
+    return crc ^ 0xFF
+
+
+def crc_ok(data: bytes) -> bool:
+    return len(data) == 8 and data[7] == crc8_j1850(data[:7])
+
+
+def pack(name: str, raw: dict, counter: int) -> bytes:
+    """A sealed frame of raw signal values (unlisted signals 0)."""
+    message = DBC.get_message_by_name(name)
+    values = {s.name: 0 for s in message.signals}
+    values.update(raw, counter=counter & 0xF, crc=0)
+    data = bytearray(message.encode(values, scaling=False, strict=False))
+    data[7] = crc8_j1850(bytes(data[:7]))
+    return bytes(data)
+
+
+def unpack(name: str, data: bytes) -> dict:
+    return DBC.get_message_by_name(name).decode(data, scaling=False, decode_choices=False)
+
+
+def c_roundf(x: float) -> int:
+    return int(math.copysign(math.floor(abs(x) + 0.5), x))
+
+
+def fw_raw(value, lo: float, hi: float, scale: float) -> int:
+    """What mrs_node_step sends: NaN -> 0, clamp (lower, then upper), roundf(float32(v) / float32(scale))."""
+    v = F32(value)
+    if np.isnan(v):
+        v = F32(0.0)
+    v = max(v, F32(lo))
+    v = min(v, F32(hi))
+    with np.errstate(all="ignore"):
+        return c_roundf(float(F32(v) / F32(scale)))
+
+
+def decode_f32(raw: int, scale: float) -> np.float32:
+    """The generated C decode: (float)raw * scale_f."""
+    return F32(raw) * F32(scale)
+
+
+class Plant:
+    """A synthetic drop, as raw SENSORS values: rest, free fall, a stroke at constant rate, rest again.
+    The coil current sensor reads back the last commanded current (raw)."""
+
+    def __init__(self):
+        self.stroke_raw = 0
+
+    def sensors(self, k: int) -> dict:
+        noise = 1 if k % 2 else -1  # a live load cell never reads the same value twice
+        if k < 40:
+            return {"load_N": 1068 + noise, "stroke_m": 0, "seat_accel_ms2": 196}
+        if k < 120:  # free fall: 40 ms
+            return {"load_N": 40 + noise, "stroke_m": 0, "seat_accel_ms2": 2}
+        if self.stroke_raw < 1600:  # 2 mm per tick = 4 m/s at 2 kHz, to 0.16 m
+            self.stroke_raw += 20
+            return {"load_N": 9000 + 10 * noise, "stroke_m": self.stroke_raw, "seat_accel_ms2": 1600}
+        return {"load_N": 1068 + noise, "stroke_m": self.stroke_raw, "seat_accel_ms2": 196}
+
+
+def inputs_from(raw: dict, current_raw: int, fresh: int) -> core.Inputs:
+    return core.Inputs(load_N=decode_f32(raw["load_N"], 1.0), stroke_m=decode_f32(raw["stroke_m"], 0.0001),
+                       seat_accel_ms2=decode_f32(raw["seat_accel_ms2"], 0.05),
+                       coil_current_A=decode_f32(current_raw, 0.001), fresh=fresh)
+
+
+def command_expected(out: core.Outputs) -> dict:
+    return {"duty": fw_raw(out.duty, -1.0, 1.0, 0.0001),
+            "current_cmd_A": fw_raw(out.current_cmd_A, -10.0, 10.0, 0.001), "mode": int(out.mode),
+            "yield_cmd_N": fw_raw(out.yield_cmd_N, 0.0, 131071.0, 1.0)}
+
+
+def status_expected(out: core.Outputs) -> dict:
+    return {"mode": int(out.mode), "scheme": int(out.scheme), "v0_source": int(out.v0_source),
+            "faults": int(out.faults), "v0_est_m_s": fw_raw(out.v0_est_m_s, 0.0, 60.0, 0.002),
+            "mass_est_kg": fw_raw(out.mass_est_kg, 0.0, 800.0, 0.1)}
+
+
+def strip(fields: dict) -> dict:
+    return {k: v for k, v in fields.items() if k not in ("counter", "crc")}
+
+
+# ---------------------------------------------------------------------------------------- binding
+
+def test_node_structs_match_the_compiled_layout(library):
+    lib = cimpl.load_library(library)
+    assert cimpl.layout_mismatches(lib) == []
+    layout = cimpl.c_layout(lib)
+    assert set(layout["mrs_frame_t"]) - {None} == {"id", "len", "data"}
+    assert set(layout["mrs_node_stats_t"]) - {None} == set(cimpl.NODE_STATS)
+    assert lib.mrs_node_size() > lib.mrs_state_size()
+
+
+@pytest.mark.parametrize("scheme", [2, 4])
+def test_round_trip_matches_the_core_driven_directly(library, scheme):
+    """SENSORS (+ SENSORS_AUX every 2nd tick) + SYNC into CNode: each COMMAND (and STATUS) carries the
+    outputs of CController fed the decoded values, through the firmware's encoding."""
+    params = {"CTL_SCHEME": scheme, "IMP_HOLD": 2}
+    node = CNode(params, library=library)
+    ctl = cimpl.CController(params, library=library)
+    plant = Plant()
+    current_raw = aux_raw = 0
+    modes = set()
+    last_status, last_status_step = None, 0
+    for k in range(400):
+        raw = plant.sensors(k)
+        fresh = core.FRESH_SENSORS
+        if k % 2 == 0:  # the node keeps the last value between frames: so does aux_raw
+            aux_raw = current_raw
+            frame = pack("SENSORS_AUX", {"coil_current_A": aux_raw, "status": 0x3F}, k // 2)
+            assert node.receive(SENSORS_AUX, frame) is False
+            fresh |= core.FRESH_AUX
+        assert node.receive(SENSORS, pack("SENSORS", raw, k)) is False
+        assert node.receive(SYNC, pack("SYNC", {"tick": k & 0xFFFF}, k)) is True
+        frames = node.step()
+        out = ctl.step(inputs_from(raw, aux_raw, fresh))
+        modes.add(int(out.mode))
+        assert frames[-1][0] == COMMAND, k  # COMMAND is the last frame of a step
+        for fid, data in frames:
+            assert len(data) == 8 and crc_ok(data), (k, fid, data.hex())
+        cmd = unpack("COMMAND", frames[-1][1])
+        assert cmd["counter"] == k & 0xF
+        assert strip(cmd) == command_expected(out), k
+        # STATUS on the first step, on any change of its fields, and at least every 10 ms
+        status = status_expected(out)
+        due = last_status is None or status != last_status or k - last_status_step >= STATUS_PERIOD
+        assert len(frames) == (2 if due else 1), k
+        if due:
+            assert frames[0][0] == STATUS
+            assert strip(unpack("STATUS", frames[0][1])) == status, k
+            last_status, last_status_step = status, k
+        current_raw = cmd["current_cmd_A"]
+    assert {core.MODE_ARMED, core.MODE_STROKING} <= modes, modes
+    stats = node.stats()
+    assert stats["steps"] == stats["tx_command"] == 400
+    assert stats["rx_frames"] == 400 * 2 + 200 and stats["rx_lost"] == 0
+    assert 400 // STATUS_PERIOD <= stats["tx_status"] < 400
+
+
+def test_binding_counts_bad_frames_and_faults_on_not_available(library):
+    node = CNode(None, library=library)
+    good = pack("SENSORS", {"load_N": 1068, "seat_accel_ms2": 196}, 0)
+    assert node.receive(SENSORS, good[:7] + bytes([good[7] ^ 1])) is False  # CRC
+    assert node.receive(SENSORS, good[:7]) is False  # len 7
+    assert node.receive(SENSORS | CAN_EFF_FLAG, good) is False  # an extended id
+    assert node.receive(0x7FF, good) is False  # not ours
+    assert node.receive(SENSORS, pack("SENSORS", {"load_N": -65536, "seat_accel_ms2": 196}, 3)) is False
+    assert node.receive(SENSORS, pack("SENSORS", {"load_N": -65536, "seat_accel_ms2": 196}, 7)) is False
+    assert node.receive(SYNC, pack("SYNC", {}, 0)) is True
+    frames = node.step(max_out=1)  # STATUS due but deferred
+    assert [fid for fid, _ in frames] == [COMMAND]
+    assert unpack("COMMAND", frames[0][1])["mode"] == core.MODE_FAULT
+    frames = node.step()
+    assert [fid for fid, _ in frames] == [STATUS, COMMAND]
+    assert unpack("STATUS", frames[0][1])["faults"] & core.FAULT_LOAD
+    assert node.stats() == {"rx_frames": 7, "rx_crc_errors": 1, "rx_bad_length": 2, "rx_ignored": 1, "rx_lost": 3,
+                            "steps": 2, "tx_command": 2, "tx_status": 1}
+    node.reset()
+    assert node.stats()["rx_frames"] == 0
+    with pytest.raises(ValueError):
+        node.receive(-1, good)
+
+
+# ---------------------------------------------------------------------------------------- executable
+
+def write_params(path: Path, values: dict) -> None:
+    lines = ["# mrseat-node parameter file written by tests/control/test_cnode.py", ""]
+    for name, value in values.items():
+        text = str(int(value)) if isinstance(value, (int, np.integer)) else repr(float(value))
+        lines.append(f"{name} {text}   # {name.lower()}")
+    path.write_text("\n".join(lines) + "\n")
+
+
+def write_lut(path: Path, lut: Lut) -> None:
+    head = (f"{lut.n_v} {lut.n_m} {float(lut.v0_min_m_s)!r} {float(lut.v0_step_m_s)!r} {float(lut.mass_min_kg)!r} "
+            f"{float(lut.mass_step_kg)!r} {lut.crc:08X}")
+    rows = [" ".join(repr(float(c)) for c in row) for row in lut.grid()]
+    path.write_text(head + "\n" + "\n".join(rows) + "\n")
+
+
+def scaled_lut(library) -> Lut:
+    """A table scaled from the generated one (so a difference shows), CRC recomputed."""
+    lib = cimpl.load_library(library)
+    gen = lib.mrs_host_lut().contents
+    grid = np.array(gen.current_A[: gen.n_v * gen.n_m], dtype=np.float32).reshape(gen.n_v, gen.n_m)
+    lut = Lut.build(gen.v0_min_m_s, gen.v0_step_m_s, gen.mass_min_kg, gen.mass_step_kg, grid * F32(0.9))
+    assert lut.crc != gen.crc
+    return lut
+
+
+class NodeProcess:
+    """mrseat-node on 127.0.0.1: an ephemeral port of its own (reported on stderr), a socket here as its peer."""
+
+    def __init__(self, exe: Path, *args: str):
+        self.sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+        self.sock.bind(("127.0.0.1", 0))
+        self.sock.settimeout(TIMEOUT_S)
+        peer = self.sock.getsockname()[1]
+        self.proc = subprocess.Popen([str(exe), "--bus", f"udp:0:{peer}", *args], stdout=subprocess.PIPE,
+                                     stderr=subprocess.PIPE)
+        self.stderr = b""
+        self.port = None
+        deadline = time.monotonic() + TIMEOUT_S
+        while b"mrseat-node: ready\n" not in self.stderr:
+            left = deadline - time.monotonic()
+            assert left > 0 and self.proc.poll() is None, f"no ready line: {self.stderr!r}"
+            ready, _, _ = select.select([self.proc.stderr], [], [], left)
+            if ready:
+                chunk = os.read(self.proc.stderr.fileno(), 4096)
+                assert chunk, f"stderr closed before ready: {self.stderr!r}"
+                self.stderr += chunk
+        for line in self.stderr.decode().splitlines():
+            if line.startswith("mrseat-node: bound udp 127.0.0.1:"):
+                self.port = int(line.rsplit(":", 1)[1])
+        assert self.port, self.stderr
+
+    def send(self, frame_id: int, data: bytes) -> None:
+        self.sock.sendto(WIRE.pack(frame_id, len(data), data), ("127.0.0.1", self.port))
+
+    def send_raw(self, datagram: bytes) -> None:
+        self.sock.sendto(datagram, ("127.0.0.1", self.port))
+
+    def recv(self) -> tuple[int, bytes]:
+        datagram = self.sock.recv(2048)  # bounded by the socket timeout
+        assert len(datagram) == WIRE.size, datagram
+        frame_id, length, data = WIRE.unpack(datagram)
+        assert datagram[5:8] == b"\0\0\0"
+        return frame_id, data[:length]
+
+    def finish(self) -> tuple[dict, str]:
+        """Wait for the exit (bounded), return the JSON line and stderr."""
+        out, err = self.proc.communicate(timeout=TIMEOUT_S + 10)
+        assert self.proc.returncode == 0, (out, self.stderr + err)
+        lines = out.decode().strip().splitlines()
+        assert len(lines) == 1, out
+        return json.loads(lines[0]), (self.stderr + err).decode()
+
+    def close(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.communicate(timeout=TIMEOUT_S)
+        self.sock.close()
+
+
+def test_executable_over_udp_matches_cnode_tick_for_tick(node_exe, library, tmp_path):
+    lib = cimpl.load_library(library)
+    values = cimpl.c_defaults(library)  # every parameter goes through the file
+    values.update(CTL_SCHEME=4, IMP_HOLD=2)
+    params_file, lut_file = tmp_path / "params.txt", tmp_path / "lut.txt"
+    write_params(params_file, values)
+    lut = scaled_lut(library)
+    write_lut(lut_file, lut)
+    ref = CNode(values, lut, library=library)
+    assert int(lib.mrs_lut_valid(ref._lut_ptr)) == 1
+    node = NodeProcess(node_exe, "--params", str(params_file), "--lut", str(lut_file), "--idle-timeout", "1")
+    try:
+        plant = Plant()
+        current_raw = 0
+        extra = 0
+        for k in range(200):
+            frames_in = []
+            if k % 2 == 0:
+                frames_in.append((SENSORS_AUX, pack("SENSORS_AUX", {"coil_current_A": current_raw}, k // 2)))
+            frames_in.append((SENSORS, pack("SENSORS", plant.sensors(k), k)))
+            if k in (50, 51):  # every rejection path, on both
+                frames_in += [(SENSORS, b"\xff" * 8), (SENSORS, b"\0" * 7), (SENSORS | CAN_EFF_FLAG, frames_in[-1][1]),
+                              (0x123, bytes(8))]
+                extra += 4
+            frames_in.append((SYNC, pack("SYNC", {"tick": k}, k)))
+            if k == 60:
+                node.send_raw(b"\0" * 10)  # not a struct can_frame: counted in main, never a frame
+            for fid, data in frames_in:
+                node.send(fid, data)
+                ref.receive(fid, data)
+            expected = ref.step()
+            got = [node.recv() for _ in expected]
+            assert got == expected, k
+            current_raw = unpack("COMMAND", got[-1][1])["current_cmd_A"]
+        assert unpack("COMMAND", got[-1][1])["mode"] in (core.MODE_STROKING, core.MODE_SETTLED)
+        node.sock.settimeout(0.2)
+        with pytest.raises(socket.timeout):
+            node.sock.recv(2048)  # nothing more than CNode sent
+        start = time.monotonic()
+        stats, err = node.finish()  # idle timeout: 1 s without a frame
+        assert 0.5 <= time.monotonic() - start < TIMEOUT_S
+        assert stats == {**ref.stats(), "bad_datagrams": 1, "exit": "idle"}, err
+        assert stats["steps"] == 200 and stats["rx_crc_errors"] == 2 and stats["rx_bad_length"] == 4
+        assert stats["rx_ignored"] == 2 and stats["rx_lost"] == 0
+        assert stats["rx_frames"] == 200 * 3 + extra - 100
+        assert "outside" not in err  # a valid set: no warning
+    finally:
+        node.close()
+
+
+def test_max_ticks_signal_and_free_run(node_exe, tmp_path):
+    params_file = tmp_path / "params.txt"
+    write_params(params_file, {"CTL_SCHEME": 1})
+    node = NodeProcess(node_exe, "--params", str(params_file), "--max-ticks", "3")
+    try:
+        for k in range(3):
+            node.send(SYNC, pack("SYNC", {"tick": k}, k))
+            while node.recv()[0] != COMMAND:  # the STATUS of this step comes first
+                pass
+        stats, _ = node.finish()
+        assert stats["exit"] == "max-ticks" and stats["steps"] == 3 and stats["tx_command"] == 3
+    finally:
+        node.close()
+
+    node = NodeProcess(node_exe, "--params", str(params_file))
+    try:
+        node.proc.send_signal(signal.SIGTERM)
+        stats, _ = node.finish()
+        assert stats["exit"] == "signal" and stats["steps"] == 0
+    finally:
+        node.close()
+
+    # free-running at CTL_RATE_HZ: steps without any SYNC (the core faults on stale sensors, as it must)
+    node = NodeProcess(node_exe, "--params", str(params_file), "--free-run", "--max-ticks", "100")
+    try:
+        start = time.monotonic()
+        got = []
+        while len([f for f in got if f[0] == COMMAND]) < 100:
+            got.append(node.recv())
+        stats, _ = node.finish()
+        assert time.monotonic() - start >= 0.04  # 100 ticks at 2 kHz: 50 ms
+        assert stats["exit"] == "max-ticks" and stats["steps"] == 100 and stats["rx_frames"] == 0
+        assert [crc_ok(data) for _, data in got] == [True] * len(got)
+        assert unpack("COMMAND", got[-1][1])["mode"] == core.MODE_FAULT
+    finally:
+        node.close()
+
+
+def run_node(exe: Path, *args: str) -> subprocess.CompletedProcess:
+    return subprocess.run([str(exe), "--bus", "udp:0:9", "--idle-timeout", "0.2", *args], capture_output=True,
+                          text=True, timeout=TIMEOUT_S, check=False)
+
+
+def test_bad_params_file_exits_2_naming_file_and_line(node_exe, tmp_path):
+    path = tmp_path / "bad.txt"
+    for body, line, reason in (("CTL_SCHEME 2\n\nNO_SUCH_PARAM 1\n", 3, "unknown parameter NO_SUCH_PARAM"),
+                               ("# comment\nCTL_SCHEME\n", 2, "missing value"),
+                               ("CTL_SCHEME 2 3\n", 1, "trailing text"),
+                               ("CTL_RATE_HZ 2000x\n", 1, "is not a float32 number"),
+                               ("CTL_SCHEME 256\n", 1, "does not fit a uint8_t"),
+                               ("FS_STALE_TICKS 1.5\n", 1, "is not an integer")):
+        path.write_text(body)
+        proc = run_node(node_exe, "--params", str(path))
+        assert proc.returncode == 2, (body, proc.stderr)
+        assert f"{path}:{line}: " in proc.stderr and reason in proc.stderr, (body, proc.stderr)
+        assert proc.stdout == ""
+
+
+def test_out_of_range_param_warns_and_the_core_faults(node_exe, tmp_path):
+    path = tmp_path / "range.txt"
+    path.write_text("CTL_SCHEME 2\nCTL_SCHEME 9\n")
+    node = NodeProcess(node_exe, "--params", str(path), "--max-ticks", "1")
+    try:
+        node.send(SYNC, pack("SYNC", {}, 0))
+        frames = [node.recv(), node.recv()]
+        stats, err = node.finish()
+    finally:
+        node.close()
+    assert f"{path}:2: CTL_SCHEME=9 outside [0, 5]: the core will fault" in err
+    assert [fid for fid, _ in frames] == [STATUS, COMMAND]
+    assert unpack("STATUS", frames[0][1])["faults"] == core.FAULT_PARAM
+    assert stats["exit"] == "max-ticks"
+
+
+def test_params_crc_and_bad_lut(node_exe, library, tmp_path):
+    params_file = tmp_path / "params.txt"
+    write_params(params_file, {"CTL_SCHEME": 4})
+    lut_file = tmp_path / "lut.txt"
+    lut = scaled_lut(library)
+    for extra, faults in ((["--params-crc", "DEADBEEF"], core.FAULT_PARAM), ([], 0)):
+        write_lut(lut_file, lut)
+        node = NodeProcess(node_exe, "--params", str(params_file), "--lut", str(lut_file), "--max-ticks", "1", *extra)
+        try:
+            node.send(SYNC, pack("SYNC", {}, 0))
+            frames = [node.recv(), node.recv()]
+            node.finish()
+        finally:
+            node.close()
+        assert unpack("STATUS", frames[0][1])["faults"] & (core.FAULT_PARAM | core.FAULT_LUT) == faults
+    # a wrong CRC in the file is taken as written: the core refuses the table
+    wrong = Lut.build(lut.v0_min_m_s, lut.v0_step_m_s, lut.mass_min_kg, lut.mass_step_kg, lut.grid(), crc=lut.crc ^ 1)
+    write_lut(lut_file, wrong)
+    node = NodeProcess(node_exe, "--params", str(params_file), "--lut", str(lut_file), "--max-ticks", "1")
+    try:
+        node.send(SYNC, pack("SYNC", {}, 0))
+        frames = [node.recv(), node.recv()]
+        node.finish()
+    finally:
+        node.close()
+    assert unpack("STATUS", frames[0][1])["faults"] == core.FAULT_LUT
+    # sizes above MRS_LUT_MAX_V x MRS_LUT_MAX_M, a short table and a bad number are refused (exit 2)
+    for body, reason in (("33 2 1 1 1 1 0\n" + "0 " * 66 + "\n", "larger than the table's 32 x 32"),
+                         ("2 2 1 1 1 1 0\n0 0 0\n", "4 values expected"),
+                         ("2 2 1 1 1 1 0\n0 0 0 x\n", "value 3: 'x' is not a float32 number"),
+                         ("2 2 1 1 1 1 0\n0 0 0 0 0\n", "more than the 4 values"),
+                         ("2 2 1 1 1 1\n0 0 0 0\n", "missing crc_hex")):
+        lut_file.write_text(body)
+        proc = run_node(node_exe, "--params", str(params_file), "--lut", str(lut_file))
+        assert proc.returncode == 2, (body, proc.stderr)
+        assert str(lut_file) in proc.stderr and reason in proc.stderr, (body, proc.stderr)
