@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import itertools
 import json
-import math
 import multiprocessing
 import sys
 import time
@@ -29,7 +28,7 @@ import numpy as np
 
 from mrseat.analysis.firmware import SCHEMES, impact_tick, prepare, record as firmware_record, run_loop
 from mrseat.canmsg import check_bus_load, load_schedule
-from mrseat.config import ConfigError, Section, load
+from mrseat.config import Section, load
 from mrseat.physics.integrate import load_step_settings
 from mrseat.physics.scenarios import ACCEPTS, COMMON, InputError, build
 from mrseat.results import plain, plot_run, to_json, write_csv
@@ -123,7 +122,7 @@ def load_campaign(path: str | Path) -> Campaign:
             if not isinstance(values, list) or not values:
                 raise matrix.error(key, "expected a non-empty list of values")
         for combo in itertools.product(*(matrix.raw(k) for k in keys)):
-            data = {**defaults, **dict(zip(keys, combo))}
+            data = {**defaults, **dict(zip(keys, combo, strict=True))}
             name = "-".join(_label(v) for v in combo)
             runs.append(_run_spec(Section(data, top.file, f"matrix[{name}]"), scenario, expect, name))
     if top.has("runs"):

@@ -17,7 +17,7 @@ import can
 import numpy as np
 
 from mrseat.canmsg import COMMAND, SENSORS, SENSORS_AUX, SYNC, VEHICLE
-from mrseat.config import ConfigError, Section
+from mrseat.config import Section
 from mrseat.control import core
 
 WIRE_KINDS = ("lost-frames", "corrupt-crc", "delayed-frames", "lost-command-link")

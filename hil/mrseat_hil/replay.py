@@ -67,7 +67,7 @@ def replay(log: str | Path, impl: str = "c", setup: str | Path | None = None,
         raise ReplayError(f"{log}: cannot read it as a BLF log ({type(exc).__name__}: {exc})") from None
     matched = 0
     first = None
-    for i, (a, b) in enumerate(zip(logged, replayed)):
+    for i, (a, b) in enumerate(zip(logged, replayed, strict=False)):  # lengths compared below
         if a == b:
             matched += 1
         elif first is None:

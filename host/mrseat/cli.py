@@ -9,7 +9,6 @@ from pathlib import Path
 from .codegen.cli import add_parser as _codegen_parser, run as cmd_codegen
 from .fw import add_parser as _fw_parser, run as cmd_fw
 from .config import ConfigError
-from .results import to_json
 from .physics.absorber import ABSORBER_MODELS, DEVICES
 from .physics.occupant import OCCUPANTS
 from .physics.scenarios import SCENARIOS, InputError

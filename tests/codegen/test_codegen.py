@@ -244,7 +244,7 @@ def test_dbc_layout_and_round_trip():
     db, placement = load_dbc(CONFIG)
     assert placement == (52, 56)
     assert {m.name: m.frame_id for m in db.messages} == {
-        "SENSORS": 0x100, "SENSORS_AUX": 0x101, "VEHICLE": 0x110, "COMMAND": 0x200, "STATUS": 0x300}
+        "SYNC": 0x080, "SENSORS": 0x100, "SENSORS_AUX": 0x101, "VEHICLE": 0x110, "COMMAND": 0x200, "STATUS": 0x300}
     rng = np.random.default_rng(3)
     for msg in db.messages:
         for k in range(50):
@@ -262,7 +262,8 @@ def test_bad_dbc_is_refused(tmp_path):
     (tmp_path / "can").mkdir()
     bad = {
         "stroke_m : 17|16@1- (0.0001,0) [-0.5|3]": ("stroke_m : 17|16@1- (0.0001,0) [-0.5|4]", "SENSORS.stroke_m", "does not fit"),
-        "counter : 52|4@1+ (1,0) [0|15] \"\" PLANT\n": ("counter : 48|4@1+ (1,0) [0|15] \"\" PLANT\n", "COMMAND.counter", "counter at bit 48"),
+        "counter : 52|4@1+ (1,0) [0|15] \"\" FIRMWARE\n": ("counter : 48|4@1+ (1,0) [0|15] \"\" FIRMWARE\n", "SENSORS.counter",
+                                                         "other frames at 48"),
         "BO_ 512 COMMAND: 8 FIRMWARE": ("BO_ 512 COMMAND: 7 FIRMWARE", "<dbc>", "cantools cannot load"),
     }
     for old, (new, key, reason) in bad.items():

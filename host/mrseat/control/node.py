@@ -86,7 +86,7 @@ class Node:
                   status_sig["v0_est_m_s"].fw_raw(out.v0_est_m_s), status_sig["mass_est_kg"].fw_raw(out.mass_est_kg))
         if (self.last_status is None or status != self.last_status
                 or self.counts["steps"] - self.last_status_step >= self.status_period):
-            frames.append((STATUS, self.messages["STATUS"].pack(dict(zip(STATUS_FIELDS, status)),
+            frames.append((STATUS, self.messages["STATUS"].pack(dict(zip(STATUS_FIELDS, status, strict=True)),
                                                                  self._next(STATUS))))
             self.counts["tx_status"] += 1
             self.last_status = status

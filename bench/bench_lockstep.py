@@ -1,0 +1,132 @@
+"""Issue 4's speed figures: lockstep ticks per second per transport and controller node, with the plant
+and without it (the bus and the node alone), and the default campaign's wall time.
+
+    .venv/bin/python bench/bench_lockstep.py [--quick]
+
+Prints the tables and writes bench/results/lockstep.json. Not a test: it asserts nothing.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+from machine import machine  # bench/machine.py
+from mrseat import canmsg
+from mrseat.analysis.firmware import prepare, run_loop
+from mrseat.control import core
+from mrseat.control.impl import make_controller
+from mrseat.physics.integrate import load_step_settings
+from mrseat.physics.scenarios import build
+from mrseat.units import INCH, LB
+from mrseat_hil.bus import open_bus, with_free_ports
+from mrseat_hil.campaign import run_campaign
+from mrseat_hil.link import PlantLink
+from mrseat_hil.nodes import InProcessNode, ProcessNode, bus_arg_for_process, make_node
+
+ROOT = Path(__file__).resolve().parents[1]
+TRANSPORTS = [("in-process, no bus", "c", None), ("virtual", "python", "virtual:bench"), ("virtual", "c", "virtual:bench"),
+              ("udp loopback, one process", "c", "udp://127.0.0.1:0"),
+              ("udp loopback, separate process", "c-process", "udp://127.0.0.1:0")]
+
+
+def controller_for(impl, url, params, lut, tick_s, workdir):
+    """(controller for run_loop, closer)."""
+    if url is None:
+        return make_controller(impl, params, lut), lambda: None
+    if impl == "c-process":
+        plant_url, node_arg = bus_arg_for_process(url)
+        plant = open_bus(plant_url, role="plant")
+        process = ProcessNode(node_arg, params, lut, workdir, 10.0)
+        return PlantLink(plant, tick_s, 1.0, None), lambda: (process.stop(), plant.shutdown())
+    url = with_free_ports(url)
+    plant = open_bus(url, role="plant")
+    node = InProcessNode(make_node(impl, params, lut), open_bus(url, role="firmware"),
+                         wait_s=0.0 if url.startswith("virtual") else 1.0)
+    return PlantLink(plant, tick_s, 1.0, node.service), lambda: (node.close(), plant.shutdown())
+
+
+class NullPlant:
+    """Constant sensor readings: the bus and the controller node without the physics."""
+
+    def __init__(self, k):
+        self.inputs = core.Inputs(load_N=1000.0, stroke_m=0.0, seat_accel_ms2=9.81, coil_current_A=0.5,
+                                  fresh=core.FRESH_SENSORS | (core.FRESH_AUX if k % 2 == 0 else 0))
+
+
+def time_bus_only(impl, url, params, lut, tick_s, ticks, workdir):
+    ctl, close = controller_for(impl, url, params, lut, tick_s, workdir)
+    try:
+        started = time.perf_counter()
+        for k in range(ticks):
+            ctl.step(NullPlant(k).inputs)
+        return ticks / (time.perf_counter() - started)
+    finally:
+        close()
+
+
+def time_drop(name, overrides, controller, impl, url, settings, workdir):
+    scenario = build(name, overrides)
+    fw, params, lut = prepare(scenario, controller, settings)
+    tick_s = 1.0 / float(params.ctl_rate_hz)
+    ctl, close = controller_for(impl, url, params, lut, tick_s, workdir)
+    try:
+        started = time.perf_counter()
+        trace = run_loop(fw, ctl, settings, tick_s)
+        wall = time.perf_counter() - started
+    finally:
+        close()
+    ticks = len(trace.tick_t_s)
+    return {"ticks": ticks, "wall_s": wall, "ticks_per_s": ticks / wall, "real_time_factor": ticks * tick_s / wall}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--quick", action="store_true", help="fewer ticks, no campaign")
+    args = parser.parse_args()
+    settings = load_step_settings()
+    workdir = Path("/tmp/mrseat-bench-lockstep")
+    scenario = build("drop-tower", {"payload_mass": 340 * LB, "drop_height": 35 * INCH})
+    _, params, lut = prepare(scenario, "ttc", settings)
+    tick_s = 1.0 / float(params.ctl_rate_hz)
+    load = canmsg.bus_load(canmsg.load_schedule(), float(params.ctl_rate_hz))
+    print(f"bus schedule: {load['frames_per_s']:.0f} frames/s, {100 * load['bus_load']:.1f}% of 1 Mbit/s (worst case)")
+    results = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
+               "control_rate_hz": float(params.ctl_rate_hz), "bus_load": load["bus_load"], "bus_only": [],
+               "drops": []}
+    n = 2000 if args.quick else 10000
+    print(f"\nbus and controller node alone (constant sensor frames), {n} ticks:")
+    for transport, impl, url in TRANSPORTS:
+        rate = time_bus_only(impl, url, params, lut, tick_s, n, workdir)
+        results["bus_only"].append({"transport": transport, "impl": impl, "ticks_per_s": rate,
+                                    "real_time_factor": rate * tick_s})
+        print(f"  {transport:32s} {impl:10s} {rate:9.0f} ticks/s  {rate * tick_s:6.1f}x real time")
+    cases = [("drop-tower", {"payload_mass": 340 * LB, "drop_height": 35 * INCH}, "ttc", "rigid payload"),
+             ("sink-rate", {"v0": 10.0}, "ttc", "4-DOF 50th male")]
+    print("\nwhole drops with the plant (lockstep, plant + node in the loop):")
+    for name, overrides, controller, plant in cases:
+        for transport, impl, url in TRANSPORTS:
+            if args.quick and name == "sink-rate" and impl != "c":
+                continue
+            r = time_drop(name, overrides, controller, impl, url, settings, workdir)
+            r.update(scenario=name, plant=plant, transport=transport, impl=impl)
+            results["drops"].append(r)
+            print(f"  {name:10s} {plant:16s} {transport:32s} {impl:10s} {r['ticks']:5d} ticks "
+                  f"{r['ticks_per_s']:7.0f} ticks/s  {r['real_time_factor']:5.2f}x real time")
+    if not args.quick:
+        started = time.perf_counter()
+        out = run_campaign(ROOT / "config" / "scenarios" / "drop_tower.toml", "c", "virtual",
+                           workdir / "campaign", workers=2, progress=False)
+        results["default_campaign"] = {"runs": len(out["runs"]), "workers": 2, "wall_s": time.perf_counter() - started,
+                                       "checks_passed": out["campaign"]["checks_passed"]}
+        print(f"\ndefault campaign (drop_tower.toml, c, virtual, 2 workers): {len(out['runs'])} runs in "
+              f"{results['default_campaign']['wall_s']:.1f} s")
+    path = ROOT / "bench" / "results" / "lockstep.json"
+    path.write_text(json.dumps(results, indent=2))
+    print(f"\nwritten {path}")
+
+
+if __name__ == "__main__":
+    main()
