@@ -7,10 +7,12 @@
 #   stm32f405   build/stm32f405/mrseat.elf + .bin (+ .map) for the STM32F405 (Cortex-M4F)
 #   size        arm-none-eabi-size of the core + generated objects and of the whole image
 #   cppcheck    static analysis of core + gen + port
+#   fuzz        libFuzzer targets tests/fuzz/*.c (clang), each run FUZZ_SECONDS on a copy of its seed corpus
 #   clean       remove build/
 #
 # Variables a caller may set: BUILD (output directory), GEN_DIR (generated units), HOST_CC, ARM_PREFIX,
-# ARM_OPT (cross optimisation, default -Os), ARM_LDEXTRA (extra link flags of the image).
+# ARM_OPT (cross optimisation, default -Os), ARM_LDEXTRA (extra link flags of the image), FUZZ_CC (clang),
+# FUZZ_SECONDS (per fuzzer, default 20).
 
 FW_DIR := $(patsubst %/,%,$(dir $(abspath $(lastword $(MAKEFILE_LIST)))))
 CORE_DIR ?= $(FW_DIR)/core
@@ -136,7 +138,7 @@ ARM_CFLAGS := $(ARCH) $(CSTD) $(ARM_OPT) $(FPFLAGS) $(WARN) $(INC) -ffunction-se
 # No heap: every allocator entry point is wrapped and no __wrap_* is defined, so an image that pulls in
 # malloc (printf, strdup, ...) fails to link with "undefined reference to __wrap_malloc".
 NO_HEAP := malloc free calloc realloc _malloc_r _free_r _calloc_r _realloc_r _sbrk
-ARM_LDFLAGS := $(ARCH) -T$(LDSCRIPT) -nostartfiles --specs=nano.specs -Wl,--gc-sections \
+ARM_LDFLAGS := $(ARCH) -T$(LDSCRIPT) -nostartfiles --specs=nano.specs -Wl,--gc-sections -Wl,--build-id=sha1 \
                -Wl,-Map=$(BUILD)/stm32f405/mrseat.map $(foreach f,$(NO_HEAP),-Wl,--wrap=$(f))
 ARM_LDEXTRA ?=
 ARM_OBJ := $(BUILD)/stm32f405/obj
@@ -195,6 +197,57 @@ CPPCHECK_FLAGS := --std=c99 --enable=warning,style,performance,portability --err
 cppcheck:
 	$(CPPCHECK) $(CPPCHECK_FLAGS) $(CORE_SRCS) $(GEN_SRCS) $(COMMON_SRCS) $(wildcard $(HOST_PORT)/*.c) $(STM32_SRCS)
 	$(CPPCHECK) $(CPPCHECK_FLAGS) -D__linux__ $(HOST_NODE_SRCS)
+
+# ---------------------------------------------------------------- fuzzing (libFuzzer; not part of `all`)
+# tests/fuzz/fuzz_slcan.c (SLCAN bytes -> mrs_slcan -> mrs_node -> mrs_slcan_encode) and fuzz_node.c (raw
+# frame records -> mrs_node), linked with core + gen + port/common built the same way. -fno-sanitize-recover:
+# a UBSan finding stops the run like an ASan one. The warning set applies to everything but gen/, whose cantools
+# output passes floats to its double helpers (clang's -Wdouble-promotion flags the argument, gcc's does not;
+# gen is held to the set by the gcc builds). Each fuzzer runs FUZZ_SECONDS on a copy of
+# tests/fuzz/corpus/NAME in $(BUILD)/fuzz/corpus/NAME (libFuzzer adds its new inputs there, never to the
+# repository); a crash, a leak, a hang over 5 s or 1 GB of RSS fails the target, with the input saved as
+# $(BUILD)/fuzz/fuzz_NAME-crash-* (reproduce: $(BUILD)/fuzz/fuzz_NAME FILE). `make -j2 fuzz` runs both at once.
+FUZZ_CC ?= clang
+FUZZ_SECONDS ?= 20
+FUZZ_DIR := $(TEST_DIR)/fuzz
+FUZZ_BASE := $(CSTD) -g -O1 -fsanitize=fuzzer,address,undefined -fno-sanitize-recover=all -ffp-contract=off $(INC)
+FUZZ_CFLAGS := $(FUZZ_BASE) $(WARN)
+FUZZ_OBJ := $(BUILD)/fuzz/obj
+FUZZ_LIB_OBJS := $(patsubst $(CORE_DIR)/%.c,$(FUZZ_OBJ)/core/%.o,$(CORE_SRCS)) \
+                 $(patsubst $(GEN_DIR)/%.c,$(FUZZ_OBJ)/gen/%.o,$(GEN_SRCS)) \
+                 $(patsubst $(COMMON_PORT)/%.c,$(FUZZ_OBJ)/common/%.o,$(COMMON_SRCS))
+FUZZ_NAMES := slcan node
+FUZZ_BINS := $(patsubst %,$(BUILD)/fuzz/fuzz_%,$(FUZZ_NAMES))
+FUZZ_RUN_FLAGS := -max_total_time=$(FUZZ_SECONDS) -timeout=5 -rss_limit_mb=1024 -print_final_stats=1
+FUZZ_DICT_slcan := -dict=$(FUZZ_DIR)/slcan.dict
+FUZZ_RUNS := $(patsubst %,fuzz-run-%,$(FUZZ_NAMES))
+
+.PHONY: fuzz fuzz-build $(FUZZ_RUNS)
+fuzz: $(FUZZ_RUNS)
+
+fuzz-build: $(FUZZ_BINS)
+
+# static pattern rules: make looks for no implicit rule of a phony target
+$(FUZZ_RUNS): fuzz-run-%: $(BUILD)/fuzz/fuzz_%
+	@rm -rf $(BUILD)/fuzz/corpus/$*
+	@mkdir -p $(BUILD)/fuzz/corpus/$*
+	cp $(FUZZ_DIR)/corpus/$*/* $(BUILD)/fuzz/corpus/$*/
+	ASAN_OPTIONS=detect_leaks=1 UBSAN_OPTIONS=print_stacktrace=1 $< $(FUZZ_RUN_FLAGS) $(FUZZ_DICT_$*) \
+	  -artifact_prefix=$(BUILD)/fuzz/fuzz_$*- $(BUILD)/fuzz/corpus/$*
+
+$(FUZZ_BINS): $(BUILD)/fuzz/fuzz_%: $(FUZZ_DIR)/fuzz_%.c $(FUZZ_LIB_OBJS)
+	@mkdir -p $(@D)
+	$(FUZZ_CC) $(FUZZ_CFLAGS) $(DEPFLAGS) -o $@ $< $(FUZZ_LIB_OBJS) -lm
+
+$(FUZZ_OBJ)/core/%.o: $(CORE_DIR)/%.c
+	@mkdir -p $(@D)
+	$(FUZZ_CC) $(FUZZ_CFLAGS) $(DEPFLAGS) -c $< -o $@
+$(FUZZ_OBJ)/gen/%.o: $(GEN_DIR)/%.c
+	@mkdir -p $(@D)
+	$(FUZZ_CC) $(FUZZ_BASE) $(DEPFLAGS) -c $< -o $@
+$(FUZZ_OBJ)/common/%.o: $(COMMON_PORT)/%.c
+	@mkdir -p $(@D)
+	$(FUZZ_CC) $(FUZZ_CFLAGS) $(DEPFLAGS) -c $< -o $@
 
 clean:
 	rm -rf $(BUILD)

@@ -4,11 +4,13 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
-DEBIAN_PACKAGES="gcc-arm-none-eabi libnewlib-arm-none-eabi cppcheck valgrind"
+DEBIAN_PACKAGES="gcc-arm-none-eabi libnewlib-arm-none-eabi cppcheck valgrind qemu-system-arm clang"
 missing=""
 command -v arm-none-eabi-gcc >/dev/null 2>&1 || missing="yes"
 command -v cppcheck >/dev/null 2>&1 || missing="yes"
 command -v valgrind >/dev/null 2>&1 || missing="yes"
+command -v qemu-system-arm >/dev/null 2>&1 || missing="yes"
+command -v clang >/dev/null 2>&1 || missing="yes"
 [ -e /usr/lib/arm-none-eabi/newlib/libc.a ] || [ -e /usr/lib/arm-none-eabi/lib/libc.a ] || missing="yes"
 if [ -n "$missing" ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then

@@ -7,7 +7,7 @@ URL grammar (host is always loopback: ``127.0.0.1`` or ``localhost``)::
     socketcan://IFACE                Linux SocketCAN (also socketcan:IFACE), e.g. vcan0
     udp://127.0.0.1:PORT             UdpCanBus, plant binds PORT, firmware binds PORT+1
     udp://127.0.0.1:PORT?peer=PORT2  UdpCanBus, plant binds PORT, firmware binds PORT2
-    slcan+tcp://127.0.0.1:PORT       python-can slcan over TCP (pyserial socket://), e.g.
+    slcan+tcp://127.0.0.1:PORT       SLCAN over TCP, parsed in bulk (slcan_tcp.py), e.g.
                                      QEMU -serial tcp:127.0.0.1:PORT,server=on,wait=off,nodelay=on
 
 For ``udp`` the *role* picks the side, so both processes can be given the same URL:
@@ -310,15 +310,22 @@ def open_bus(url: str, *, role: str = "plant", **kwargs: Any) -> can.BusABC:
         return UdpCanBus(channel=f"{u.host}:{local}", peer_port=remote, **kwargs)
 
     if u.scheme == "slcan+tcp":
-        kwargs.setdefault("sleep_after_open", 0)
+        if kwargs.pop("python_can_slcan", False):  # python-can's own slcan (one byte per read)
+            kwargs.setdefault("sleep_after_open", 0)
+            try:
+                bus = can.Bus(interface="slcan", channel=u.channel, **kwargs)
+            except can.CanInitializationError as exc:
+                raise BusUnavailable(f"{u.url} unavailable: {exc}") from exc
+            _set_tcp_nodelay(bus)
+            return bus
+        from .slcan_tcp import SlcanTcpBus
+
         try:
-            bus = can.Bus(interface="slcan", channel=u.channel, **kwargs)
+            return SlcanTcpBus(channel=f"{u.host}:{u.port}", **kwargs)
         except can.CanInitializationError as exc:
             raise BusUnavailable(
                 f"{u.url} unavailable: {exc} (is anything listening on {u.host}:{u.port}? "
                 "e.g. QEMU -serial tcp:127.0.0.1:PORT,server=on,wait=off,nodelay=on)"
             ) from exc
-        _set_tcp_nodelay(bus)
-        return bus
 
     raise AssertionError(f"unhandled scheme {u.scheme}")  # parse_bus_url guards this

@@ -16,6 +16,7 @@ import itertools
 import json
 import multiprocessing
 import sys
+import tempfile
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -185,14 +186,20 @@ def run_one(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, config
             plant_bus = open_bus(plant_url, role="plant")
             process = ProcessNode(node_arg, params, lut, (run_dir or Path("/tmp")) / "node", schedule.process_timeout_s)
             pump = None
+        elif impl == "qemu":
+            from .qemu import QemuNode
+
+            process = QemuNode(params, lut, (run_dir or Path(tempfile.mkdtemp())) / "qemu", schedule.process_timeout_s)
+            plant_bus = process.open_plant_bus()
+            pump = None
         else:
             url = f"virtual:mrseat-{uuid.uuid4().hex[:12]}" if parsed.scheme == "virtual" else with_free_ports(bus_url)
             plant_bus = open_bus(url, role="plant")
             node = InProcessNode(make_node(impl, params, lut, config), open_bus(url, role="firmware"),
                                  wait_s=0.0 if parsed.scheme == "virtual" else schedule.command_timeout_s)
             pump = node.service
-        link = PlantLink(plant_bus, tick_s, schedule.command_timeout_s, pump, wire, log,
-                         hold_ticks_for(HOLD_S, tick_s), config)
+        timeout = schedule.command_timeout_s if pump is not None else schedule.process_command_timeout_s
+        link = PlantLink(plant_bus, tick_s, timeout, pump, wire, log, hold_ticks_for(HOLD_S, tick_s), config)
         started = time.perf_counter()
         trace = run_loop(fw, link, settings, tick_s, spec.max_after_impact_s, sensor_injector(spec.fault, window),
                          config)
@@ -208,7 +215,7 @@ def run_one(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, config
     rec = firmware_record(fw, trace, settings, impl)
     stats = link.stats
     n_ticks = len(trace.tick_t_s)
-    rec.update({"name": spec.name, "bus": bus_url, "frames_sent": stats.frames_sent,
+    rec.update({"name": spec.name, "bus": process.url if impl == "qemu" else bus_url, "frames_sent": stats.frames_sent,
                 "frames_lost": stats.frames_lost + wire.counts["dropped"], "frames_corrupt": stats.frames_corrupt,
                 "frames_received": stats.frames_received, "commands_held": stats.commands_held,
                 "wire": dict(wire.counts), "controller_node": node_stats, "ticks": n_ticks,
@@ -291,6 +298,8 @@ def run_campaign(path: str | Path, impl: str = "c", bus: str = "virtual", out: P
     if parse_bus_url(bus).scheme == "udp" and workers > 1 and parse_bus_url(bus).port != 0:
         raise InputError("--workers", "a fixed udp:// port serves one run at a time; use udp://127.0.0.1:0 "
                          "(free ports per run) or --workers 1")
+    if impl == "qemu" and bus != "virtual":
+        raise InputError("--bus", "--impl qemu brings its own bus (SLCAN on the image's USART1 over TCP); leave --bus")
     if parse_bus_url(bus).scheme == "virtual" and impl == "c-process":
         raise InputError("--bus", "--impl c-process runs in another process: the in-process virtual bus cannot "
                          "reach it; use --bus udp://127.0.0.1:0 (or socketcan://vcan0)")

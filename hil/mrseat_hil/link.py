@@ -32,6 +32,7 @@ class LinkStats:
     frames_lost: int = 0  # COMMANDs that did not come (timeout) or were dropped by the wire
     frames_corrupt: int = 0  # received with a bad CRC or length
     frames_ignored: int = 0  # other ids
+    frames_late: int = 0  # COMMANDs of an earlier tick, arriving after the plant stopped waiting for them
     commands_held: int = 0  # ticks run on a held command
     wall_s: float = 0.0
 
@@ -72,6 +73,7 @@ class PlantLink:
         self.command = {"duty": 0.0, "current_cmd_A": 0.0, "yield_cmd_N": 0.0, "mode": 0}
         self.ticks_without_command = 0
         self.floor_accel_ms2 = 0.0
+        self.steps_asked = 0  # intact SYNCs sent: the node's COMMAND counter is (steps_asked - 1) mod 16
 
     # -- frames out
     def _frame(self, frame_id: int, name: str, values: dict[str, float], extra: dict[str, int] | None = None):
@@ -115,14 +117,19 @@ class PlantLink:
     # -- one tick
     def step(self, inputs: core.Inputs) -> dict[str, float | int]:
         started = time.perf_counter()
+        asked = 0
         for msg in self.wire.outgoing(self.tick, self.frames_for(inputs)):
             self.bus.send(msg)
             self.stats.frames_sent += 1
             self._stamp(msg, rx=False)
+            if msg.arbitration_id == SYNC and canmsg.crc_ok(bytes(msg.data)):
+                asked += 1  # a delayed SYNC may go out with this tick's: the node steps for each
+        self.steps_asked += asked
+        self.expected_counter = (self.steps_asked - 1) & 0xF
         if self.pump is not None:
             self.pump()
         got_command = False
-        deadline = time.perf_counter() + self.timeout_s
+        deadline = time.perf_counter() + (self.timeout_s if asked else 0.0)  # no SYNC, no answer to wait for
         while True:
             remaining = 0.0 if self.pump is not None else max(0.0, deadline - time.perf_counter())
             msg = self.bus.recv(timeout=remaining)
@@ -166,6 +173,9 @@ class PlantLink:
             self.status = _Status(raw["mode"], raw["faults"], codec.signals["v0_est_m_s"].value_of(raw["v0_est_m_s"]),
                                   raw["v0_source"], codec.signals["mass_est_kg"].value_of(raw["mass_est_kg"]),
                                   raw["scheme"])
+            return False
+        if canmsg.counter(data) != self.expected_counter:
+            self.stats.frames_late += 1  # the answer to an earlier tick: never applied out of turn
             return False
         codec = self.messages["COMMAND"]
         raw = codec.unpack(data)

@@ -4,6 +4,8 @@
   c           the C node (firmware/port/common/mrs_node.c in libmrseat.so, through ctypes) in this process
   c-process   the host firmware executable build/host/mrseat-node (the same C) in its own process, on
               UDP loopback or SocketCAN
+  qemu        the Cortex-M4 image build/stm32f405/mrseat.elf under qemu-system-arm, CAN as SLCAN on its
+              USART1 (hil/mrseat_hil/qemu.py)
 
 An in-process node is serviced by the plant link after each tick's frames (lockstep in one thread); the
 process steps by itself on each SYNC.
@@ -27,7 +29,7 @@ from mrseat.control.params import Params
 
 from .bus import parse_bus_url, with_free_ports
 
-IMPLS = ("python", "c", "c-process")
+IMPLS = ("python", "c", "c-process", "qemu")
 NODE_NAME = "mrseat-node"
 
 

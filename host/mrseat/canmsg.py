@@ -221,6 +221,7 @@ class BusSchedule:
     max_load: float
     every_ticks: dict[str, int]  # SENSORS, SENSORS_AUX, COMMAND, SYNC
     command_timeout_s: float
+    process_command_timeout_s: float
     process_timeout_s: float
 
     def due(self, message: str, tick: int) -> bool:
@@ -238,13 +239,14 @@ def load_schedule(config: Path | None = None, file: Path | None = None) -> BusSc
     every = section.sub("every_ticks")
     every.check_keys(["SENSORS", "SENSORS_AUX", "COMMAND", "SYNC"])
     lock = section.sub("lockstep")
-    lock.check_keys(["command_timeout", "process_timeout"])
+    lock.check_keys(["command_timeout", "process_command_timeout", "process_timeout"])
     ticks = {name: every.integer(name, 1, 1000) for name in ("SENSORS", "SENSORS_AUX", "COMMAND", "SYNC")}
     for name in ("COMMAND", "SYNC"):
         if ticks[name] != 1:
             raise ConfigError(section.file, f"every_ticks.{name}", "must be 1: lockstep steps and answers every tick")
     return BusSchedule(section.file, bus.number("bitrate", 10e3, 1e6), bus.number("max_load", 0.05, 1.0), ticks,
                        lock.quantity("command_timeout", "time", 1e-4, 10.0),
+                       lock.quantity("process_command_timeout", "time", 1e-3, 10.0),
                        lock.quantity("process_timeout", "time", 0.1, 60.0))
 
 

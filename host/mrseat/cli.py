@@ -116,9 +116,9 @@ def _campaign_parser(sub) -> None:
     r = tool.add_parser("run", help="run a campaign file (config/scenarios/*.toml); writes results.json, a report, "
                         "and per run a record, CSV traces, a .blf CAN log and a plot")
     r.add_argument("file", type=Path, metavar="FILE.toml")
-    r.add_argument("--impl", default="c", choices=("python", "c", "c-process"),
-                   help="controller node: Python mirror or C in this process, or the C host executable in its own "
-                   "process (default c)")
+    r.add_argument("--impl", default="c", choices=("python", "c", "c-process", "qemu"),
+                   help="controller node: Python mirror or C in this process, the C host executable in its own "
+                   "process, or the Cortex-M4 image under QEMU over SLCAN (default c)")
     r.add_argument("--bus", default="virtual", metavar="URL",
                    help="virtual (default), udp://127.0.0.1:PORT[?peer=PORT] (PORT 0: free ports per run), "
                    "socketcan://vcan0")

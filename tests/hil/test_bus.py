@@ -441,10 +441,12 @@ class SlcanServer:
         assert not self._thread.is_alive()
 
 
-def test_open_bus_slcan_tcp():
+@pytest.mark.parametrize("python_can", [False, True], ids=["bulk", "python-can"])
+def test_open_bus_slcan_tcp(python_can):
     server = SlcanServer(b"t1008DEADBEEF01020304\rT01ABCDEF2CAFE\r")
     try:
-        bus = open_bus(f"slcan+tcp://127.0.0.1:{server.port}", bitrate=500000)
+        extra = {"python_can_slcan": True, "bitrate": 500000} if python_can else {}
+        bus = open_bus(f"slcan+tcp://127.0.0.1:{server.port}", **extra)
         try:
             m = bus.recv(timeout=T)
             assert m is not None
@@ -463,9 +465,12 @@ def test_open_bus_slcan_tcp():
     finally:
         server.close()
     assert server.error is None
-    # python-can 4.6 slcan at open with a bitrate: close, speed S6, an empty data-bitrate
-    # line, open (set_bitrate), open again (__init__); then the two frames; at shutdown: close
-    assert server.lines == ["C", "S6", "", "O", "O", "t123301020A", "T18FF50E51FF", "C"]
+    if python_can:
+        # python-can 4.6 slcan at open with a bitrate: close, speed S6, an empty data-bitrate
+        # line, open (set_bitrate), open again (__init__); then the two frames; at shutdown: close
+        assert server.lines == ["C", "S6", "", "O", "O", "t123301020A", "T18FF50E51FF", "C"]
+    else:  # the bulk parser (hil/mrseat_hil/slcan_tcp.py): close, 1 Mbit/s, open; frames; close
+        assert server.lines == ["C", "S8", "O", "t123301020A", "T18FF50E51FF", "C"]
 
 
 def test_open_bus_slcan_tcp_nothing_listening():

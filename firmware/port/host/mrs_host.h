@@ -1,4 +1,7 @@
-/* Host helpers exported by build/host/libmrseat.so (see mrs_host.c), used by host/mrseat/control/cimpl.py. */
+/* Host helpers exported by build/host/libmrseat.so (see mrs_host.c), used by host/mrseat/control/cimpl.py.
+ * The library also exports everything of core, gen and port/common, among them the store reader of
+ * mrs_store.h (mrs_store_load, mrs_store_size, mrs_store_table_crc, mrs_store_status_name), bound by
+ * cimpl.store_load. */
 #ifndef MRS_HOST_H
 #define MRS_HOST_H
 
@@ -7,6 +10,7 @@
 
 #include "mrs_core.h"
 #include "mrs_node.h"
+#include "mrs_store.h"
 
 /* One row of the layout table: the compiler's sizeof/offsetof of a struct the ctypes binding mirrors. */
 typedef struct {

@@ -1,16 +1,20 @@
 /* STM32F405RG (netduinoplus2 under QEMU): 1 MB flash at 0x08000000, 128 KB SRAM (SRAM1 + SRAM2) at
- * 0x20000000. The 64 KB CCM RAM at 0x10000000 is not used. No heap: there is no heap section, and the
+ * 0x20000000. Flash sector 11 (128 KB at 0x080E0000) is the store: the parameter set and the lookup table
+ * (port/common/mrs_store.h), written by the host, never by the linker. The 64 KB CCM RAM at 0x10000000 is not used. No heap: there is no heap section, and the
  * Makefile wraps every allocator so an image that needs one fails to link. The stack grows down from the
  * top of RAM; at least MRS_MIN_STACK bytes must stay free above .bss. */
 ENTRY(Reset_Handler)
 
 MEMORY
 {
-    FLASH (rx)  : ORIGIN = 0x08000000, LENGTH = 1024K
+    FLASH (rx)  : ORIGIN = 0x08000000, LENGTH = 896K
+    STORE (r)   : ORIGIN = 0x080E0000, LENGTH = 128K
     RAM   (rwx) : ORIGIN = 0x20000000, LENGTH = 128K
 }
 
 _estack = ORIGIN(RAM) + LENGTH(RAM);
+_mrs_store_start = ORIGIN(STORE);
+_mrs_store_end = ORIGIN(STORE) + LENGTH(STORE);
 MRS_MIN_STACK = 8K;
 
 SECTIONS
@@ -18,6 +22,12 @@ SECTIONS
     .isr_vector : ALIGN(4)
     {
         KEEP(*(.isr_vector))
+    } > FLASH
+
+    .note.gnu.build-id : ALIGN(4)
+    {
+        _mrs_build_id = .;
+        KEEP(*(.note.gnu.build-id))
     } > FLASH
 
     .text : ALIGN(4)

@@ -4,8 +4,9 @@ The library is firmware/core + firmware/gen + firmware/port/common + firmware/po
 `make -C firmware host` (library_path() runs it when the library is missing or older than its
 sources, so a clean checkout works). The Structures below mirror mrs_inputs_t, mrs_outputs_t,
 mrs_params_t, mrs_lut_t, mrs_param_meta_t, and the CAN node's mrs_frame_t and mrs_node_stats_t
-(firmware/port/common/mrs_node.h, bound by cnode.py) field for field; the state (mrs_state_t) and
-the node (mrs_node_t) are opaque, suitably aligned buffers of mrs_state_size() / mrs_node_size() bytes. On loading, every Structure is checked
+(firmware/port/common/mrs_node.h, bound by cnode.py) field for field; store_load binds the store reader
+(firmware/port/common/mrs_store.h). The state (mrs_state_t) and the node (mrs_node_t) are opaque,
+suitably aligned buffers of mrs_state_size() / mrs_node_size() bytes. On loading, every Structure is checked
 against the compiler's sizeof/offsetof (mrs_host_layout(), and MRS_PARAM_META's offsetof for the
 parameters): a header change that the binding does not follow fails loudly instead of corrupting
 memory.
@@ -19,6 +20,7 @@ import ctypes
 import os
 import shutil
 import subprocess
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
 
@@ -445,6 +447,82 @@ class CController:
 
     def lut_valid(self) -> bool:
         return bool(self._lib.mrs_lut_valid(self._lut_ptr))
+
+
+# ---------------------------------------------------------------------------------------- parameter store
+
+@dataclass(frozen=True)
+class CStoreLoad:
+    """What mrs_store_load (firmware/port/common/mrs_store.h) wrote: the status (mrs_store_status_t) and its
+    mrs_store_status_name, the parameter set, the CRC to check it against, and the lookup table."""
+
+    status: int
+    name: str
+    params: MrsParams
+    params_crc: int
+    lut: MrsLut
+
+    def params_values(self) -> dict[str, Any]:
+        """The parameter set as lower-case name -> value (float or int), in table order."""
+        return {name: getattr(self.params, name) for name, _ in PARAM_FIELDS}
+
+
+_STORE_DECLARED: set[int] = set()
+
+
+def _declare_store(lib: ctypes.CDLL) -> None:
+    """The store functions, declared on first use (a prebuilt library named by MRSEAT_LIBMRSEAT that predates
+    them still serves everything else)."""
+    if id(lib) in _STORE_DECLARED:
+        return
+    lib.mrs_store_load.argtypes = [ctypes.c_void_p, ctypes.c_uint32, ctypes.POINTER(MrsParams),
+                                   ctypes.POINTER(ctypes.c_uint32), ctypes.POINTER(MrsLut)]
+    lib.mrs_store_load.restype = ctypes.c_int
+    lib.mrs_store_size.argtypes = [ctypes.c_uint16, ctypes.c_uint16]
+    lib.mrs_store_size.restype = ctypes.c_uint32
+    lib.mrs_store_table_crc.argtypes = []
+    lib.mrs_store_table_crc.restype = ctypes.c_uint32
+    lib.mrs_store_status_name.argtypes = [ctypes.c_int]
+    lib.mrs_store_status_name.restype = ctypes.c_char_p
+    _STORE_DECLARED.add(id(lib))
+
+
+def store_load(image: bytes | bytearray | None, library: str | Path | None = None) -> CStoreLoad:
+    """mrs_store_load over a copy of image (None: a NULL image)."""
+    lib = load_library(library)
+    _declare_store(lib)
+    params = MrsParams()
+    crc = ctypes.c_uint32(0)
+    lut = MrsLut()
+    if image is None:
+        buffer, size = None, 0
+    else:
+        data = bytes(image)
+        buffer = ctypes.create_string_buffer(data, len(data))  # exactly len(data) bytes, no terminator
+        size = len(data)
+    status = int(lib.mrs_store_load(buffer, size, ctypes.byref(params), ctypes.byref(crc), ctypes.byref(lut)))
+    return CStoreLoad(status, store_status_name(status, library), params, int(crc.value), lut)
+
+
+def store_status_name(status: int, library: str | Path | None = None) -> str:
+    """mrs_store_status_name."""
+    lib = load_library(library)
+    _declare_store(lib)
+    return lib.mrs_store_status_name(int(status)).decode()
+
+
+def store_size(n_v: int, n_m: int, library: str | Path | None = None) -> int:
+    """mrs_store_size."""
+    lib = load_library(library)
+    _declare_store(lib)
+    return int(lib.mrs_store_size(int(n_v) & 0xFFFF, int(n_m) & 0xFFFF))
+
+
+def store_table_crc(library: str | Path | None = None) -> int:
+    """mrs_store_table_crc."""
+    lib = load_library(library)
+    _declare_store(lib)
+    return int(lib.mrs_store_table_crc())
 
 
 def c_defaults(library: str | Path | None = None) -> dict[str, Any]:

@@ -1,0 +1,270 @@
+/* The parameter store image (mrs_store.h). host/mrseat/link/store.py mirrors this file: keep the order of the
+ * checks the same in both. */
+#include "mrs_store.h"
+
+#include <string.h>
+
+/* A name of MRS_PARAM_META is at most 16 characters (mrs_params.h); the scan of the table CRC stops here. */
+#define MRS_STORE_NAME_SCAN 64u
+
+static const uint8_t STORE_MAGIC[4] = {(uint8_t)'M', (uint8_t)'R', (uint8_t)'S', (uint8_t)'1'};
+
+/* ------------------------------------------------------------------ little-endian reads (offsets checked by
+ * the caller against the size) */
+
+static uint16_t rd_u16(const uint8_t *p, uint32_t off)
+{
+    return (uint16_t)((uint32_t)p[off] | ((uint32_t)p[off + 1u] << 8));
+}
+
+static uint32_t rd_u32(const uint8_t *p, uint32_t off)
+{
+    return (uint32_t)p[off] | ((uint32_t)p[off + 1u] << 8) | ((uint32_t)p[off + 2u] << 16) |
+           ((uint32_t)p[off + 3u] << 24);
+}
+
+static float bits_f32(uint32_t bits)
+{
+    float value;
+    (void)memcpy(&value, &bits, sizeof value);
+    return value;
+}
+
+/* Exponent not all ones: neither an infinity nor a NaN. */
+static int bits_finite(uint32_t bits)
+{
+    return ((bits >> 23) & 0xFFu) != 0xFFu;
+}
+
+/* ------------------------------------------------------------------ helpers */
+
+uint32_t mrs_store_size(uint16_t n_v, uint16_t n_m)
+{
+    if (n_v < 2u || n_v > MRS_LUT_MAX_V || n_m < 2u || n_m > MRS_LUT_MAX_M) {
+        return 0u;
+    }
+    return 44u + 4u * (uint32_t)MRS_PARAM_COUNT + 4u * (uint32_t)n_v * (uint32_t)n_m;
+}
+
+uint32_t mrs_store_table_crc(void)
+{
+    const uint8_t terminator = 0u;
+    uint32_t crc = 0u;
+    uint16_t i;
+    for (i = 0u; i < MRS_PARAM_COUNT; i++) {
+        const char *name = MRS_PARAM_META[i].name;
+        if (name != NULL) {
+            size_t length = 0u;
+            while (length < MRS_STORE_NAME_SCAN && name[length] != '\0') {
+                length++;
+            }
+            crc = mrs_crc32(crc, (const uint8_t *)name, length);
+        }
+        crc = mrs_crc32(crc, &terminator, 1u);
+    }
+    return crc;
+}
+
+const char *mrs_store_status_name(mrs_store_status_t status)
+{
+    switch (status) {
+    case MRS_STORE_OK:
+        return "OK";
+    case MRS_STORE_EMPTY:
+        return "EMPTY";
+    case MRS_STORE_BAD_MAGIC:
+        return "BAD_MAGIC";
+    case MRS_STORE_BAD_VERSION:
+        return "BAD_VERSION";
+    case MRS_STORE_BAD_SIZE:
+        return "BAD_SIZE";
+    case MRS_STORE_BAD_TABLE:
+        return "BAD_TABLE";
+    case MRS_STORE_BAD_CRC:
+        return "BAD_CRC";
+    case MRS_STORE_BAD_VALUE:
+        return "BAD_VALUE";
+    case MRS_STORE_BAD_ARG:
+        return "BAD_ARG";
+    default:
+        return "UNKNOWN";
+    }
+}
+
+/* Every status but OK: the generated defaults, MRS_LUT, and their CRC (inverted unless the store is empty),
+ * into whichever outputs are not NULL. */
+static mrs_store_status_t store_fail(mrs_store_status_t status, mrs_params_t *params, uint32_t *params_crc,
+                                     mrs_lut_t *lut)
+{
+    mrs_params_t defaults;
+    mrs_params_defaults(&defaults);
+    if (params != NULL) {
+        *params = defaults;
+    }
+    if (params_crc != NULL) {
+        *params_crc = mrs_params_crc(&defaults);
+        if (status != MRS_STORE_EMPTY) {
+            *params_crc ^= 0xFFFFFFFFu;
+        }
+    }
+    if (lut != NULL) {
+        *lut = MRS_LUT;
+    }
+    return status;
+}
+
+/* One parameter into its field through the table's offset and type; 0 when the value does not suit the type
+ * (non-finite, or for an integer not an integer or out of its C type), -1 when the table row is unusable. */
+static int set_param(mrs_params_t *params, const mrs_param_meta_t *meta, uint32_t bits)
+{
+    uint8_t *base = (uint8_t *)params;
+    const float value = bits_f32(bits);
+    float top;
+    size_t width;
+    switch (meta->type) {
+    case (uint8_t)MRS_PARAM_F32:
+        width = sizeof(float);
+        top = 0.0f;
+        break;
+    case (uint8_t)MRS_PARAM_U16:
+        width = sizeof(uint16_t);
+        top = 65535.0f;
+        break;
+    case (uint8_t)MRS_PARAM_U8:
+        width = sizeof(uint8_t);
+        top = 255.0f;
+        break;
+    default:
+        return -1;
+    }
+    if ((size_t)meta->offset > sizeof(mrs_params_t) - width) {
+        return -1;
+    }
+    if (!bits_finite(bits)) {
+        return 0;
+    }
+    if (width == sizeof(float)) {
+        (void)memcpy(base + meta->offset, &value, sizeof value);
+        return 1;
+    }
+    /* in range before the conversion: a float out of the integer type's range is undefined behaviour */
+    if (!(value >= 0.0f && value <= top) || (float)(uint32_t)value != value) {
+        return 0;
+    }
+    if (width == sizeof(uint16_t)) {
+        const uint16_t number = (uint16_t)(uint32_t)value;
+        (void)memcpy(base + meta->offset, &number, sizeof number);
+    } else {
+        base[meta->offset] = (uint8_t)(uint32_t)value;
+    }
+    return 1;
+}
+
+/* ------------------------------------------------------------------ load */
+
+mrs_store_status_t mrs_store_load(const uint8_t *image, uint32_t size, mrs_params_t *params, uint32_t *params_crc,
+                                  mrs_lut_t *lut)
+{
+    uint32_t n_params;
+    uint32_t off_dims;
+    uint32_t off_axes;
+    uint32_t off_currents;
+    uint32_t off_lut_crc;
+    uint32_t off_image_crc;
+    uint32_t n;
+    uint32_t k;
+    uint16_t n_v;
+    uint16_t n_m;
+    uint16_t i;
+    uint32_t bits;
+
+    if (image == NULL || params == NULL || params_crc == NULL || lut == NULL) {
+        return store_fail(MRS_STORE_BAD_ARG, params, params_crc, lut);
+    }
+    if (size < 4u) {
+        return store_fail(MRS_STORE_BAD_SIZE, params, params_crc, lut);
+    }
+    if (image[0] == 0xFFu && image[1] == 0xFFu && image[2] == 0xFFu && image[3] == 0xFFu) {
+        return store_fail(MRS_STORE_EMPTY, params, params_crc, lut);
+    }
+    if (memcmp(image, STORE_MAGIC, sizeof STORE_MAGIC) != 0) {
+        return store_fail(MRS_STORE_BAD_MAGIC, params, params_crc, lut);
+    }
+    if (size < 6u) {
+        return store_fail(MRS_STORE_BAD_SIZE, params, params_crc, lut);
+    }
+    if (rd_u16(image, 4u) != MRS_STORE_VERSION) {
+        return store_fail(MRS_STORE_BAD_VERSION, params, params_crc, lut);
+    }
+    if (size < 8u) {
+        return store_fail(MRS_STORE_BAD_SIZE, params, params_crc, lut);
+    }
+    n_params = rd_u16(image, 6u);
+    if (n_params != (uint32_t)MRS_PARAM_COUNT) {
+        return store_fail(MRS_STORE_BAD_SIZE, params, params_crc, lut);
+    }
+    /* header, values, params_crc: then n_v and n_m (n_params <= 0xFFFF, no overflow) */
+    off_dims = MRS_STORE_HEADER_SIZE + 4u * n_params + 4u;
+    if (size < off_dims + 4u) {
+        return store_fail(MRS_STORE_BAD_SIZE, params, params_crc, lut);
+    }
+    n_v = rd_u16(image, off_dims);
+    n_m = rd_u16(image, off_dims + 2u);
+    if (n_v < 2u || n_v > MRS_LUT_MAX_V || n_m < 2u || n_m > MRS_LUT_MAX_M) {
+        return store_fail(MRS_STORE_BAD_SIZE, params, params_crc, lut);
+    }
+    n = (uint32_t)n_v * (uint32_t)n_m;
+    off_axes = off_dims + 4u;
+    off_currents = off_axes + 16u;
+    off_lut_crc = off_currents + 4u * n;
+    off_image_crc = off_lut_crc + 4u;
+    if (size < off_image_crc + 4u) {
+        return store_fail(MRS_STORE_BAD_SIZE, params, params_crc, lut);
+    }
+    if (mrs_crc32(0u, image, off_image_crc) != rd_u32(image, off_image_crc)) {
+        return store_fail(MRS_STORE_BAD_CRC, params, params_crc, lut);
+    }
+    if (rd_u32(image, 8u) != mrs_store_table_crc()) {
+        return store_fail(MRS_STORE_BAD_TABLE, params, params_crc, lut);
+    }
+
+    /* the outputs are written from here on; any failure below replaces them with the defaults */
+    mrs_params_defaults(params);
+    for (i = 0u; i < MRS_PARAM_COUNT; i++) {
+        const int result = set_param(params, &MRS_PARAM_META[i], rd_u32(image, MRS_STORE_HEADER_SIZE + 4u * i));
+        if (result < 0) {
+            return store_fail(MRS_STORE_BAD_TABLE, params, params_crc, lut);
+        }
+        if (result == 0) {
+            return store_fail(MRS_STORE_BAD_VALUE, params, params_crc, lut);
+        }
+    }
+    (void)memset(lut, 0, sizeof *lut);
+    lut->n_v = n_v;
+    lut->n_m = n_m;
+    for (k = 0u; k < 4u; k++) {
+        bits = rd_u32(image, off_axes + 4u * k);
+        if (!bits_finite(bits)) {
+            return store_fail(MRS_STORE_BAD_VALUE, params, params_crc, lut);
+        }
+        if (k == 0u) {
+            lut->v0_min_m_s = bits_f32(bits);
+        } else if (k == 1u) {
+            lut->v0_step_m_s = bits_f32(bits);
+        } else if (k == 2u) {
+            lut->mass_min_kg = bits_f32(bits);
+        } else {
+            lut->mass_step_kg = bits_f32(bits);
+        }
+    }
+    for (k = 0u; k < n; k++) {
+        bits = rd_u32(image, off_currents + 4u * k);
+        if (!bits_finite(bits)) {
+            return store_fail(MRS_STORE_BAD_VALUE, params, params_crc, lut);
+        }
+        lut->current_A[k] = bits_f32(bits);
+    }
+    lut->crc = rd_u32(image, off_lut_crc);
+    *params_crc = rd_u32(image, MRS_STORE_HEADER_SIZE + 4u * n_params);
+    return MRS_STORE_OK;
+}

@@ -1,0 +1,80 @@
+/* The parameter store: the image of the flash sector that holds the parameter set and the TTC lookup table
+ * (STM32F405 sector 11, MRS_STORE_SECTOR_ADDR, MRS_STORE_SECTOR_SIZE bytes; under QEMU the host loads it there
+ * with -device loader,file=store.bin,addr=0x080E0000). Written by the host (host/mrseat/link/store.py, which
+ * also mirrors the reader); this file parses it. Port-independent: a pure function over bytes, no I/O, no heap,
+ * no globals. Every multi-byte value is little-endian and read byte by byte (no unaligned access, the buffer is
+ * never cast to a struct).
+ *
+ *   offset  size
+ *   0       4          magic "MRS1"
+ *   4       2          format version (MRS_STORE_VERSION)
+ *   6       2          n_params (must equal MRS_PARAM_COUNT)
+ *   8       4          table CRC (mrs_store_table_crc): an image written for another parameter list is refused
+ *   12      4 n        the values as float32 in MRS_PARAM_META order (integer parameters as float32)
+ *   ..      4          params_crc as stored (mrs_params_crc at save time)
+ *   ..      2 + 2      n_v, n_m (each 2..MRS_LUT_MAX_V / MRS_LUT_MAX_M)
+ *   ..      4 * 4      v0_min_m_s, v0_step_m_s, mass_min_kg, mass_step_kg (float32)
+ *   ..      4 n_v n_m  currents (float32, row-major as mrs_lut_t.current_A)
+ *   ..      4          lut crc as stored (mrs_lut_t.crc)
+ *   ..      4          image CRC: mrs_crc32 over every byte before it
+ *
+ * The image may be longer than its content (the rest of an erased sector is 0xFF). */
+#ifndef MRS_STORE_H
+#define MRS_STORE_H
+
+#include <stdint.h>
+
+#include "mrs_lut.h"
+#include "mrs_params.h"
+
+#define MRS_STORE_SECTOR_ADDR 0x080E0000u /* STM32F405 flash sector 11 */
+#define MRS_STORE_SECTOR_SIZE 0x00020000u /* 128 KB */
+#define MRS_STORE_VERSION 1u
+#define MRS_STORE_HEADER_SIZE 12u /* magic, version, n_params, table CRC */
+
+/* The order is the ABI of the ctypes binding (host/mrseat/control/cimpl.py) and of the Python mirror
+ * (host/mrseat/link/store.py, STATUS_NAMES): append only. */
+typedef enum {
+    MRS_STORE_OK = 0,
+    MRS_STORE_EMPTY = 1,       /* the first 4 bytes are 0xFF: an erased sector */
+    MRS_STORE_BAD_MAGIC = 2,   /* not "MRS1" */
+    MRS_STORE_BAD_VERSION = 3, /* a format version other than MRS_STORE_VERSION */
+    MRS_STORE_BAD_SIZE = 4,    /* n_params != MRS_PARAM_COUNT, n_v or n_m out of 2..MAX, or the image is
+                                * shorter than its content */
+    MRS_STORE_BAD_TABLE = 5,   /* the table CRC is not that of this firmware's parameter table */
+    MRS_STORE_BAD_CRC = 6,     /* the image CRC does not match */
+    MRS_STORE_BAD_VALUE = 7,   /* a non-finite float32 (parameter or table), or an integer parameter whose value
+                                * is not an integer or does not fit its C type */
+    MRS_STORE_BAD_ARG = 8      /* a NULL pointer argument */
+} mrs_store_status_t;
+
+/* Parse a store image of size bytes.
+ *
+ * The checks, in this order: NULL arguments (BAD_ARG); at least 4 bytes (BAD_SIZE); erased (EMPTY); magic;
+ * version; n_params; n_v and n_m; the size of the content; the image CRC (BAD_CRC); the table CRC (BAD_TABLE);
+ * the values (BAD_VALUE). So a corrupted image reports BAD_CRC, and only an intact one written for another
+ * parameter table reports BAD_TABLE. Value ranges are NOT checked here: mrs_init checks them (and the lut) and
+ * faults.
+ *
+ * MRS_STORE_OK: *params = mrs_params_defaults, then every parameter set from the image through
+ * MRS_PARAM_META's offset and type; *params_crc = the stored params_crc; *lut = the stored table (entries past
+ * n_v * n_m are 0) with its stored crc.
+ * Any other status: *params = mrs_params_defaults, *lut = MRS_LUT, and *params_crc = mrs_params_crc(defaults)
+ * for EMPTY (a fresh board runs on its defaults) but mrs_params_crc(defaults) ^ 0xFFFFFFFF for every other
+ * status, so that mrs_init faults with MRS_FAULT_PARAM: a corrupt store is a fault, the defined safe state.
+ * With BAD_ARG the outputs that are not NULL are written so. */
+mrs_store_status_t mrs_store_load(const uint8_t *image, uint32_t size, mrs_params_t *params, uint32_t *params_crc,
+                                  mrs_lut_t *lut);
+
+/* The size in bytes of the content of an image with an n_v x n_m table and MRS_PARAM_COUNT parameters
+ * (44 + 4 MRS_PARAM_COUNT + 4 n_v n_m); 0 when n_v or n_m is out of 2..MRS_LUT_MAX_V / MRS_LUT_MAX_M. */
+uint32_t mrs_store_size(uint16_t n_v, uint16_t n_m);
+
+/* mrs_crc32 over the names of MRS_PARAM_META in order, each name's bytes followed by a 0 byte. */
+uint32_t mrs_store_table_crc(void);
+
+/* "OK", "EMPTY", "BAD_MAGIC", "BAD_VERSION", "BAD_SIZE", "BAD_TABLE", "BAD_CRC", "BAD_VALUE", "BAD_ARG";
+ * "UNKNOWN" for any other value. */
+const char *mrs_store_status_name(mrs_store_status_t status);
+
+#endif

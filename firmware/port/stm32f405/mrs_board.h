@@ -1,0 +1,26 @@
+/* Board bring-up of the STM32F405: clocks, pins, SysTick, watchdog, fault LED. */
+#ifndef MRS_BOARD_H
+#define MRS_BOARD_H
+
+#include <stdint.h>
+
+typedef struct {
+    uint32_t sysclk_hz;
+    uint32_t apb1_hz; /* USART2 */
+    uint32_t apb2_hz; /* USART1 */
+    uint8_t pll_locked; /* 0: the HSE or the PLL did not come up (QEMU has no RCC model): running on the HSI */
+} mrs_clocks_t;
+
+/* 168 MHz from the 8 MHz HSE through the PLL when it locks within a bounded wait, else the 16 MHz HSI. */
+void mrs_board_clocks(mrs_clocks_t *clocks);
+/* USART1 on PA9/PA10 (SLCAN), USART2 on PA2/PA3 (MAVLink), fault LED on PC13. */
+void mrs_board_pins(void);
+/* SysTick every 1 ms (mrs_board_ms counts them). */
+void mrs_board_systick(uint32_t sysclk_hz);
+uint32_t mrs_board_ms(void);
+/* Independent watchdog: about 250 ms from the 32 kHz LSI; kick it from the main loop. */
+void mrs_board_watchdog_start(void);
+void mrs_board_watchdog_kick(void);
+void mrs_board_fault_led(int on);
+
+#endif

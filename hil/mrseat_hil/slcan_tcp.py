@@ -1,0 +1,131 @@
+"""SLCAN (Lawicel ASCII) over a TCP socket, parsed in bulk: the plant's bus to the image under QEMU.
+
+python-can's `slcan` interface reads one byte per call through pyserial and tops out near 5 000 frames/s
+(ARCHITECTURE.md); a lockstep tick carries 3-5 frames, so it holds the bench to a fraction of real time.
+This bus reads whatever the socket has (up to 64 KB per call), splits it at '\\r' and decodes every frame
+line, with the same line grammar as python-can (t/T/r/R frames; other lines are replies and are skipped).
+"""
+from __future__ import annotations
+
+import select
+import socket
+import time
+from collections import deque
+
+import can
+
+
+class SlcanTcpBus(can.BusABC):
+    """channel: 'HOST:PORT' (127.0.0.1 only). Opens the channel ('C', 'S8', 'O') once connected."""
+
+    def __init__(self, channel: str, connect_timeout_s: float = 1.0, **kwargs):
+        host, _, port = str(channel).rpartition(":")
+        if host not in ("127.0.0.1", "localhost"):
+            raise ValueError(f"SLCAN over TCP is loopback only, not {host!r}")
+        try:
+            self.sock = socket.create_connection(("127.0.0.1", int(port)), timeout=connect_timeout_s)
+        except OSError as exc:
+            raise can.CanInitializationError(f"cannot connect to 127.0.0.1:{port}: {exc}") from exc
+        self.sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
+        self.sock.setblocking(False)
+        self.channel_info = f"slcan over tcp 127.0.0.1:{port}"
+        self._buffer = b""
+        self._frames: deque[can.Message] = deque()
+        self._replies: deque[bytes] = deque()
+        self.bad_lines = 0
+        super().__init__(channel=channel, **kwargs)
+        self._write(b"C\rS8\rO\r")  # close, 1 Mbit/s, open: as an adapter is opened
+
+    def _write(self, data: bytes) -> None:
+        view = memoryview(data)
+        deadline = time.monotonic() + 1.0
+        while view:
+            try:
+                sent = self.sock.send(view)
+                view = view[sent:]
+            except BlockingIOError:
+                if time.monotonic() > deadline:
+                    raise can.CanOperationError("SLCAN socket stayed full for 1 s") from None
+                select.select([], [self.sock], [], 0.1)
+            except OSError as exc:
+                raise can.CanOperationError(f"SLCAN socket: {exc}") from exc
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        if msg.is_fd or msg.dlc > 8:
+            raise can.CanError("SLCAN carries classic frames of at most 8 bytes")
+        if msg.is_extended_id:
+            head = ("R" if msg.is_remote_frame else "T") + f"{msg.arbitration_id:08X}"
+        else:
+            head = ("r" if msg.is_remote_frame else "t") + f"{msg.arbitration_id:03X}"
+        data = "" if msg.is_remote_frame else bytes(msg.data[:msg.dlc]).hex().upper()
+        self._write(f"{head}{msg.dlc}{data}\r".encode("ascii"))
+
+    def _parse(self, line: bytes) -> None:
+        try:
+            text = line.decode("ascii")
+            kind = text[:1]
+            if kind in ("t", "r", "T", "R"):
+                width = 3 if kind in ("t", "r") else 8
+                frame_id = int(text[1:1 + width], 16)
+                dlc = int(text[1 + width], 10)
+                remote = kind in ("r", "R")
+                payload = b"" if remote else bytes.fromhex(text[2 + width:2 + width + 2 * dlc])
+                if dlc > 8 or (not remote and len(payload) != dlc):
+                    raise ValueError("length")
+                self._frames.append(can.Message(timestamp=time.time(), arbitration_id=frame_id,
+                                                is_extended_id=kind in ("T", "R"), is_remote_frame=remote,
+                                                dlc=dlc, data=payload, channel=self.channel_info))
+            else:
+                self._replies.append(line)
+        except (ValueError, IndexError, UnicodeDecodeError):
+            self.bad_lines += 1
+
+    def _fill(self, timeout: float | None) -> None:
+        ready, _, _ = select.select([self.sock], [], [], timeout)
+        if not ready:
+            return
+        try:
+            chunk = self.sock.recv(65536)
+        except BlockingIOError:
+            return
+        except OSError as exc:
+            raise can.CanOperationError(f"SLCAN socket: {exc}") from exc
+        if not chunk:
+            raise can.CanOperationError("the SLCAN peer closed the connection")
+        lines = (self._buffer + chunk).replace(b"\a", b"\r").split(b"\r")
+        self._buffer = lines.pop()
+        for line in lines:
+            if line:
+                self._parse(line.strip(b"\n"))
+
+    def _recv_internal(self, timeout: float | None):
+        deadline = None if timeout is None else time.monotonic() + timeout
+        while not self._frames:
+            remaining = None if deadline is None else max(0.0, deadline - time.monotonic())
+            self._fill(remaining)
+            if deadline is not None and time.monotonic() >= deadline and not self._frames:
+                break
+        return (self._frames.popleft(), False) if self._frames else (None, False)
+
+    def get_version(self, timeout: float) -> tuple[int | None, int | None]:
+        """SLCAN 'V': (hardware, software) version, or (None, None) without an answer in time."""
+        self._write(b"V\r")
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            while self._replies:
+                reply = self._replies.popleft()
+                if reply.startswith(b"V") and len(reply) >= 5:
+                    return int(reply[1:3]), int(reply[3:5])
+            self._fill(max(0.0, deadline - time.monotonic()))
+        return None, None
+
+    def fileno(self) -> int:
+        return self.sock.fileno()
+
+    def shutdown(self) -> None:
+        try:
+            self._write(b"C\r")
+        except can.CanError:
+            pass
+        self.sock.close()
+        super().shutdown()

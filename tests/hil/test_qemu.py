@@ -1,0 +1,67 @@
+"""The real Cortex-M4 image under QEMU (netduinoplus2) in the loop over SLCAN: it reproduces the host C
+tick for tick, and a corrupt store sector puts it in the FAULT state (issue 5, first part)."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from mrseat import canmsg
+from mrseat.analysis.firmware import prepare, run_loop
+from mrseat.control import core
+from mrseat.control.impl import make_controller
+from mrseat.link.store import store_image
+from mrseat.physics.scenarios import build
+from mrseat.units import INCH, LB
+from mrseat_hil.link import PlantLink
+from mrseat_hil.qemu import QemuNode, qemu_available
+
+ok, reason = qemu_available()
+pytestmark = pytest.mark.skipif(not ok, reason=reason)
+
+
+@pytest.fixture(scope="module")
+def drop(settings):
+    scenario = build("drop-tower", {"payload_mass": 340 * LB, "drop_height": 35 * INCH})
+    fw, params, lut = prepare(scenario, "ttc", settings)
+    return fw, params, lut, 1.0 / float(params.ctl_rate_hz)
+
+
+def test_image_under_qemu_reproduces_the_host_c_tick_for_tick(drop, settings, tmp_path):
+    fw, params, lut, tick_s = drop
+    host = run_loop(fw, make_controller("c", params, lut), settings, tick_s, 0.03)
+    node = QemuNode(params, lut, tmp_path)
+    try:
+        bus = node.open_plant_bus()
+        link = PlantLink(bus, tick_s, 2.0, None)
+        image = run_loop(fw, link, settings, tick_s, 0.03)
+        bus.shutdown()
+    finally:
+        node.stop()
+    assert len(image.tick_t_s) == len(host.tick_t_s) > 200
+    for key in host.ticks:
+        np.testing.assert_array_equal(image.ticks[key], host.ticks[key], err_msg=key)
+    assert link.stats.frames_lost == 0 and link.stats.frames_late == 0
+    assert int(image.ticks["mode"][-1]) == core.MODE_STROKING
+
+
+def test_corrupt_store_sector_is_a_param_fault(drop, tmp_path):
+    _, params, lut, _ = drop
+    store = bytearray(store_image(params, lut))
+    store[20] ^= 0x01  # a parameter value: the image CRC no longer matches
+    node = QemuNode(params, lut, tmp_path, store=bytes(store))
+    ms = canmsg.message_set()
+    try:
+        bus = node.open_plant_bus()
+        import can
+
+        bus.send(can.Message(arbitration_id=canmsg.SYNC, data=ms["SYNC"].pack({"tick": 0}, 0), is_extended_id=False))
+        frames = {}
+        while canmsg.COMMAND not in frames:
+            msg = bus.recv(timeout=5.0)
+            assert msg is not None, "no answer from the image"
+            frames[msg.arbitration_id] = bytes(msg.data)
+        bus.shutdown()
+    finally:
+        node.stop()
+    status = ms["STATUS"].unpack(frames[canmsg.STATUS])
+    assert status["faults"] & core.FAULT_PARAM and status["mode"] == core.MODE_FAULT
