@@ -29,13 +29,20 @@ from mrseat_hil.nodes import InProcessNode, ProcessNode, bus_arg_for_process, ma
 ROOT = Path(__file__).resolve().parents[1]
 TRANSPORTS = [("in-process, no bus", "c", None), ("virtual", "python", "virtual:bench"), ("virtual", "c", "virtual:bench"),
               ("udp loopback, one process", "c", "udp://127.0.0.1:0"),
-              ("udp loopback, separate process", "c-process", "udp://127.0.0.1:0")]
+              ("udp loopback, separate process", "c-process", "udp://127.0.0.1:0"),
+              ("slcan over tcp, image under qemu", "qemu", "qemu")]
 
 
 def controller_for(impl, url, params, lut, tick_s, workdir):
     """(controller for run_loop, closer)."""
     if url is None:
         return make_controller(impl, params, lut), lambda: None
+    if impl == "qemu":
+        from mrseat_hil.qemu import QemuNode
+
+        node = QemuNode(params, lut, workdir / "qemu")
+        plant = node.open_plant_bus()
+        return PlantLink(plant, tick_s, 2.0, None), lambda: (plant.shutdown(), node.stop())
     if impl == "c-process":
         plant_url, node_arg = bus_arg_for_process(url)
         plant = open_bus(plant_url, role="plant")

@@ -325,7 +325,9 @@ def run_campaign(path: str | Path, impl: str = "c", bus: str = "virtual", out: P
     wall = time.perf_counter() - started
     runs = [records[spec.name] for spec in campaign.runs]
     checks = [evaluate_check(c, campaign, runs) for c in campaign.checks]
-    from .report import machine, write_report
+    from mrseat.machine import machine
+
+    from .report import write_report
 
     head = {"name": campaign.name, "description": campaign.description, "file": campaign.file,
             "scenario": campaign.scenario, "impl": impl, "bus": bus, "workers": workers, "wall_s": wall,

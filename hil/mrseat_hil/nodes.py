@@ -127,6 +127,17 @@ def write_lut_file(path: Path, lut: Lut) -> Path:
     return path
 
 
+def end_process(proc: subprocess.Popen, grace_s: float = 5.0) -> tuple[str, str]:
+    """Terminate (then kill, after grace_s) a child; its remaining (stdout, stderr)."""
+    if proc.poll() is None:
+        proc.terminate()
+    try:
+        return proc.communicate(timeout=grace_s)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.communicate(timeout=grace_s)
+
+
 class ProcessNode:
     """mrseat-node in its own process. bus_arg: `udp:LOCAL:PEER` or `socketcan:IFACE`."""
 
@@ -166,14 +177,8 @@ class ProcessNode:
     def stop(self) -> dict[str, Any]:
         if self.result is not None:
             return self.result
-        if self.proc.poll() is None:
-            self.proc.terminate()
-        try:
-            out, err = self.proc.communicate(timeout=5.0)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            out, err = self.proc.communicate(timeout=5.0)
-        lines = [line for line in out.splitlines() if line.startswith("{")]
+        out, _ = end_process(self.proc)
+        lines = [line for line in (out or "").splitlines() if line.startswith("{")]
         self.result = json.loads(lines[-1]) if lines else {"exit": f"no stats (return code {self.proc.returncode})"}
         return self.result
 

@@ -21,6 +21,10 @@ from mrseat.control.params import Params
 STORE_ADDRESS = 0x080E0000
 QEMU = "qemu-system-arm"
 MACHINE = "netduinoplus2"
+CPU_HZ = 168e6  # QEMU's netduinoplus2 SYSCLK (fixed: QEMU has no RCC model), SysTick's clock source
+PROFILE_SYMBOL = "mrs_step_profile"
+PROFILE_MAGIC = 0x4D525046
+PROFILE_BINS = 512
 
 
 class QemuUnavailable(RuntimeError):
@@ -57,20 +61,48 @@ def _free_tcp_ports(n: int) -> list[int]:
             probe.close()
 
 
+def _read_until(sock: socket.socket, marker: bytes) -> bytes:
+    data = b""
+    while marker not in data:
+        chunk = sock.recv(65536)
+        if not chunk:
+            break
+        data += chunk
+    return data
+
+
+def symbol_address(elf: Path, name: str) -> int:
+    """The address of a symbol of the image (arm-none-eabi-nm)."""
+    out = subprocess.run(["arm-none-eabi-nm", str(elf)], capture_output=True, text=True, check=True).stdout
+    for line in out.splitlines():
+        parts = line.split()
+        if len(parts) == 3 and parts[2] == name:
+            return int(parts[0], 16)
+    raise QemuUnavailable(f"{elf} has no symbol {name}")
+
+
 class QemuNode:
     """The firmware image under QEMU; `url` is the plant's bus to it (slcan+tcp)."""
 
     def __init__(self, params: Params, lut: Lut, workdir: Path, ready_timeout_s: float = 10.0,
-                 image: Path | None = None, store: bytes | None = None, extra_args: tuple[str, ...] = ()):
+                 image: Path | None = None, store: bytes | None = None, extra_args: tuple[str, ...] = (),
+                 icount_shift: int | None = None):
+        """icount_shift: run with -icount (each instruction advances the virtual clock 2**shift ns) and a
+        monitor on TCP, so read_profile() can turn the image's SysTick step timings into instructions."""
         from mrseat.link.store import store_image
 
         workdir.mkdir(parents=True, exist_ok=True)
         self.image = Path(image) if image is not None else image_path()
         self.store_file = workdir / "store.bin"
         self.store_file.write_bytes(store if store is not None else store_image(params, lut))
-        self.can_port, self.mavlink_port = _free_tcp_ports(2)
+        self.can_port, self.mavlink_port, self.monitor_port = _free_tcp_ports(3)
         chardev = "tcp:127.0.0.1:{},server=on,wait=off,nodelay=on"
-        self.command = [QEMU, "-M", MACHINE, "-display", "none", "-monitor", "none", "-no-reboot",
+        self.icount_shift = icount_shift
+        timing: list[str] = ["-monitor", "none"]
+        if icount_shift is not None:
+            timing = ["-icount", f"shift={int(icount_shift)},align=off,sleep=off",
+                      "-monitor", f"tcp:127.0.0.1:{self.monitor_port},server=on,wait=off"]
+        self.command = [QEMU, "-M", MACHINE, "-display", "none", *timing, "-no-reboot",
                         "-kernel", str(self.image),
                         "-device", f"loader,file={self.store_file},addr={STORE_ADDRESS:#x},force-raw=on",
                         "-serial", chardev.format(self.can_port), "-serial", chardev.format(self.mavlink_port),
@@ -105,6 +137,54 @@ class QemuNode:
             raise QemuUnavailable(f"the image under {QEMU} did not answer SLCAN 'V' within {self.ready_timeout_s:g} s")
         return bus
 
+    def read_memory(self, address: int, words: int) -> list[int]:
+        """32-bit words of the guest's memory, through the QEMU monitor (HMP `xp`)."""
+        if self.icount_shift is None:
+            raise QemuUnavailable("the monitor is only opened with icount_shift")
+        with socket.create_connection(("127.0.0.1", self.monitor_port), timeout=5.0) as mon:
+            mon.settimeout(5.0)
+            text = _read_until(mon, b"(qemu) ")
+            mon.sendall(f"xp /{words}wx {address:#x}\n".encode())
+            text = _read_until(mon, b"(qemu) ").decode(errors="replace")
+        values = []
+        for line in text.splitlines():
+            if ":" in line and line.strip().startswith(("0", "1", "2", "3", "4", "5", "6", "7", "8", "9")):
+                values += [int(v, 16) for v in line.split(":", 1)[1].split()]
+        if len(values) != words:
+            raise QemuUnavailable(f"monitor answered {len(values)} words for {words}: {text[-200:]!r}")
+        return values
+
+    def read_profile(self) -> dict[str, Any]:
+        """The image's step profile (port/stm32f405/mrs_profile.h) in instructions: exact up to one SysTick
+        count, i.e. 1e9 / (CPU_HZ * 2**shift) instructions, since under -icount the virtual clock SysTick
+        counts advances 2**shift ns per instruction."""
+        address = symbol_address(self.image, PROFILE_SYMBOL)
+        header = 7
+        words = self.read_memory(address, header + PROFILE_BINS // 2)
+        magic, steps, low, high, sum_lo, sum_hi, overflow = words[:header]
+        if magic != PROFILE_MAGIC:
+            raise QemuUnavailable(f"{PROFILE_SYMBOL} at {address:#x} has magic {magic:#x}, not {PROFILE_MAGIC:#x}")
+        bins = []
+        for word in words[header:]:
+            bins += [word & 0xFFFF, word >> 16]  # little-endian uint16 pairs
+        per_count = 1e9 / (CPU_HZ * 2 ** self.icount_shift)
+        median_counts = None
+        if steps:
+            seen = 0
+            for counts, n in enumerate(bins):
+                seen += n
+                if seen * 2 >= steps:
+                    median_counts = counts
+                    break
+        return {"steps": steps, "instructions_per_count": per_count,
+                "instructions_min": low * per_count if steps else None,
+                "instructions_max": high * per_count if steps else None,
+                "instructions_mean": ((sum_hi << 32) | sum_lo) / steps * per_count if steps else None,
+                "instructions_median": median_counts * per_count if median_counts is not None else None,
+                "resolution_instructions": per_count, "overflow": overflow,
+                "method": f"qemu -icount shift={self.icount_shift}: SysTick counts of {CPU_HZ / 1e6:g} MHz read around "
+                          "each mrs_node_step"}
+
     def service(self) -> None:  # the image steps by itself on each SYNC
         return None
 
@@ -114,13 +194,9 @@ class QemuNode:
     def stop(self) -> dict[str, Any]:
         if getattr(self, "result", None) is not None:
             return self.result
-        if self.proc.poll() is None:
-            self.proc.terminate()
-        try:
-            _, err = self.proc.communicate(timeout=5.0)
-        except subprocess.TimeoutExpired:
-            self.proc.kill()
-            _, err = self.proc.communicate(timeout=5.0)
+        from .nodes import end_process
+
+        _, err = end_process(self.proc)
         self.result = {"exit": "stopped", "returncode": self.proc.returncode, "stderr": (err or "")[-500:]}
         return self.result
 

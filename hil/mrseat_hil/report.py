@@ -1,25 +1,11 @@
 """The campaign report (Markdown): the criteria, a summary table, the checks, one plot per run."""
 from __future__ import annotations
 
-import os
-import platform
 from pathlib import Path
 from typing import Any
 
 from mrseat.physics.injury import load_criteria
 from mrseat.units import G, INCH
-
-
-def machine() -> dict[str, Any]:
-    cpu = platform.processor() or ""
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {"platform": platform.platform(), "cpu": cpu, "cpus": os.cpu_count(), "python": platform.python_version()}
 
 
 def _f(value: Any, fmt: str, scale: float = 1.0) -> str:
@@ -52,7 +38,7 @@ def write_report(out: Path, results: dict[str, Any]) -> Path:
     lines = [f"# Campaign {head['name']}", "", head["description"], "",
              f"- file: `{head['file']}`; scenario `{head['scenario']}`; controller `{head['impl']}` on bus `{head['bus']}`",
              f"- {head['runs']} runs in {head['wall_s']:.1f} s wall ({head['workers']} worker(s)) on "
-             f"{head['machine']['cpu']} ({head['machine']['cpus']} CPUs), {head['date']}",
+             f"{head['machine']['cpu_model']} ({head['machine']['cpu_count']} CPUs), {head['date']}",
              f"- errors: {head['errors']}; checks passed: {'yes' if head['checks_passed'] else 'NO'}"
              + (f"; expected outcomes met: {head['expected_outcomes_met']}/{head['expected_outcomes']}"
                 if head["expected_outcomes"] else ""), ""]

@@ -382,6 +382,23 @@ def _get(inputs: Any, name: str) -> Any:
 
 # ---------------------------------------------------------------------------------------- controller
 
+def configured(lib: ctypes.CDLL, params_values: Mapping[str, Any] | None, lut: Any, params_crc: int | None):
+    """(MrsParams, MrsLut, pointer to it, params CRC) from the generated defaults with overrides: what
+    mrs_init and mrs_node_init take. The caller keeps the MrsLut alive: the core holds a pointer to it."""
+    params = MrsParams()
+    lib.mrs_params_defaults(ctypes.byref(params))
+    for key, value in (params_values or {}).items():
+        _set_param(params, key, value)
+    if lut is None:
+        lut_ptr = lib.mrs_host_lut()
+        table = lut_ptr.contents
+    else:
+        table = lut_struct(lut)
+        lut_ptr = ctypes.pointer(table)
+    crc = int(lib.mrs_params_crc(ctypes.byref(params))) if params_crc is None else int(params_crc) & 0xFFFFFFFF
+    return params, table, lut_ptr, crc
+
+
 class CController:
     """The C core behind the interface of the Python mirror: step(Inputs) -> Outputs.
 
@@ -395,18 +412,7 @@ class CController:
     def __init__(self, params_values: Mapping[str, Any] | None = None, lut: Any = None, *,
                  params_crc: int | None = None, library: str | Path | None = None):
         self._lib = lib = load_library(library)
-        self.params = MrsParams()
-        lib.mrs_params_defaults(ctypes.byref(self.params))
-        for key, value in (params_values or {}).items():
-            _set_param(self.params, key, value)
-        if lut is None:
-            self._lut_ptr = lib.mrs_host_lut()
-            self.lut = self._lut_ptr.contents
-        else:
-            self.lut = lut_struct(lut)
-            self._lut_ptr = ctypes.pointer(self.lut)
-        self.params_crc = (int(lib.mrs_params_crc(ctypes.byref(self.params))) if params_crc is None
-                           else int(params_crc) & 0xFFFFFFFF)
+        self.params, self.lut, self._lut_ptr, self.params_crc = configured(lib, params_values, lut, params_crc)
         size = int(lib.mrs_state_size())
         self._state = (ctypes.c_uint64 * ((size + 7) // 8))()  # 8-byte aligned: the state holds a pointer
         self._in = MrsInputs()

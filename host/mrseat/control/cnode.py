@@ -13,17 +13,9 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
-from .cimpl import (
-    NODE_STATS,
-    MrsFrame,
-    MrsNodeStats,
-    MrsParams,
-    _set_param,
-    load_library,
-    lut_struct,
-)
+from .cimpl import NODE_STATS, MrsFrame, MrsNodeStats, configured, load_library
 
-MAX_OUT = 2  # MRS_NODE_MAX_OUT: COMMAND and STATUS
+MAX_OUT = 2  # MRS_NODE_MAX_OUT: STATUS and COMMAND
 FRAME_DATA = 8
 
 
@@ -39,18 +31,7 @@ class CNode:
     def __init__(self, params_values: Mapping[str, Any] | None = None, lut: Any = None, *,
                  params_crc: int | None = None, library: str | Path | None = None):
         self._lib = lib = load_library(library)
-        self.params = MrsParams()
-        lib.mrs_params_defaults(ctypes.byref(self.params))
-        for key, value in (params_values or {}).items():
-            _set_param(self.params, key, value)
-        if lut is None:
-            self._lut_ptr = lib.mrs_host_lut()
-            self.lut = self._lut_ptr.contents
-        else:
-            self.lut = lut_struct(lut)  # kept alive here: the core holds a pointer to it
-            self._lut_ptr = ctypes.pointer(self.lut)
-        self.params_crc = (int(lib.mrs_params_crc(ctypes.byref(self.params))) if params_crc is None
-                           else int(params_crc) & 0xFFFFFFFF)
+        self.params, self.lut, self._lut_ptr, self.params_crc = configured(lib, params_values, lut, params_crc)
         size = int(lib.mrs_node_size())
         self._node = (ctypes.c_uint64 * ((size + 7) // 8))()  # 8-byte aligned: the core state holds a pointer
         self._frame = MrsFrame()
