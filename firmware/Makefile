@@ -4,7 +4,7 @@
 #               (--impl c), and build/host/mrseat-node (host-node)
 #   host-node   build/host/mrseat-node: the host firmware executable (CAN over UDP or SocketCAN)
 #   host-tests  build and run tests/*.c under AddressSanitizer + UndefinedBehaviorSanitizer
-#   stm32f405   build/stm32f405/mrseat.elf + .bin (+ .map) for the STM32F405 (Cortex-M4F)
+#   stm32f405   build/stm32f405/mrseat.elf + .bin (+ .map) for the STM32F405 (Cortex-M4F), sealed (image size + CRC)
 #   size        arm-none-eabi-size of the core + generated objects and of the whole image
 #   cppcheck    static analysis of core + gen + port
 #   fuzz        libFuzzer targets tests/fuzz/*.c (clang), each run FUZZ_SECONDS on a copy of its seed corpus
@@ -12,7 +12,8 @@
 #
 # Variables a caller may set: BUILD (output directory), GEN_DIR (generated units), HOST_CC, ARM_PREFIX,
 # ARM_OPT (cross optimisation, default -Os), ARM_LDEXTRA (extra link flags of the image), FUZZ_CC (clang),
-# FUZZ_SECONDS (per fuzzer, default 20).
+# FUZZ_SECONDS (per fuzzer, default 20), SEAL_PYTHON (runs tools/seal_image.py; default the venv's python, else
+# python3).
 
 FW_DIR := $(patsubst %/,%,$(dir $(abspath $(lastword $(MAKEFILE_LIST)))))
 CORE_DIR ?= $(FW_DIR)/core
@@ -38,7 +39,11 @@ CSTD := -std=c99
 WARN := -Wall -Wextra -Werror -Wconversion -Wdouble-promotion -Wshadow -pedantic
 FPFLAGS := -ffp-contract=off -fno-math-errno
 DEPFLAGS = -MMD -MP
-INC := -I$(CORE_DIR) -I$(GEN_DIR) -I$(COMMON_PORT)
+# gen/mavlink: the header-only MAVLink C of `mrseat codegen` (config/mavlink/mrseat.xml), included by
+# port/common/mrs_mavlink.h alone, which switches off around that include the diagnostics the mavgen headers do not
+# pass (-Wpedantic, -Wconversion, -Wsign-conversion, -Wfloat-conversion,
+# -Waddress-of-packed-member); everything else keeps the full set.
+INC := -I$(CORE_DIR) -I$(GEN_DIR) -I$(COMMON_PORT) -I$(GEN_DIR)/mavlink
 
 CORE_SRCS := $(wildcard $(CORE_DIR)/*.c)
 GEN_SRCS := $(wildcard $(GEN_DIR)/*.c)
@@ -151,10 +156,19 @@ ARM_PORT_OBJS := $(patsubst $(STM32_PORT)/%.c,$(ARM_OBJ)/port/%.o,$(STM32_SRCS))
 ELF := $(BUILD)/stm32f405/mrseat.elf
 BIN := $(BUILD)/stm32f405/mrseat.bin
 
+# The image header (port/stm32f405/mrs_image.h) gets its size and CRC after linking: tools/seal_image.py (standard
+# library only) seals the ELF in place with objcopy --update-section and writes the sealed .bin; the ELF is linked
+# under a temporary name and renamed once sealed, so mrseat.elf is never an unsealed image.
+SEAL := $(FW_DIR)/tools/seal_image.py
+SEAL_PYTHON ?= $(if $(wildcard $(FW_DIR)/../.venv/bin/python),$(FW_DIR)/../.venv/bin/python,python3)
+
 stm32f405: $(ELF) $(BIN)
 
-$(ELF): $(ARM_CORE_GEN_OBJS) $(ARM_COMMON_OBJS) $(ARM_PORT_OBJS) $(LDSCRIPT)
-	$(ARM_CC) $(ARM_LDFLAGS) $(ARM_LDEXTRA) -o $@ $(ARM_PORT_OBJS) $(ARM_COMMON_OBJS) $(ARM_CORE_GEN_OBJS) -lm -lc -lgcc
+$(ELF): $(ARM_CORE_GEN_OBJS) $(ARM_COMMON_OBJS) $(ARM_PORT_OBJS) $(LDSCRIPT) $(SEAL)
+	$(ARM_CC) $(ARM_LDFLAGS) $(ARM_LDEXTRA) -o $@.tmp $(ARM_PORT_OBJS) $(ARM_COMMON_OBJS) $(ARM_CORE_GEN_OBJS) -lm -lc -lgcc
+	$(SEAL_PYTHON) $(SEAL) --objcopy $(ARM_OBJCOPY) --bin $(BIN) $@.tmp
+	mv -f $@.tmp $@
+# Written by the seal step; regenerated from the sealed ELF if it goes missing.
 $(BIN): $(ELF)
 	$(ARM_OBJCOPY) -O binary $< $@
 
@@ -191,22 +205,27 @@ size: $(ELF) $(STATE_PROBE)
 # ---------------------------------------------------------------- static analysis
 # No suppression is needed for the cantools output as generated today (cantools 45); if a future cantools
 # version trips a style check, suppress that check for $(GEN_DIR)/mrs_can_gen.c only, here, with the reason.
+# The mavgen headers (gen/mavlink, included by port/common/mrs_mavlink.h) are read, so the files that include them are
+# analysed with the real MAVLink types, but nothing is reported inside them: upstream code that trips uninitvar,
+# invalidPointerCast and knownConditionTrueFalse. Reading them costs about 10 s per including file: -j4.
 CPPCHECK_FLAGS := --std=c99 --enable=warning,style,performance,portability --error-exitcode=1 --inline-suppr \
-                  --quiet -I$(CORE_DIR) -I$(GEN_DIR) -I$(COMMON_PORT) -D__GNUC__ -D__ARM_ARCH_7EM__
+                  --quiet -I$(CORE_DIR) -I$(GEN_DIR) -I$(COMMON_PORT) -I$(GEN_DIR)/mavlink \
+                  --suppress='*:$(GEN_DIR)/mavlink/*' -j4 -D__GNUC__ -D__ARM_ARCH_7EM__
 # The host executable once more as on Linux, so its SocketCAN part is analysed too.
 cppcheck:
 	$(CPPCHECK) $(CPPCHECK_FLAGS) $(CORE_SRCS) $(GEN_SRCS) $(COMMON_SRCS) $(wildcard $(HOST_PORT)/*.c) $(STM32_SRCS)
 	$(CPPCHECK) $(CPPCHECK_FLAGS) -D__linux__ $(HOST_NODE_SRCS)
 
 # ---------------------------------------------------------------- fuzzing (libFuzzer; not part of `all`)
-# tests/fuzz/fuzz_slcan.c (SLCAN bytes -> mrs_slcan -> mrs_node -> mrs_slcan_encode) and fuzz_node.c (raw
-# frame records -> mrs_node), linked with core + gen + port/common built the same way. -fno-sanitize-recover:
+# tests/fuzz/fuzz_slcan.c (SLCAN bytes -> mrs_slcan -> mrs_node -> mrs_slcan_encode), fuzz_node.c (raw
+# frame records -> mrs_node) and fuzz_mavlink.c (USART bytes -> mrs_mavlink, polled; seeds from
+# tests/fuzz/make_mavlink_corpus.py), linked with core + gen + port/common built the same way. -fno-sanitize-recover:
 # a UBSan finding stops the run like an ASan one. The warning set applies to everything but gen/, whose cantools
 # output passes floats to its double helpers (clang's -Wdouble-promotion flags the argument, gcc's does not;
 # gen is held to the set by the gcc builds). Each fuzzer runs FUZZ_SECONDS on a copy of
 # tests/fuzz/corpus/NAME in $(BUILD)/fuzz/corpus/NAME (libFuzzer adds its new inputs there, never to the
 # repository); a crash, a leak, a hang over 5 s or 1 GB of RSS fails the target, with the input saved as
-# $(BUILD)/fuzz/fuzz_NAME-crash-* (reproduce: $(BUILD)/fuzz/fuzz_NAME FILE). `make -j2 fuzz` runs both at once.
+# $(BUILD)/fuzz/fuzz_NAME-crash-* (reproduce: $(BUILD)/fuzz/fuzz_NAME FILE). `make -j3 fuzz` runs them at once.
 FUZZ_CC ?= clang
 FUZZ_SECONDS ?= 20
 FUZZ_DIR := $(TEST_DIR)/fuzz
@@ -216,10 +235,11 @@ FUZZ_OBJ := $(BUILD)/fuzz/obj
 FUZZ_LIB_OBJS := $(patsubst $(CORE_DIR)/%.c,$(FUZZ_OBJ)/core/%.o,$(CORE_SRCS)) \
                  $(patsubst $(GEN_DIR)/%.c,$(FUZZ_OBJ)/gen/%.o,$(GEN_SRCS)) \
                  $(patsubst $(COMMON_PORT)/%.c,$(FUZZ_OBJ)/common/%.o,$(COMMON_SRCS))
-FUZZ_NAMES := slcan node
+FUZZ_NAMES := slcan node mavlink
 FUZZ_BINS := $(patsubst %,$(BUILD)/fuzz/fuzz_%,$(FUZZ_NAMES))
 FUZZ_RUN_FLAGS := -max_total_time=$(FUZZ_SECONDS) -timeout=5 -rss_limit_mb=1024 -print_final_stats=1
 FUZZ_DICT_slcan := -dict=$(FUZZ_DIR)/slcan.dict
+FUZZ_DICT_mavlink := -dict=$(FUZZ_DIR)/mavlink.dict
 FUZZ_RUNS := $(patsubst %,fuzz-run-%,$(FUZZ_NAMES))
 
 .PHONY: fuzz fuzz-build $(FUZZ_RUNS)

@@ -8,6 +8,8 @@ from pathlib import Path
 
 from .codegen.cli import add_parser as _codegen_parser, run as cmd_codegen
 from .fw import add_parser as _fw_parser, run as cmd_fw
+from .link.flash_cli import add_parser as _flash_parser, run as cmd_flash
+from .link.params_cli import add_parser as _params_parser, run as cmd_params
 from .config import ConfigError
 from .physics.absorber import ABSORBER_MODELS, DEVICES
 from .physics.occupant import OCCUPANTS
@@ -108,6 +110,10 @@ def _verify_parser(sub) -> None:
     b.add_argument("--no-closed-loop", action="store_true", help="skip the closed-loop drops")
     b.add_argument("--json", action="store_true")
     b.add_argument("--config", metavar="DIR", type=Path)
+    pil = tool.add_parser("pil", help="processor in the loop: the Cortex-M4 image under QEMU against the host C build, "
+                          "MAVLink parameter round trip, instructions per step")
+    pil.add_argument("--json", action="store_true")
+    pil.add_argument("--out", type=Path, metavar="DIR", help="keep QEMU's files here (default: a temporary directory)")
 
 
 def _campaign_parser(sub) -> None:
@@ -151,6 +157,8 @@ def build_parser() -> argparse.ArgumentParser:
     _codegen_parser(sub)
     _verify_parser(sub)
     _fw_parser(sub)
+    _flash_parser(sub)
+    _params_parser(sub)
     _campaign_parser(sub)
     _can_parser(sub)
     return parser
@@ -334,6 +342,25 @@ def cmd_absorber(args) -> int:
 def cmd_verify(args) -> int:
     from .verify import CLOSED_LOOP_CASES, b2b
 
+    if args.tool == "pil":
+        from mrseat_hil.pil import verify_pil
+        from mrseat_hil.qemu import QemuUnavailable
+
+        try:
+            report = verify_pil(args.out)
+        except QemuUnavailable as exc:
+            print(f"mrseat verify pil: {exc}", file=sys.stderr)
+            return 3
+        if args.json:
+            print(to_json(report))
+        else:
+            print(f"{report['ticks']} ticks: max |dI| {report['max_abs_current_diff_A']:.3g} A, mode mismatches "
+                  f"{report['mode_mismatches']}; parameter round trip {report['param_roundtrip']}, out-of-range "
+                  f"refused {report['out_of_range_rejected']}; instructions per step median "
+                  f"{report['instructions_per_step_median']:.0f}, max {report['instructions_per_step_max']:.0f} "
+                  f"({report['instructions_method']}): {'PASS' if report['pass'] else 'FAIL'}")
+        return 0 if report["pass"] else 1
+
     if args.ticks < 1:
         raise UsageError("--ticks must be at least 1")
     report = b2b(args.ticks, args.seed, () if args.no_closed_loop else CLOSED_LOOP_CASES, args.config)
@@ -412,7 +439,8 @@ def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     commands = {"sim": cmd_sim, "tune": cmd_tune, "absorber": cmd_absorber, "codegen": cmd_codegen,
-                "verify": cmd_verify, "fw": cmd_fw, "campaign": cmd_campaign, "can": cmd_can}
+                "verify": cmd_verify, "fw": cmd_fw, "flash": cmd_flash, "params": cmd_params,
+                "campaign": cmd_campaign, "can": cmd_can}
     try:
         return commands[args.command](args)
     except (InputError, UsageError) as exc:

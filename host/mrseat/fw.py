@@ -1,4 +1,5 @@
-"""`mrseat fw build --target {host,stm32f405}` and `mrseat fw size --target stm32f405 [--json]`.
+"""`mrseat fw build --target {host,stm32f405}`, `mrseat fw size --target stm32f405 [--json]` and
+`mrseat fw check IMAGE [--json]` (the checks `mrseat flash` runs first: mrseat.link.image).
 
 Both drive firmware/Makefile. build: host = build/host/libmrseat.so (the ctypes library of
 `--impl c`), stm32f405 = build/stm32f405/mrseat.elf + .bin. size: arm-none-eabi-size of the core +
@@ -49,6 +50,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     s.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD, metavar="DIR",
                    help="output directory (default: firmware/build)")
     s.add_argument("--json", action="store_true", help="print the figures as JSON")
+    from .link.flash_cli import add_check_parser
+
+    add_check_parser(verbs)
     return p
 
 
@@ -170,6 +174,10 @@ def _print_size(record: dict) -> None:
 
 
 def run(args) -> int:
+    if args.fw_command == "check":
+        from .link.flash_cli import run_check
+
+        return run_check(args)
     try:
         if args.fw_command == "build":
             for path in build(args.target, args.build_dir):

@@ -41,11 +41,19 @@ def f32_bits(x: float) -> int:
 
 def test_generated_files_are_current(tmp_path):
     fresh = generate(CONFIG, tmp_path)
-    names = sorted(p.name for p in fresh)
+    names = sorted(p.name for p in fresh if p.parent == tmp_path)
     assert names == ["mrs_can_crc_gen.c", "mrs_can_crc_gen.h", "mrs_can_gen.c", "mrs_can_gen.h",
                      "mrs_lut_gen.c", "mrs_params_gen.c"]
-    stale = [p.name for p in fresh if not (GEN / p.name).is_file() or (GEN / p.name).read_bytes() != p.read_bytes()]
-    assert not stale, f"firmware/gen is stale ({stale}): run `mrseat codegen --out firmware/gen`"
+    # the MAVLink C of config/mavlink/mrseat.xml (mavgen): header-only, in firmware/gen/mavlink/
+    mavlink = {p.relative_to(tmp_path).as_posix() for p in fresh if p.parent != tmp_path}
+    assert {"mavlink/protocol.h", "mavlink/mrseat/mavlink.h", "mavlink/mrseat/mavlink_msg_mrseat_status.h",
+            "mavlink/common/mavlink_msg_param_set.h"} <= mavlink
+    assert all(name.startswith("mavlink/") and name.endswith(".h") for name in mavlink)
+    assert not any(name.endswith("testsuite.h") for name in mavlink)
+    relative = [p.relative_to(tmp_path) for p in fresh]
+    stale = [str(r) for r in relative
+             if not (GEN / r).is_file() or (GEN / r).read_bytes() != (tmp_path / r).read_bytes()]
+    assert not stale, f"firmware/gen is stale ({stale[:5]}...): run `mrseat codegen --out firmware/gen`"
 
 
 def test_output_is_deterministic_and_bannered():
@@ -72,6 +80,38 @@ def test_check_flag(tmp_path, capsys):
     listed = capsys.readouterr().out
     assert "mrs_lut_gen.c: differs" in listed and "mrs_old_gen.c: generated file no longer produced" in listed
     assert "notes.txt" not in listed
+
+
+def test_check_flag_covers_the_mavlink_headers(tmp_path, capsys):
+    """A hand edit of a mavgen header, a deleted one, and a bannered header mavgen no longer writes are stale."""
+    parser = argparse.ArgumentParser()
+    cli.add_parser(parser.add_subparsers(dest="command"))
+    out = tmp_path / "gen"
+    assert cli.run(parser.parse_args(["codegen", "--config", str(CONFIG), "--out", str(out)])) == 0
+    printed = capsys.readouterr().out
+    assert f"{out / 'mavlink'}/ (" in printed  # one line for the directory, not 230
+    args = parser.parse_args(["codegen", "--config", str(CONFIG), "--out", str(out), "--check"])
+    assert cli.run(args) == 0
+    status = out / "mavlink" / "mrseat" / "mavlink_msg_mrseat_status.h"
+    status.write_text(status.read_text().replace("MRSEAT_STATUS_LEN 37", "MRSEAT_STATUS_LEN 38"))
+    (out / "mavlink" / "common" / "mavlink_msg_param_set.h").unlink()
+    (out / "mavlink" / "common" / "mavlink_msg_gone.h").write_text(f"/* {BANNER}\n */\n")
+    (out / "mavlink" / "README.txt").write_text("not ours\n")
+    capsys.readouterr()
+    assert cli.run(args) == 1
+    listed = capsys.readouterr().out
+    assert "mavlink_msg_mrseat_status.h: differs" in listed
+    assert "mavlink_msg_param_set.h: missing" in listed
+    assert "mavlink_msg_gone.h: generated file no longer produced" in listed
+    assert "README.txt" not in listed
+
+
+def test_mavlink_headers_are_bannered_and_undated():
+    files = render(CONFIG)
+    version = files["mavlink/mrseat/version.h"]
+    assert re.search(r'#define MAVLINK_BUILD_DATE "pymavlink [^"]+"', version)
+    assert "from: config/mavlink/mrseat.xml" in files["mavlink/protocol.h"]
+    assert "#define MAVLINK_MSG_ID_MRSEAT_STATUS 42100" in files["mavlink/mrseat/mavlink_msg_mrseat_status.h"]
 
 
 # ------------------------------------------------------------------------------------ params.toml

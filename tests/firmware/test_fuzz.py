@@ -1,8 +1,8 @@
 """Fuzzing of the board's input paths on the host (libFuzzer, clang from Debian packages).
 
 Garbage bytes, malformed SLCAN lines and oversize frames through the USART codec into the CAN node
-(firmware/tests/fuzz/fuzz_slcan.c), and arbitrary frame records into the node and the core
-(fuzz_node.c), under AddressSanitizer + UndefinedBehaviorSanitizer, each for a bounded time from the
+(firmware/tests/fuzz/fuzz_slcan.c), arbitrary frame records into the node and the core
+(fuzz_node.c), and MAVLink bytes into the parameter endpoint (fuzz_mavlink.c), under AddressSanitizer + UndefinedBehaviorSanitizer, each for a bounded time from the
 seed corpora in firmware/tests/fuzz/corpus/: no crash, no hang (-timeout=5), no invariant broken.
 `make -C firmware fuzz` builds into a temporary directory here and fuzzes a copy of each corpus there,
 so the repository's corpus is never written.
@@ -21,7 +21,7 @@ from mrseat import fw
 FIRMWARE = fw.FIRMWARE_DIR
 CORPUS = FIRMWARE / "tests" / "fuzz" / "corpus"
 FUZZ_SECONDS = 15
-FUZZERS = ("slcan", "node")
+FUZZERS = ("slcan", "node", "mavlink")
 
 
 def _snapshot(directory: Path) -> dict[str, bytes]:
@@ -45,7 +45,7 @@ def test_fuzzers_find_no_crash_and_no_hang(tmp_path):
     assert proc.returncode == 0, tail
     assert "ERROR: libFuzzer" not in output and "runtime error" not in output, tail
 
-    # both fuzzers ran from their seed corpus and executed inputs
+    # every fuzzer ran from its seed corpus and executed inputs
     executed = [int(n) for n in re.findall(r"^stat::number_of_executed_units:\s+(\d+)$", output, re.MULTILINE)]
     assert len(executed) == len(FUZZERS), tail
     assert all(n > 1000 for n in executed), executed

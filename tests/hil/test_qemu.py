@@ -65,3 +65,21 @@ def test_corrupt_store_sector_is_a_param_fault(drop, tmp_path):
         node.stop()
     status = ms["STATUS"].unpack(frames[canmsg.STATUS])
     assert status["faults"] & core.FAULT_PARAM and status["mode"] == core.MODE_FAULT
+
+
+def test_verify_pil_contract(capsys):
+    """`mrseat verify pil --json`: issue 5's contract keys; >= 200 ticks equal to the host C build, a parameter
+    round trip and an out-of-range refusal over MAVLink, and at most 3000 instructions a step on the M4."""
+    import json
+
+    from mrseat.cli import main
+
+    code = main(["verify", "pil", "--json"])
+    report = json.loads(capsys.readouterr().out)
+    for key in ("ticks", "max_abs_current_diff_A", "param_roundtrip", "out_of_range_rejected",
+                "instructions_per_step_max", "instructions_per_step_median"):
+        assert key in report, key
+    assert code == 0 and report["pass"]
+    assert report["ticks"] >= 200 and report["max_abs_current_diff_A"] == 0.0
+    assert report["param_roundtrip"] and report["out_of_range_rejected"]
+    assert 0 < report["instructions_per_step_median"] <= report["instructions_per_step_max"] <= 3000

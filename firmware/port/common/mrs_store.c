@@ -268,3 +268,91 @@ mrs_store_status_t mrs_store_load(const uint8_t *image, uint32_t size, mrs_param
     *params_crc = rd_u32(image, MRS_STORE_HEADER_SIZE + 4u * n_params);
     return MRS_STORE_OK;
 }
+
+/* ------------------------------------------------------------------ write */
+
+static void wr_u16(uint8_t *p, uint32_t off, uint16_t value)
+{
+    p[off] = (uint8_t)(value & 0xFFu);
+    p[off + 1u] = (uint8_t)(value >> 8);
+}
+
+static void wr_u32(uint8_t *p, uint32_t off, uint32_t value)
+{
+    p[off] = (uint8_t)(value & 0xFFu);
+    p[off + 1u] = (uint8_t)((value >> 8) & 0xFFu);
+    p[off + 2u] = (uint8_t)((value >> 16) & 0xFFu);
+    p[off + 3u] = (uint8_t)(value >> 24);
+}
+
+static uint32_t f32_to_bits(float value)
+{
+    uint32_t bits;
+    (void)memcpy(&bits, &value, sizeof bits);
+    return bits;
+}
+
+uint32_t mrs_store_write(const mrs_params_t *params, const mrs_lut_t *lut, uint8_t *image, uint32_t size)
+{
+    uint32_t content;
+    uint32_t off;
+    uint32_t n;
+    uint32_t k;
+    uint16_t i;
+    if (params == NULL || lut == NULL || image == NULL) {
+        return 0u;
+    }
+    content = mrs_store_size(lut->n_v, lut->n_m);
+    if (content == 0u || size < content) {
+        return 0u;
+    }
+    (void)memcpy(image, STORE_MAGIC, sizeof STORE_MAGIC);
+    wr_u16(image, 4u, (uint16_t)MRS_STORE_VERSION);
+    wr_u16(image, 6u, MRS_PARAM_COUNT);
+    wr_u32(image, 8u, mrs_store_table_crc());
+    off = MRS_STORE_HEADER_SIZE;
+    for (i = 0u; i < MRS_PARAM_COUNT; i++) {
+        float value = 0.0f;
+        uint32_t bits;
+        if (mrs_param_get(params, i, &value) != 0) {
+            return 0u;
+        }
+        bits = f32_to_bits(value);
+        if (!bits_finite(bits)) {
+            return 0u;
+        }
+        wr_u32(image, off, bits);
+        off += 4u;
+    }
+    wr_u32(image, off, mrs_params_crc(params));
+    off += 4u;
+    wr_u16(image, off, lut->n_v);
+    wr_u16(image, off + 2u, lut->n_m);
+    off += 4u;
+    n = (uint32_t)lut->n_v * (uint32_t)lut->n_m;
+    for (k = 0u; k < 4u + n; k++) {
+        float value;
+        uint32_t bits;
+        if (k == 0u) {
+            value = lut->v0_min_m_s;
+        } else if (k == 1u) {
+            value = lut->v0_step_m_s;
+        } else if (k == 2u) {
+            value = lut->mass_min_kg;
+        } else if (k == 3u) {
+            value = lut->mass_step_kg;
+        } else {
+            value = lut->current_A[k - 4u];
+        }
+        bits = f32_to_bits(value);
+        if (!bits_finite(bits)) {
+            return 0u;
+        }
+        wr_u32(image, off, bits);
+        off += 4u;
+    }
+    wr_u32(image, off, lut->crc);
+    off += 4u;
+    wr_u32(image, off, mrs_crc32(0u, image, off));
+    return off + 4u;
+}

@@ -1,7 +1,7 @@
 /* The parameter store: the image of the flash sector that holds the parameter set and the TTC lookup table
  * (STM32F405 sector 11, MRS_STORE_SECTOR_ADDR, MRS_STORE_SECTOR_SIZE bytes; under QEMU the host loads it there
  * with -device loader,file=store.bin,addr=0x080E0000). Written by the host (host/mrseat/link/store.py, which
- * also mirrors the reader); this file parses it. Port-independent: a pure function over bytes, no I/O, no heap,
+ * also mirrors the reader); this file parses it, and writes it for the board's own save (mrs_store_write). Port-independent: a pure function over bytes, no I/O, no heap,
  * no globals. Every multi-byte value is little-endian and read byte by byte (no unaligned access, the buffer is
  * never cast to a struct).
  *
@@ -65,6 +65,14 @@ typedef enum {
  * With BAD_ARG the outputs that are not NULL are written so. */
 mrs_store_status_t mrs_store_load(const uint8_t *image, uint32_t size, mrs_params_t *params, uint32_t *params_crc,
                                   mrs_lut_t *lut);
+
+/* Write the store image of a parameter set and a lookup table into image (the content only: mrs_store_size
+ * bytes; the rest of a sector is not touched), as host/mrseat/link/store.py's store_image writes it:
+ * params_crc = mrs_params_crc(params), the lut's crc as it is. Ranges are not checked (mrs_init does); what
+ * mrs_store_load would refuse is not written: a NULL argument, n_v or n_m out of 2..MAX, size smaller than
+ * the content, a non-finite parameter or table value. Returns the bytes written, or 0 (image untouched but
+ * for a partial write when a value is not finite). */
+uint32_t mrs_store_write(const mrs_params_t *params, const mrs_lut_t *lut, uint8_t *image, uint32_t size);
 
 /* The size in bytes of the content of an image with an n_v x n_m table and MRS_PARAM_COUNT parameters
  * (44 + 4 MRS_PARAM_COUNT + 4 n_v n_m); 0 when n_v or n_m is out of 2..MRS_LUT_MAX_V / MRS_LUT_MAX_M. */

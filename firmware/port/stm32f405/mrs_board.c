@@ -6,6 +6,7 @@
 
 #define HSE_HZ 8000000u
 #define HSI_HZ 16000000u
+#define EMULATED_SYSCLK_HZ 168000000u
 #define READY_SPINS 100000u /* bounded waits: a clock that does not come up is not waited for forever */
 
 static volatile uint32_t ms_count;
@@ -32,6 +33,16 @@ void mrs_board_clocks(mrs_clocks_t *clocks)
     clocks->apb1_hz = HSI_HZ;
     clocks->apb2_hz = HSI_HZ;
     clocks->pll_locked = 0u;
+    clocks->emulated = 0u;
+    if ((MRS_RCC_CR & MRS_RCC_CR_HSIRDY) == 0u) {
+        /* the HSI is on and ready out of reset on every STM32F405: a clock controller that reads 0 is an
+         * emulator without an RCC model (QEMU's netduinoplus2), whose core runs at a fixed 168 MHz */
+        clocks->sysclk_hz = EMULATED_SYSCLK_HZ;
+        clocks->apb1_hz = EMULATED_SYSCLK_HZ / 4u;
+        clocks->apb2_hz = EMULATED_SYSCLK_HZ / 2u;
+        clocks->emulated = 1u;
+        return;
+    }
     MRS_RCC_CR |= MRS_RCC_CR_HSEON;
     if (!wait_set(&MRS_RCC_CR, MRS_RCC_CR_HSERDY, MRS_RCC_CR_HSERDY)) {
         return;

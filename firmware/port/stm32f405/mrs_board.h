@@ -8,10 +8,12 @@ typedef struct {
     uint32_t sysclk_hz;
     uint32_t apb1_hz; /* USART2 */
     uint32_t apb2_hz; /* USART1 */
-    uint8_t pll_locked; /* 0: the HSE or the PLL did not come up (QEMU has no RCC model): running on the HSI */
+    uint8_t pll_locked; /* 0: the HSE or the PLL did not come up: running on the HSI */
+    uint8_t emulated;   /* 1: no clock controller answered (QEMU): the emulator's fixed 168 MHz */
 } mrs_clocks_t;
 
-/* 168 MHz from the 8 MHz HSE through the PLL when it locks within a bounded wait, else the 16 MHz HSI. */
+/* 168 MHz from the 8 MHz HSE through the PLL when it locks within a bounded wait, else the 16 MHz HSI;
+ * under an emulator without an RCC model, its fixed 168 MHz. */
 void mrs_board_clocks(mrs_clocks_t *clocks);
 /* USART1 on PA9/PA10 (SLCAN), USART2 on PA2/PA3 (MAVLink), fault LED on PC13. */
 void mrs_board_pins(void);

@@ -86,6 +86,14 @@ uint32_t mrs_usart_write(mrs_usart_t *u, const uint8_t *data, uint32_t length)
     return i;
 }
 
+uint32_t mrs_usart_tx_free(const mrs_usart_t *u)
+{
+    /* the main loop owns head, the drainer moves tail on: the room only grows between this read and a write */
+    const uint32_t head = u->tx_head;
+    const uint32_t tail = u->tx_tail;
+    return (tail - head - 1u) & TX_MASK;
+}
+
 void mrs_usart_poll_tx(mrs_usart_t *u)
 {
     /* with the interrupt masked the two drainers never interleave */

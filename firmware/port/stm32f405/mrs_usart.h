@@ -29,6 +29,8 @@ void mrs_usart_isr(mrs_usart_t *u);
 int mrs_usart_read(mrs_usart_t *u, uint8_t *byte);
 /* Queue bytes; returns how many were queued (the rest counted in tx_overflows). */
 uint32_t mrs_usart_write(mrs_usart_t *u, const uint8_t *data, uint32_t length);
+/* Bytes mrs_usart_write would queue now without refusing any (the ring keeps one slot empty). */
+uint32_t mrs_usart_tx_free(const mrs_usart_t *u);
 /* Move queued bytes to the data register while it is empty. */
 void mrs_usart_poll_tx(mrs_usart_t *u);
 

@@ -1,8 +1,11 @@
-/* STM32F405 start-up (minimal board stub; issue 5 replaces it with the real port): the vector table, and a
- * Reset_Handler that copies .data from flash, zeroes .bss, enables the FPU and calls main. Every handler
- * other than Reset_Handler is a weak alias of Default_Handler (a stop loop), to be overridden by name. */
+/* STM32F405 start-up (minimal board stub; issue 5 replaces it with the real port): the vector table, the image
+ * header right after it (mrs_image.h), and a Reset_Handler that copies .data from flash, zeroes .bss, enables the
+ * FPU and calls main. Every handler other than Reset_Handler is a weak alias of Default_Handler (a stop loop), to be
+ * overridden by name. */
 #include <stddef.h>
 #include <stdint.h>
+
+#include "mrs_image.h"
 
 /* Linker script symbols: only their addresses mean anything. */
 extern uint32_t _sidata[];
@@ -11,6 +14,7 @@ extern uint32_t _edata[];
 extern uint32_t _sbss[];
 extern uint32_t _ebss[];
 extern uint32_t _estack[];
+extern const uint8_t _mrs_build_id[];
 
 int main(void);
 void Reset_Handler(void);
@@ -79,6 +83,11 @@ __attribute__((section(".isr_vector"), used)) const mrs_vector_t mrs_vector_tabl
     {.handler = PendSV_Handler},
     {.handler = SysTick_Handler},
     MRS_IRQS(MRS_VECTOR)
+};
+
+/* Size and CRC are sealed into the linked image by firmware/tools/seal_image.py (the Makefile's post-link step). */
+__attribute__((section(".mrs_image_header"), used)) const mrs_image_header_t mrs_image_header = {
+    {'M', 'R', 'S', 'I'}, MRS_IMAGE_HEADER_VERSION, MRS_IMAGE_BOARD_ID, 0u, 0u, _mrs_build_id
 };
 
 void Default_Handler(void)

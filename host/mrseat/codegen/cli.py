@@ -18,7 +18,8 @@ DEFAULT_OUT = REPO_ROOT / "firmware" / "gen"
 
 
 def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("codegen", help="generate firmware/gen from config/ (parameters, TTC table, CAN codec)")
+    p = subparsers.add_parser("codegen", help="generate firmware/gen from config/ (parameters, TTC table, CAN codec, "
+                                              "MAVLink dialect)")
     p.add_argument("--config", metavar="DIR", type=Path, help="config directory (default: config/)")
     p.add_argument("--out", metavar="DIR", type=Path, default=DEFAULT_OUT,
                    help="output directory (default: firmware/gen)")
@@ -33,7 +34,7 @@ def stale_files(config_dir: Path | None, out_dir: Path) -> list[str]:
 
     problems = []
     with tempfile.TemporaryDirectory(prefix="mrseat-codegen-") as tmp:
-        fresh = {p.name: p for p in generate(config_dir, tmp)}
+        fresh = {p.relative_to(tmp).as_posix(): p for p in generate(config_dir, tmp)}
         for name, path in fresh.items():
             target = out_dir / name
             if not target.is_file():
@@ -41,8 +42,14 @@ def stale_files(config_dir: Path | None, out_dir: Path) -> list[str]:
             elif target.read_bytes() != path.read_bytes():
                 problems.append(f"{target}: differs from a fresh generation")
     if out_dir.is_dir():
-        for target in sorted(out_dir.iterdir()):
-            if target.name not in fresh and target.is_file() and is_generated(target):
+        # the top level, and the subdirectories written by codegen (mavlink/): a file there with the banner
+        # that is no longer produced is stale
+        subdirs = sorted({name.split("/", 1)[0] for name in fresh if "/" in name})
+        candidates = [p for p in sorted(out_dir.iterdir()) if p.is_file()]
+        for sub in subdirs:
+            candidates += sorted(p for p in (out_dir / sub).rglob("*") if p.is_file())
+        for target in candidates:
+            if target.relative_to(out_dir).as_posix() not in fresh and is_generated(target):
                 problems.append(f"{target}: generated file no longer produced")
     return problems
 
@@ -60,6 +67,13 @@ def run(args) -> int:
             return 1
         print(f"mrseat codegen: {args.out} is up to date")
         return 0
+    counts: dict[Path, int] = {}
     for path in generate(args.config, args.out):
-        print(path)
+        relative = path.relative_to(args.out)
+        if len(relative.parts) == 1:
+            print(path)
+        else:  # a subdirectory of many files (mavlink/): one line for it
+            counts[args.out / relative.parts[0]] = counts.get(args.out / relative.parts[0], 0) + 1
+    for directory, count in counts.items():
+        print(f"{directory}/ ({count} files)")
     return 0

@@ -9,6 +9,9 @@ the output is deterministic, so a stale checked-in copy is found by regenerating
     mrs_can_gen.h/.c   from config/can/mrseat.dbc by cantools generate_c_source --use-float --use-round,
                        database name mrs_can
     mrs_can_crc_gen.h/.c  the frame CRC-8 (SAE J1850) and the counter/CRC placement taken from the DBC
+    mavlink/           from config/mavlink/mrseat.xml by pymavlink's mavgen (wire protocol 2.0, C): the
+                       header-only MAVLink library of the mrseat dialect (mrseat.codegen.mavlink); names in
+                       render()'s result carry the subdirectory ("mavlink/mrseat/mavlink.h")
 
 CRC definitions (the Python side of each lives next to its data):
     MRS_PARAM_META_CRC  zlib.crc32 of params.meta_text(): "NAME TYPE DEFAULT MIN MAX\\n" per parameter
@@ -366,6 +369,9 @@ def render(config_dir: str | Path | None = None) -> dict[str, str]:
     files = {"mrs_params_gen.c": render_params(load_params(cfg)),
              "mrs_lut_gen.c": render_lut(load_table(cfg))}
     files.update(render_can(cfg))
+    from .mavlink import render_mavlink
+
+    files.update(render_mavlink(cfg, BANNER))
     return dict(sorted(files.items()))
 
 
@@ -377,6 +383,7 @@ def generate(config_dir: str | Path | None, out_dir: str | Path) -> list[Path]:
     written = []
     for name, text in files.items():
         path = out / name
+        path.parent.mkdir(parents=True, exist_ok=True)
         with path.open("w", encoding="utf-8", newline="\n") as handle:
             handle.write(text)
         written.append(path)
