@@ -3,7 +3,8 @@
 The bench writes the run's parameter set and lookup table as the image of the board's store sector
 (flash sector 11, loaded at 0x080E0000 with QEMU's generic loader: what `mrseat flash` would write on a
 real board), boots build/stm32f405/mrseat.elf, and reaches USART1 (SLCAN: CAN as ASCII lines) and USART2
-(MAVLink) on TCP chardevs on 127.0.0.1 with nodelay=on. The plant node then talks to the image over
+(MAVLink) on TCP chardevs on 127.0.0.1 with nodelay=on, their listening sockets made here and passed to QEMU
+as file descriptors (no race for a port between choosing it and QEMU binding it). The plant node talks to it over
 `slcan+tcp://127.0.0.1:PORT` in lockstep, exactly as with the other controller nodes.
 """
 from __future__ import annotations
@@ -50,15 +51,17 @@ def image_path() -> Path:
     return DEFAULT_BUILD / "stm32f405" / "mrseat.elf"
 
 
-def _free_tcp_ports(n: int) -> list[int]:
-    probes = [socket.socket(socket.AF_INET, socket.SOCK_STREAM) for _ in range(n)]
-    try:
-        for probe in probes:
-            probe.bind(("127.0.0.1", 0))
-        return [probe.getsockname()[1] for probe in probes]
-    finally:
-        for probe in probes:
-            probe.close()
+def _listening_sockets(n: int) -> list[socket.socket]:
+    """Bound and listening loopback sockets, handed to QEMU as chardev fds: no window in which another
+    process could take a port between choosing it and QEMU binding it."""
+    sockets = []
+    for _ in range(n):
+        sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
+        sock.bind(("127.0.0.1", 0))
+        sock.listen(1)
+        sockets.append(sock)
+    return sockets
 
 
 def _read_until(sock: socket.socket, marker: bytes) -> bytes:
@@ -95,47 +98,50 @@ class QemuNode:
         self.image = Path(image) if image is not None else image_path()
         self.store_file = workdir / "store.bin"
         self.store_file.write_bytes(store if store is not None else store_image(params, lut))
-        self.can_port, self.mavlink_port, self.monitor_port = _free_tcp_ports(3)
-        chardev = "tcp:127.0.0.1:{},server=on,wait=off,nodelay=on"
+        listeners = _listening_sockets(3)
+        self.can_port, self.mavlink_port, self.monitor_port = (sock.getsockname()[1] for sock in listeners)
+        chardev = "socket,id={},fd={},server=on,wait=off,nodelay=on"
         self.icount_shift = icount_shift
         timing: list[str] = ["-monitor", "none"]
         if icount_shift is not None:
             timing = ["-icount", f"shift={int(icount_shift)},align=off,sleep=off",
-                      "-monitor", f"tcp:127.0.0.1:{self.monitor_port},server=on,wait=off"]
+                      "-chardev", chardev.format("mon", listeners[2].fileno()), "-mon", "chardev=mon,mode=readline"]
         self.command = [QEMU, "-M", MACHINE, "-display", "none", *timing, "-no-reboot",
                         "-kernel", str(self.image),
                         "-device", f"loader,file={self.store_file},addr={STORE_ADDRESS:#x},force-raw=on",
-                        "-serial", chardev.format(self.can_port), "-serial", chardev.format(self.mavlink_port),
+                        "-chardev", chardev.format("can", listeners[0].fileno()), "-serial", "chardev:can",
+                        "-chardev", chardev.format("mav", listeners[1].fileno()), "-serial", "chardev:mav",
                         *extra_args]
         self.result: dict[str, Any] | None = None
         self.ready_timeout_s = ready_timeout_s
-        self.proc = subprocess.Popen(self.command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        try:
+            self.proc = subprocess.Popen(self.command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                                         pass_fds=[sock.fileno() for sock in listeners])
+        finally:
+            for sock in listeners:
+                sock.close()  # QEMU holds its own copies
         self.url = f"slcan+tcp://127.0.0.1:{self.can_port}"
 
     def open_plant_bus(self):
-        """The plant's bus to the image: connects (QEMU's chardev serves one client, so no probe connection
-        first), then waits until the image answers SLCAN's version command."""
+        """The plant's bus to the image, once the image answers SLCAN's version command. QEMU does not take a
+        connection that was already waiting when it started, so an unanswered attempt is closed and made again
+        (the chardev serves one client at a time) until ready_timeout_s."""
         from .bus import BusUnavailable, open_bus
 
         deadline = time.monotonic() + self.ready_timeout_s
-        while True:
+        while time.monotonic() < deadline:
             if self.proc.poll() is not None:
                 raise QemuUnavailable(f"{QEMU} exited with {self.proc.returncode}: {self.stop()['stderr']}")
             try:
                 bus = open_bus(self.url, role="plant")
-                break
             except BusUnavailable:
-                if time.monotonic() > deadline:
-                    self.stop()
-                    raise QemuUnavailable(f"{QEMU} did not listen on 127.0.0.1:{self.can_port} within "
-                                          f"{self.ready_timeout_s:g} s") from None
                 time.sleep(0.05)
-        version = bus.get_version(timeout=max(0.5, deadline - time.monotonic()))
-        if version == (None, None):
+                continue
+            if bus.get_version(timeout=min(0.5, max(0.05, deadline - time.monotonic()))) != (None, None):
+                return bus
             bus.shutdown()
-            self.stop()
-            raise QemuUnavailable(f"the image under {QEMU} did not answer SLCAN 'V' within {self.ready_timeout_s:g} s")
-        return bus
+        self.stop()
+        raise QemuUnavailable(f"the image under {QEMU} did not answer SLCAN 'V' within {self.ready_timeout_s:g} s")
 
     def read_memory(self, address: int, words: int) -> list[int]:
         """32-bit words of the guest's memory, through the QEMU monitor (HMP `xp`)."""
@@ -202,3 +208,30 @@ class QemuNode:
 
     def close(self) -> None:
         self.stop()
+
+
+def boot_and_identify(timeout_s: float = 10.0) -> dict[str, Any]:
+    """`mrseat fw run --target stm32f405`: build and boot the image on its default parameter set and table,
+    read its build id and status over MAVLink, and compare the build id with the ELF's."""
+    import tempfile
+
+    from mrseat.control.impl import resolve_params
+    from mrseat.control.lut import Lut
+    from mrseat.link.image import check_image
+    from mrseat.link.mavlink import ParamLink
+
+    image = image_path()
+    info = check_image(image)
+    node = QemuNode(resolve_params({}), Lut.from_toml(), Path(tempfile.mkdtemp(prefix="mrseat-run-")),
+                    ready_timeout_s=timeout_s, image=image)
+    try:
+        bus = node.open_plant_bus()  # the image is up when it answers SLCAN
+        bus.shutdown()
+        with ParamLink(f"tcp:127.0.0.1:{node.mavlink_port}", timeout_s=timeout_s) as link:
+            reported = link.build_id().hex()
+            status = link.status()
+    finally:
+        node.stop()
+    return {"image": str(image), "build_id": info.build_id, "build_id_reported": reported,
+            "build_id_matches": len(reported) >= 16 and info.build_id.startswith(reported),
+            "status": status, "size_bytes": info.size_bytes, "crc32": f"0x{info.crc32:08x}"}

@@ -411,6 +411,22 @@ def cmd_campaign(args) -> int:
     return 0 if campaign_ok(results) else 1
 
 
+def cmd_fw_run(args) -> int:
+    from mrseat_hil.qemu import QemuUnavailable, boot_and_identify
+
+    try:
+        result = boot_and_identify()
+    except QemuUnavailable as exc:
+        print(f"mrseat fw run: {exc}", file=sys.stderr)
+        return 3
+    if args.json:
+        print(to_json(result))
+    else:
+        print(f"{result['image']}: booted under QEMU; build id {result['build_id_reported']} over MAVLink "
+              f"{'matches' if result['build_id_matches'] else 'DOES NOT match'} the image's {result['build_id']}")
+    return 0 if result["build_id_matches"] else 1
+
+
 def cmd_can(args) -> int:
     from .canmsg import bus_load, load_schedule
     from .control.impl import resolve_params
@@ -442,6 +458,8 @@ def main(argv: list[str] | None = None) -> int:
                 "verify": cmd_verify, "fw": cmd_fw, "flash": cmd_flash, "params": cmd_params,
                 "campaign": cmd_campaign, "can": cmd_can}
     try:
+        if args.command == "fw" and args.fw_command == "run":
+            return cmd_fw_run(args)
         return commands[args.command](args)
     except (InputError, UsageError) as exc:
         print(f"mrseat {args.command}: error: {exc}", file=sys.stderr)

@@ -50,6 +50,9 @@ def add_parser(subparsers) -> argparse.ArgumentParser:
     s.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD, metavar="DIR",
                    help="output directory (default: firmware/build)")
     s.add_argument("--json", action="store_true", help="print the figures as JSON")
+    r = verbs.add_parser("run", help="boot the image in QEMU (netduinoplus2) and check its build id over MAVLink")
+    r.add_argument("--target", required=True, choices=("stm32f405",))
+    r.add_argument("--json", action="store_true")
     from .link.flash_cli import add_check_parser
 
     add_check_parser(verbs)

@@ -83,3 +83,33 @@ def test_verify_pil_contract(capsys):
     assert report["ticks"] >= 200 and report["max_abs_current_diff_A"] == 0.0
     assert report["param_roundtrip"] and report["out_of_range_rejected"]
     assert 0 < report["instructions_per_step_median"] <= report["instructions_per_step_max"] <= 3000
+
+
+def test_fw_run_checks_the_build_id_over_mavlink(capsys):
+    import json
+
+    from mrseat.cli import main
+
+    assert main(["fw", "run", "--target", "stm32f405", "--json"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert result["build_id_matches"] and len(result["build_id"]) == 40
+    assert result["status"]["faults"] == 0  # the default set and table from the store sector: no fault
+
+
+def test_campaign_with_the_image_under_qemu(tmp_path, capsys):
+    """`mrseat campaign run FILE --impl qemu`: the record says where the bus went; the log replays on the C node."""
+    import json
+
+    from mrseat.cli import main
+
+    campaign = tmp_path / "one.toml"
+    campaign.write_text('[campaign]\nname = "one"\ndescription = "one short drop"\nscenario = "drop-tower"\n'
+                        '[[runs]]\nname = "ttc"\npayload_mass = "340 lb"\ndrop_height = "35 in"\ncontroller = "ttc"\n'
+                        'max_after_impact = "20 ms"\n')
+    assert main(["campaign", "run", str(campaign), "--impl", "qemu", "--out", str(tmp_path / "out")]) == 0
+    record = json.loads((tmp_path / "out" / "results.json").read_text())["runs"][0]
+    assert record["impl"] == "qemu" and record["bus"].startswith("slcan+tcp://127.0.0.1:")
+    assert record["frames_lost"] == 0 and record["final_mode"] == "STROKING"
+    capsys.readouterr()
+    assert main(["campaign", "replay", str(tmp_path / "out" / "ttc" / "can.blf"), "--impl", "c", "--json"]) == 0
+    assert json.loads(capsys.readouterr().out)["first_mismatch"] is None
