@@ -41,6 +41,11 @@ NOT_AVAILABLE = {("SENSORS", "load_N"), ("SENSORS", "stroke_m"), ("SENSORS", "se
                  ("SENSORS_AUX", "coil_current_A"), ("VEHICLE", "sink_rate_m_s"), ("VEHICLE", "occupant_mass_kg")}
 
 
+def crc_table() -> tuple[int, ...]:
+    """CRC-8 J1850 of each byte value (polynomial 0x1D, no init or xorout): the table both ends use."""
+    return _CRC_TABLE
+
+
 def _crc_table() -> tuple[int, ...]:
     table = []
     for byte in range(256):

@@ -277,6 +277,15 @@ def render_can(config_dir: Path) -> dict[str, str]:
     return files
 
 
+def _crc_table_c() -> str:
+    """The CRC-8 J1850 table (mrseat.canmsg builds it from the polynomial) as C initialiser rows."""
+    from ..canmsg import crc_table
+
+    table = crc_table()
+    return "\n".join("    " + ", ".join(f"0x{v:02X}u" for v in table[row:row + 12]) + ","
+                     for row in range(0, 256, 12))
+
+
 def render_can_crc(dbc: str, db, counter_start: int, crc_start: int) -> dict[str, str]:
     counter_byte, counter_shift = divmod(counter_start, 8)
     crc_byte = crc_start // 8
@@ -313,23 +322,21 @@ uint8_t mrs_can_counter(const uint8_t *frame);
     source = _banner([dbc], notes) + """\
 #include "mrs_can_crc_gen.h"
 
+/* CRC of every byte value: a table lookup per byte instead of eight shifts (the step seals one or two
+ * frames; the bitwise loop was a large share of its cost on the Cortex-M4). */
+static const uint8_t MRS_CRC8_TABLE[256] = {
+""" + _crc_table_c() + """
+};
+
 uint8_t mrs_crc8(const uint8_t *data, size_t length)
 {
     uint8_t crc = 0xFFu;
     size_t i;
-    unsigned int bit;
     if (data == NULL) {
         return 0u;
     }
     for (i = 0u; i < length; i++) {
-        crc = (uint8_t)(crc ^ data[i]);
-        for (bit = 0u; bit < 8u; bit++) {
-            if ((crc & 0x80u) != 0u) {
-                crc = (uint8_t)((uint8_t)(crc << 1) ^ 0x1Du);
-            } else {
-                crc = (uint8_t)(crc << 1);
-            }
-        }
+        crc = MRS_CRC8_TABLE[(uint8_t)(crc ^ data[i])];
     }
     return (uint8_t)(crc ^ 0xFFu);
 }
