@@ -146,7 +146,8 @@ class PlantLink:
         if got_command:
             self.ticks_without_command = 0
         else:
-            self.stats.frames_lost += 1
+            if asked:  # a COMMAND was due and did not come (a SYNC the wire lost is counted by the wire)
+                self.stats.frames_lost += 1
             self.stats.commands_held += 1
             self.ticks_without_command += 1
             if self.ticks_without_command > self.hold_ticks:

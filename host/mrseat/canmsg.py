@@ -201,6 +201,8 @@ class MessageSet:
 def _load(path: str) -> MessageSet:
     import cantools
 
+    if not Path(path).is_file():
+        raise ConfigError(path, "<file>", "not found")
     try:
         db = cantools.database.load_file(path, database_format="dbc", strict=True)
     except Exception as exc:  # cantools raises several types; all mean "this file is bad"
@@ -209,10 +211,8 @@ def _load(path: str) -> MessageSet:
 
 
 def message_set(config: Path | None = None) -> MessageSet:
-    path = (config or config_dir()) / DBC_FILE
-    if not path.is_file():
-        raise ConfigError(str(path), "<file>", "not found")
-    return _load(str(path))
+    """The message set of config/can/mrseat.dbc, read once per path (both loops call this every tick)."""
+    return _load(str((config or config_dir()) / DBC_FILE))
 
 
 # ---------------------------------------------------------------- schedule and bus load

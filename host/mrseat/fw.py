@@ -148,7 +148,7 @@ def size(build_dir: Path = DEFAULT_BUILD) -> dict:
         "target": "stm32f405",
         "figures": "top-level text/data/bss/flash_bytes/ram_bytes are those of core_and_generated",
         "core_and_generated": core_gen,
-        "image": dict(parts["image"], note="whole linked image (startup, board stub, libc/libm/libgcc parts); "
+        "image": dict(parts["image"], note="whole linked image (start-up, board port, MAVLink, libc/libm/libgcc parts); "
                                            "ram_bytes excludes the stack"),
         # core and gen keep no RAM of their own; the caller owns one mrs_state_t (sizeof on the target)
         "controller_state_bytes": parts["state_bytes"],

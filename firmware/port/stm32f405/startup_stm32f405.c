@@ -1,4 +1,4 @@
-/* STM32F405 start-up (minimal board stub; issue 5 replaces it with the real port): the vector table, the image
+/* STM32F405 start-up: the vector table, the image
  * header right after it (mrs_image.h), and a Reset_Handler that copies .data from flash, zeroes .bss, enables the
  * FPU and calls main. Every handler other than Reset_Handler is a weak alias of Default_Handler (a stop loop), to be
  * overridden by name. */
