@@ -3,7 +3,8 @@ and without it (the bus and the node alone), and the default campaign's wall tim
 
     .venv/bin/python bench/bench_lockstep.py [--quick]
 
-Prints the tables and writes bench/results/lockstep.json. Not a test: it asserts nothing.
+Whole drops are timed best of 3 (QEMU: once). Prints the tables and writes bench/results/lockstep.json. Not a
+test: it asserts nothing.
 """
 from __future__ import annotations
 
@@ -74,19 +75,23 @@ def time_bus_only(impl, url, params, lut, tick_s, ticks, workdir):
         close()
 
 
-def time_drop(name, overrides, controller, impl, url, settings, workdir):
+def time_drop(name, overrides, controller, impl, url, settings, workdir, repeats):
+    """The best of `repeats` whole drops (a shared machine: the best is the least disturbed)."""
     scenario = build(name, overrides)
     fw, params, lut = prepare(scenario, controller, settings)
     tick_s = 1.0 / float(params.ctl_rate_hz)
-    ctl, close = controller_for(impl, url, params, lut, tick_s, workdir)
-    try:
-        started = time.perf_counter()
-        trace = run_loop(fw, ctl, settings, tick_s)
-        wall = time.perf_counter() - started
-    finally:
-        close()
-    ticks = len(trace.tick_t_s)
-    return {"ticks": ticks, "wall_s": wall, "ticks_per_s": ticks / wall, "real_time_factor": ticks * tick_s / wall}
+    walls = []
+    for _ in range(repeats):
+        ctl, close = controller_for(impl, url, params, lut, tick_s, workdir)
+        try:
+            started = time.perf_counter()
+            trace = run_loop(fw, ctl, settings, tick_s)
+            walls.append(time.perf_counter() - started)
+        finally:
+            close()
+    ticks, wall = len(trace.tick_t_s), min(walls)
+    return {"ticks": ticks, "wall_s": wall, "wall_s_all": walls, "ticks_per_s": ticks / wall,
+            "real_time_factor": ticks * tick_s / wall}
 
 
 def main() -> None:
@@ -117,7 +122,7 @@ def main() -> None:
         for transport, impl, url in TRANSPORTS:
             if args.quick and name == "sink-rate" and impl != "c":
                 continue
-            r = time_drop(name, overrides, controller, impl, url, settings, workdir)
+            r = time_drop(name, overrides, controller, impl, url, settings, workdir, 1 if impl == "qemu" else 3)
             r.update(scenario=name, plant=plant, transport=transport, impl=impl)
             results["drops"].append(r)
             print(f"  {name:10s} {plant:16s} {transport:32s} {impl:10s} {r['ticks']:5d} ticks "

@@ -108,11 +108,14 @@ $(HOST_OBJ)/port/%.o: $(HOST_PORT)/%.c
 # float-cast-overflow is UB that -fsanitize=undefined leaves out in GCC: a float out of range (or NaN) cast to
 # an integer type.
 SAN := -fsanitize=address,undefined,float-cast-overflow -fno-sanitize-recover=all -fno-omit-frame-pointer -g
-TEST_CFLAGS := $(CSTD) -O1 $(FPFLAGS) $(WARN) $(INC) -I$(TEST_DIR) $(SAN)
+# The board's register-block drivers (no intrinsics) are tested on the host against blocks in RAM.
+DRIVER_SRCS := $(STM32_PORT)/mrs_bxcan.c $(STM32_PORT)/mrs_timers.c $(STM32_PORT)/mrs_adc.c
+TEST_CFLAGS := $(CSTD) -O1 $(FPFLAGS) $(WARN) $(INC) -I$(STM32_PORT) -I$(TEST_DIR) $(SAN)
 TEST_OBJ := $(BUILD)/host-tests-obj
 TEST_LIB_OBJS := $(patsubst $(CORE_DIR)/%.c,$(TEST_OBJ)/core/%.o,$(CORE_SRCS)) \
                  $(patsubst $(GEN_DIR)/%.c,$(TEST_OBJ)/gen/%.o,$(GEN_SRCS)) \
-                 $(patsubst $(COMMON_PORT)/%.c,$(TEST_OBJ)/common/%.o,$(COMMON_SRCS))
+                 $(patsubst $(COMMON_PORT)/%.c,$(TEST_OBJ)/common/%.o,$(COMMON_SRCS)) \
+                 $(patsubst $(STM32_PORT)/%.c,$(TEST_OBJ)/driver/%.o,$(DRIVER_SRCS))
 TEST_BINS := $(patsubst $(TEST_DIR)/%.c,$(BUILD)/host-tests/%,$(TEST_SRCS))
 
 host-tests: $(TEST_BINS)
@@ -131,6 +134,9 @@ $(TEST_OBJ)/gen/%.o: $(GEN_DIR)/%.c
 	@mkdir -p $(@D)
 	$(HOST_CC) $(TEST_CFLAGS) $(DEPFLAGS) -c $< -o $@
 $(TEST_OBJ)/common/%.o: $(COMMON_PORT)/%.c
+	@mkdir -p $(@D)
+	$(HOST_CC) $(TEST_CFLAGS) $(DEPFLAGS) -c $< -o $@
+$(TEST_OBJ)/driver/%.o: $(STM32_PORT)/%.c
 	@mkdir -p $(@D)
 	$(HOST_CC) $(TEST_CFLAGS) $(DEPFLAGS) -c $< -o $@
 

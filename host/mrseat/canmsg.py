@@ -17,7 +17,9 @@ Frame integrity (every frame): a 4-bit rolling counter in the high nibble of byt
 """
 from __future__ import annotations
 
+import ctypes
 import math
+import os
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -83,6 +85,12 @@ def counter(frame: bytes | bytearray) -> int:
     return (frame[COUNTER_BYTE] >> COUNTER_SHIFT) & 0xF
 
 
+def _f32(x: float) -> float:
+    """x rounded to the nearest float32, as a Python float (a C cast; + - * / done in float64 and rounded
+    so are the correctly rounded float32 operations, since float64 holds more than 2 x 24 + 2 bits)."""
+    return ctypes.c_float(x).value
+
+
 def roundf(x: float) -> float:
     """C roundf: halves away from zero (x is a float32 value, exact in float64)."""
     return math.copysign(math.floor(abs(x) + 0.5), x)
@@ -99,6 +107,12 @@ class SignalCodec:
     minimum: float  # DBC design range
     maximum: float
     not_available: int | None  # raw code, or None
+
+    def __post_init__(self):
+        # float32 constants of the generated C, made once (numpy scalar construction costs per tick)
+        for name in ("scale", "offset", "minimum", "maximum"):
+            object.__setattr__(self, f"_{name}32", np.float32(getattr(self, name)))
+            object.__setattr__(self, f"_{name}_f", _f32(getattr(self, name)))
 
     @property
     def raw_min(self) -> int:
@@ -117,8 +131,8 @@ class SignalCodec:
             lo, hi = (lo + 1, hi) if self.not_available == lo else (lo, hi - 1)
         elif not math.isfinite(value):
             return 0 if math.isnan(value) else (hi if value > 0 else lo)
-        raw = float(np.round((value - self.offset) / self.scale))
-        return int(min(max(raw, lo), hi))
+        raw = round(float((value - self.offset) / self.scale))  # half to even, as np.round
+        return min(max(raw, lo), hi)
 
     def value_of(self, raw: int) -> float:
         """Plant side: raw * scale + offset in float64."""
@@ -130,23 +144,26 @@ class SignalCodec:
         """Firmware side: the generated C decode, float32(raw) * float32(scale) (+ offset)."""
         if self.not_available is not None and raw == self.not_available:
             return np.float32(np.nan)
-        value = np.float32(raw) * np.float32(self.scale)
-        return value + np.float32(self.offset) if self.offset != 0.0 else value
+        value = np.float32(raw) * self._scale32
+        return value + self._offset32 if self.offset != 0.0 else value
 
     def fw_raw(self, value: float) -> int:
-        """Firmware side: NaN-safe clamp to the DBC range, then the generated C encode."""
-        v = np.float32(value)
+        """Firmware side: NaN-safe clamp to the DBC range, then the generated C encode (float32 arithmetic)."""
+        v = _f32(float(value))
         if v != v:
-            v = np.float32(0.0)
-        v = max(v, np.float32(self.minimum))
-        v = min(v, np.float32(self.maximum))
+            v = 0.0
+        v = min(max(v, self._minimum_f), self._maximum_f)
         if self.offset != 0.0:
-            v = v - np.float32(self.offset)
-        return int(roundf(float(v / np.float32(self.scale))))
+            v = _f32(v - self._offset_f)
+        return int(roundf(_f32(v / self._scale_f)))
 
     def quantised(self, value: float) -> float:
-        """What the firmware reads when the plant sends value: value_f32(raw_of(value))."""
-        return float(self.value_f32(self.raw_of(value)))
+        """What the firmware reads when the plant sends value: value_f32(raw_of(value)), as a Python float."""
+        raw = self.raw_of(value)
+        if self.not_available is not None and raw == self.not_available:
+            return math.nan
+        v = _f32(raw * self._scale_f)  # raw has at most 24 bits: exact in float32, as (float)raw in the C
+        return _f32(v + self._offset_f) if self.offset != 0.0 else v
 
     def wire(self, value: float) -> float:
         """What the plant reads when the firmware sends value: value_of(fw_raw(value))."""
@@ -211,8 +228,14 @@ def _load(path: str) -> MessageSet:
 
 
 def message_set(config: Path | None = None) -> MessageSet:
-    """The message set of config/can/mrseat.dbc, read once per path (both loops call this every tick)."""
-    return _load(str((config or config_dir()) / DBC_FILE))
+    """The message set of config/can/mrseat.dbc, read once per path (both loops call this every tick, so the
+    path is resolved once per (config, $MRSEAT_CONFIG) too)."""
+    return _load(_dbc_path(config, os.environ.get("MRSEAT_CONFIG")))
+
+
+@lru_cache(maxsize=8)
+def _dbc_path(config: Path | None, environment: str | None) -> str:
+    return str((config or config_dir()) / DBC_FILE)
 
 
 # ---------------------------------------------------------------- schedule and bus load
@@ -310,7 +333,7 @@ def command_view(duty: float, current_cmd_A: float, yield_cmd_N: float, mode: in
     """What the plant reads of one controller step from COMMAND and STATUS (the firmware's encoding, the
     plant's decoding): the duty it applies and what the trace records."""
     ms = message_set(config)
-    cmd, status = ms["COMMAND"].signals, ms["STATUS"].signals
+    cmd, status = ms.messages["COMMAND"].signals, ms.messages["STATUS"].signals
     return {"duty": cmd["duty"].wire(duty), "current_cmd_A": cmd["current_cmd_A"].wire(current_cmd_A),
             "yield_cmd_N": cmd["yield_cmd_N"].wire(yield_cmd_N), "mode": int(mode), "faults": int(faults),
             "v0_est_m_s": status["v0_est_m_s"].wire(v0_est_m_s), "v0_source": int(v0_source),

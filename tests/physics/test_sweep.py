@@ -37,12 +37,12 @@ def yields():
 
 @pytest.fixture(scope="module")
 def reference(yields):
-    """Four drops streamed through a batch three wide (a drop leaves, the next joins mid-run)."""
+    """Four drops, metrics computed three at a time."""
     return sink_rate_sweep(MASS, V0, yields, workers=1, chunk=3)
 
 
 def test_sweep_equals_single_runs(reference, yields, step_settings):
-    """Each drop equals a single `run` of it: bit-identical by the sweep's metrics, 1e-12 by analysis/injury's."""
+    """Each drop equals a single numpy `run` of it to rounding (the sweep integrates in the compiled plant)."""
     criteria = injury.load_criteria()
     scenario = build("sink-rate", {})
     for i in (0, 2):
@@ -50,7 +50,7 @@ def test_sweep_equals_single_runs(reference, yields, step_settings):
         trace = run(system, lambda t, s, v, f=yields[i]: np.full_like(s, f), V0[i], 1, step_settings)
         single = trace_metrics(system, trace, step_settings, criteria)
         for name in METRICS:
-            assert np.array_equal(reference[name][i:i + 1], single[name]), (i, name)
+            assert reference[name][i] == pytest.approx(single[name][0], rel=1e-12, abs=1e-12), (i, name)
 
         signals = {key: value[0] for key, value in trace.signals.items()}
         stroking = stroking_metrics(trace.t_s, signals, scenario.stroke_m, system.stroke_limit_m,

@@ -189,6 +189,7 @@ uint32_t mrs_node_step(mrs_node_t *n, mrs_frame_t *out, uint32_t max_out)
     }
     memset(&o, 0, sizeof o);
     mrs_step(&n->core, &n->inputs, &o);
+    n->duty = o.duty;
     n->inputs.fresh = 0u;
     n->stats.steps++;
 

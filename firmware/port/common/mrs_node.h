@@ -41,6 +41,7 @@ typedef struct {
     mrs_state_t core;
     mrs_inputs_t inputs;               /* latest decoded values; fresh = messages since the last step */
     mrs_node_stats_t stats;
+    float duty;                        /* the core's H-bridge duty of the last step (what a board's PWM applies) */
     uint32_t status_period_ticks;      /* STATUS at least this often (100 Hz) */
     uint32_t status_step;              /* stats.steps when STATUS was last sent */
     uint16_t status_faults;            /* the six raw fields of the last STATUS sent */

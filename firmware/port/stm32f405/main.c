@@ -1,22 +1,34 @@
-/* The board's main loop: CAN as SLCAN on USART1, the node (port/common/mrs_node.c) stepping once per SYNC in
- * lockstep, the parameter set and lookup table from the store sector (port/common/mrs_store.c), a watchdog
- * and a fault LED. MAVLink on USART2 (port/common/mrs_mavlink.c): parameters, telemetry, and saving the store
- * sector (mrs_flash.c; where the flash cannot be programmed, as under QEMU, the saved image is kept in RAM and
- * stands in for the sector until reset). Nothing allocates; everything is static. */
+/* The board's main loop: CAN as SLCAN on USART1 and on bxCAN1 (when a controller answers; not under QEMU), the
+ * node (port/common/mrs_node.c), the parameter set and lookup table from the store sector
+ * (port/common/mrs_store.c), the H-bridge PWM, a watchdog and a fault LED. MAVLink on USART2
+ * (port/common/mrs_mavlink.c): parameters, telemetry, and saving the store sector (mrs_flash.c; where the flash
+ * cannot be programmed, as under QEMU, the saved image is kept in RAM and stands in for the sector until reset).
+ *
+ * What steps the node. On a bench the plant sends SYNC every tick and the node steps on each (lockstep: the
+ * first SYNC latches this, and stops TIM2). A seat has no SYNC: after MRS_FREE_RUN_AFTER_FRAMES SENSORS frames
+ * without one, TIM2's tick at the control rate steps the node (free-running, latched), with the coil current
+ * from the board's own ADC. Before either, nothing steps: no sensors, nothing to control.
+ * After every step the PWM takes the step's duty. Nothing allocates; everything is static. */
 #include <stddef.h>
 #include <stdint.h>
 
+#include "mrs_adc.h"
 #include "mrs_board.h"
+#include "mrs_can_gen.h"
+#include "mrs_bxcan.h"
 #include "mrs_flash.h"
 #include "mrs_mavlink.h"
 #include "mrs_node.h"
 #include "mrs_profile.h"
 #include "mrs_slcan.h"
 #include "mrs_store.h"
+#include "mrs_timers.h"
 #include "mrs_usart.h"
 #include "stm32f405.h"
 
 #define MRS_BAUD 115200u /* the SLCAN and MAVLink links (QEMU ignores it) */
+#define MRS_CAN_BITRATE 1000000u /* config/can/bus.toml */
+#define MRS_FREE_RUN_AFTER_FRAMES 200u /* SENSORS frames without a SYNC (100 ms at 2 kHz): a seat, not a bench */
 #define MRS_SLCAN_OUT 32u
 #define MRS_MAV_OUT 256u /* MAVLink bytes per poll at most (>= MRS_MAV_FRAME_MAX) */
 /* The RAM copy of a saved store image: room for 64 parameters and the largest lookup table. */
@@ -29,7 +41,10 @@ extern const uint8_t _mrs_store_end[];
 extern const uint8_t _mrs_build_id[];
 #define MRS_BUILD_ID_NOTE_SIZE 36u
 
+typedef enum { STEP_UNDECIDED = 0, STEP_ON_SYNC = 1, STEP_ON_TICK = 2 } step_source_t;
+
 static mrs_usart_t can_link;
+static mrs_bxcan_t can_bus;
 static mrs_usart_t mav_link;
 static mrs_slcan_t slcan;
 static mrs_node_t node;
@@ -46,9 +61,17 @@ volatile uint32_t mrs_store_status;
 volatile uint32_t mrs_loop_count;
 volatile uint32_t mrs_store_saved;  /* last save: 0 none, 1 to flash, 2 kept in RAM, 3 failed */
 volatile uint32_t mrs_flash_status; /* mrs_flash_status_t of the last save */
+volatile uint32_t mrs_bxcan_status; /* mrs_bxcan_status_t of the start-up (QEMU: MRS_BXCAN_NO_INIT_ACK) */
+volatile uint32_t mrs_step_source;  /* step_source_t */
+volatile uint32_t mrs_tick_count;   /* TIM2 control ticks */
+volatile uint32_t mrs_tick_overruns; /* ticks that came before the last one was served */
+static volatile uint32_t tick_pending;
+static uint32_t sensors_without_sync; /* SENSORS frames while undecided (no SYNC yet) */
 
 void USART1_IRQHandler(void);
 void USART2_IRQHandler(void);
+void TIM2_IRQHandler(void);
+void CAN1_RX0_IRQHandler(void);
 
 void USART1_IRQHandler(void)
 {
@@ -60,6 +83,22 @@ void USART2_IRQHandler(void)
     mrs_usart_isr(&mav_link);
 }
 
+void TIM2_IRQHandler(void)
+{
+    if (mrs_tick_isr(MRS_TIM2)) {
+        mrs_tick_count = mrs_tick_count + 1u;
+        if (tick_pending != 0u) {
+            mrs_tick_overruns = mrs_tick_overruns + 1u;
+        }
+        tick_pending = 1u;
+    }
+}
+
+void CAN1_RX0_IRQHandler(void)
+{
+    mrs_bxcan_isr_rx0(&can_bus);
+}
+
 static void send_frames(const mrs_frame_t *frames, uint32_t count)
 {
     char line[MRS_SLCAN_OUT];
@@ -67,6 +106,74 @@ static void send_frames(const mrs_frame_t *frames, uint32_t count)
     for (i = 0u; i < count; i++) {
         const uint32_t length = mrs_slcan_encode(&frames[i], line, (uint32_t)sizeof line);
         (void)mrs_usart_write(&can_link, (const uint8_t *)line, length);
+    }
+}
+
+/* One control step: the node's STATUS and COMMAND out on both links, the duty to the H-bridge. */
+static void step_node(void)
+{
+    mrs_frame_t out[MRS_NODE_MAX_OUT];
+    uint32_t i;
+    const uint32_t before = MRS_SYST_CVR;
+    const uint32_t count = mrs_node_step(&node, out, MRS_NODE_MAX_OUT);
+    mrs_profile_record(before, MRS_SYST_CVR, MRS_SYST_RVR + 1u);
+    mrs_pwm_set(MRS_TIM3, node.duty);
+    send_frames(out, count);
+    for (i = 0u; i < count; i++) {
+        (void)mrs_bxcan_send(&can_bus, &out[i]); /* nothing when bxCAN is not up */
+    }
+    mrs_mav_note_frames(&mav, out, count);
+}
+
+/* A frame from either link: a SYNC steps the node (and latches lockstep) unless the tick already drives it;
+ * SENSORS frames without any SYNC latch free-running. Counting frames, not time, keeps the choice independent
+ * of how fast a link or an emulator delivers them. */
+static void take_frame(const mrs_frame_t *frame)
+{
+    const int sync = mrs_node_receive(&node, frame);
+    if (mrs_step_source == (uint32_t)STEP_UNDECIDED && frame->id == MRS_CAN_SENSORS_FRAME_ID) {
+        sensors_without_sync++;
+        if (sensors_without_sync >= MRS_FREE_RUN_AFTER_FRAMES) {
+            mrs_step_source = (uint32_t)STEP_ON_TICK;
+        }
+    }
+    if (sync && mrs_step_source != (uint32_t)STEP_ON_TICK) {
+        if (mrs_step_source != (uint32_t)STEP_ON_SYNC) {
+            mrs_step_source = (uint32_t)STEP_ON_SYNC;
+            mrs_tick_stop(MRS_TIM2); /* the bench's SYNC is the clock now: no tick interrupt inside a step */
+        }
+        step_node();
+    }
+}
+
+/* A TIM2 tick, once free-running: a step with the coil current the board measures itself. */
+static void serve_tick(void)
+{
+    if (tick_pending == 0u) {
+        return;
+    }
+    tick_pending = 0u;
+    if (mrs_step_source == (uint32_t)STEP_ON_TICK) {
+        node.inputs.coil_current_A = mrs_adc_read_coil_current_A(MRS_ADC1, MRS_ADC_WAIT_SPINS);
+        node.inputs.fresh |= MRS_FRESH_AUX; /* a failed conversion is NaN: MRS_FAULT_CURRENT */
+        step_node();
+    }
+}
+
+static void service_bus(void)
+{
+    mrs_frame_t frame;
+    while (mrs_bxcan_read(&can_bus, &frame)) {
+        take_frame(&frame);
+    }
+}
+
+/* The node with the live set and table, and the tick at its control rate. */
+static void start_control(uint32_t crc)
+{
+    mrs_node_init(&node, &params, crc, &lut);
+    if (mrs_step_source != (uint32_t)STEP_ON_SYNC) {
+        (void)mrs_tick_start(MRS_TIM2, clocks.apb1_timer_hz, (uint32_t)(params.ctl_rate_hz + 0.5f));
     }
 }
 
@@ -80,13 +187,8 @@ static void service_can(void)
         const int what = mrs_slcan_feed(&slcan, byte, &frame, reply, (uint32_t)sizeof reply, &reply_length);
         if (what == MRS_SLCAN_REPLY) {
             (void)mrs_usart_write(&can_link, (const uint8_t *)reply, reply_length);
-        } else if (what == MRS_SLCAN_FRAME && mrs_node_receive(&node, &frame)) {
-            mrs_frame_t out[MRS_NODE_MAX_OUT];
-            const uint32_t before = MRS_SYST_CVR;
-            const uint32_t count = mrs_node_step(&node, out, MRS_NODE_MAX_OUT);
-            mrs_profile_record(before, MRS_SYST_CVR, MRS_SYST_RVR + 1u);
-            send_frames(out, count);
-            mrs_mav_note_frames(&mav, out, count);
+        } else if (what == MRS_SLCAN_FRAME) {
+            take_frame(&frame);
         }
     }
 }
@@ -133,7 +235,7 @@ static void load_store(void)
     }
     params = loaded;
     lut = lut_loaded;
-    mrs_node_init(&node, &params, crc, &lut);
+    start_control(crc);
     mav.params_changed = 0u;
     mrs_mav_load_done(&mav, 1, NULL);
 }
@@ -167,7 +269,7 @@ static void service_mav(void)
         }
         if (mav.params_changed != 0u) {
             mav.params_changed = 0u;
-            mrs_node_init(&node, &params, mrs_params_crc(&params), &lut);
+            start_control(mrs_params_crc(&params));
         }
     }
 }
@@ -182,18 +284,28 @@ int main(void)
     mrs_profile_init();
     mrs_board_pins();
     mrs_store_status = (uint32_t)mrs_store_load(_mrs_store_start, store_size, &params, &crc, &lut);
-    mrs_node_init(&node, &params, crc, &lut);
+    (void)mrs_pwm_start(MRS_TIM3, clocks.apb1_timer_hz); /* both bridge inputs low until the first step */
+    mrs_adc_start(MRS_ADC1);
+    mrs_bxcan_status = (uint32_t)mrs_bxcan_init(&can_bus, MRS_CAN1, clocks.apb1_hz, MRS_CAN_BITRATE,
+                                                MRS_BXCAN_WAIT_SPINS);
+    start_control(crc);
     mrs_slcan_init(&slcan);
     build_id_length = mrs_mav_build_id_note(_mrs_build_id, MRS_BUILD_ID_NOTE_SIZE, &build_id);
     mrs_mav_init(&mav, &params, build_id, build_id_length);
     mrs_usart_init(&can_link, MRS_USART1_BASE, MRS_USART1_IRQN, clocks.apb2_hz, MRS_BAUD);
     mrs_usart_init(&mav_link, MRS_USART2_BASE, MRS_USART2_IRQN, clocks.apb1_hz, MRS_BAUD);
     mrs_board_systick(clocks.sysclk_hz);
+    mrs_board_irq(MRS_TIM2_IRQN, 2u);
+    if (can_bus.up != 0u) {
+        mrs_board_irq(MRS_CAN1_RX0_IRQN, 3u);
+    }
     mrs_board_watchdog_start();
     mrs_irq_enable();
     for (;;) {
         mrs_board_watchdog_kick();
         service_can();
+        service_bus();
+        serve_tick();
         mrs_usart_poll_tx(&can_link);
         service_mav();
         mrs_usart_poll_tx(&mav_link);
@@ -202,7 +314,8 @@ int main(void)
         /* sleep only with nothing queued: an emulator without a TXE interrupt drains tx from this loop */
         mrs_irq_disable();
         if (can_link.rx_head == can_link.rx_tail && can_link.tx_head == can_link.tx_tail &&
-            mav_link.rx_head == mav_link.rx_tail && mav_link.tx_head == mav_link.tx_tail) {
+            mav_link.rx_head == mav_link.rx_tail && mav_link.tx_head == mav_link.tx_tail &&
+            can_bus.rx_head == can_bus.rx_tail && tick_pending == 0u) {
             mrs_wait_for_interrupt();
         }
         mrs_irq_enable();

@@ -7,6 +7,7 @@
 #define HSE_HZ 8000000u
 #define HSI_HZ 16000000u
 #define EMULATED_SYSCLK_HZ 168000000u
+#define EMULATED_TIMER_HZ 48000000u /* QEMU's stm32f2xx_timer counts at a fixed 48 MHz */
 #define READY_SPINS 100000u /* bounded waits: a clock that does not come up is not waited for forever */
 
 static volatile uint32_t ms_count;
@@ -32,6 +33,7 @@ void mrs_board_clocks(mrs_clocks_t *clocks)
     clocks->sysclk_hz = HSI_HZ;
     clocks->apb1_hz = HSI_HZ;
     clocks->apb2_hz = HSI_HZ;
+    clocks->apb1_timer_hz = HSI_HZ; /* APB1 undivided: the timers run at APB1 */
     clocks->pll_locked = 0u;
     clocks->emulated = 0u;
     if ((MRS_RCC_CR & MRS_RCC_CR_HSIRDY) == 0u) {
@@ -40,6 +42,7 @@ void mrs_board_clocks(mrs_clocks_t *clocks)
         clocks->sysclk_hz = EMULATED_SYSCLK_HZ;
         clocks->apb1_hz = EMULATED_SYSCLK_HZ / 4u;
         clocks->apb2_hz = EMULATED_SYSCLK_HZ / 2u;
+        clocks->apb1_timer_hz = EMULATED_TIMER_HZ;
         clocks->emulated = 1u;
         return;
     }
@@ -61,6 +64,7 @@ void mrs_board_clocks(mrs_clocks_t *clocks)
     clocks->sysclk_hz = 168000000u;
     clocks->apb1_hz = 42000000u;
     clocks->apb2_hz = 84000000u;
+    clocks->apb1_timer_hz = 84000000u;
     clocks->pll_locked = 1u;
 }
 
@@ -76,9 +80,15 @@ static void alternate(uint32_t base, uint32_t pin, uint32_t af)
 
 void mrs_board_pins(void)
 {
-    MRS_RCC_AHB1ENR |= MRS_RCC_AHB1ENR_GPIOA | MRS_RCC_AHB1ENR_GPIOC;
-    MRS_RCC_APB2ENR |= MRS_RCC_APB2ENR_USART1;
-    MRS_RCC_APB1ENR |= MRS_RCC_APB1ENR_USART2;
+    MRS_RCC_AHB1ENR |= MRS_RCC_AHB1ENR_GPIOA | MRS_RCC_AHB1ENR_GPIOB | MRS_RCC_AHB1ENR_GPIOC;
+    MRS_RCC_APB2ENR |= MRS_RCC_APB2ENR_USART1 | MRS_RCC_APB2ENR_ADC1;
+    MRS_RCC_APB1ENR |= MRS_RCC_APB1ENR_USART2 | MRS_RCC_APB1ENR_TIM2 | MRS_RCC_APB1ENR_TIM3 | MRS_RCC_APB1ENR_CAN1;
+    alternate(MRS_GPIOA_BASE, 6u, 2u);  /* TIM3_CH1: H-bridge IN1 */
+    alternate(MRS_GPIOA_BASE, 7u, 2u);  /* TIM3_CH2: H-bridge IN2 */
+    alternate(MRS_GPIOB_BASE, 8u, 9u);  /* CAN1_RX */
+    alternate(MRS_GPIOB_BASE, 9u, 9u);  /* CAN1_TX */
+    MRS_GPIO_MODER(MRS_GPIOA_BASE) |= 3u << 0; /* PA0 analog: ADC1_IN0 */
+    MRS_ADC_CCR = 1u << 16;                    /* ADCPRE /4: 21 MHz from APB2 84 MHz (<= 36 MHz) */
     alternate(MRS_GPIOA_BASE, 9u, 7u);  /* USART1_TX */
     alternate(MRS_GPIOA_BASE, 10u, 7u); /* USART1_RX */
     alternate(MRS_GPIOA_BASE, 2u, 7u);  /* USART2_TX */
@@ -115,6 +125,12 @@ void mrs_board_watchdog_start(void)
 void mrs_board_watchdog_kick(void)
 {
     MRS_IWDG_KR = MRS_IWDG_KEY_RELOAD;
+}
+
+void mrs_board_irq(uint32_t irqn, uint32_t priority)
+{
+    MRS_NVIC_IPR_BYTE(irqn) = (uint8_t)((priority & 0xFu) << 4);
+    MRS_NVIC_ISER(irqn / 32u) = 1u << (irqn % 32u);
 }
 
 void mrs_board_fault_led(int on)

@@ -7,7 +7,8 @@
 typedef struct {
     uint32_t sysclk_hz;
     uint32_t apb1_hz; /* USART2 */
-    uint32_t apb2_hz; /* USART1 */
+    uint32_t apb2_hz; /* USART1, ADC1 */
+    uint32_t apb1_timer_hz; /* TIM2, TIM3: twice APB1 when APB1 is divided (RM0090 6.2) */
     uint8_t pll_locked; /* 0: the HSE or the PLL did not come up: running on the HSI */
     uint8_t emulated;   /* 1: no clock controller answered (QEMU): the emulator's fixed 168 MHz */
 } mrs_clocks_t;
@@ -15,7 +16,8 @@ typedef struct {
 /* 168 MHz from the 8 MHz HSE through the PLL when it locks within a bounded wait, else the 16 MHz HSI;
  * under an emulator without an RCC model, its fixed 168 MHz. */
 void mrs_board_clocks(mrs_clocks_t *clocks);
-/* USART1 on PA9/PA10 (SLCAN), USART2 on PA2/PA3 (MAVLink), fault LED on PC13. */
+/* USART1 on PA9/PA10 (SLCAN), USART2 on PA2/PA3 (MAVLink), TIM3 CH1/CH2 on PA6/PA7 (H-bridge IN1/IN2),
+ * ADC1 channel 0 on PA0 (coil current sense), CAN1 on PB8/PB9, fault LED on PC13; the clocks of all of them. */
 void mrs_board_pins(void);
 /* SysTick every 1 ms (mrs_board_ms counts them). */
 void mrs_board_systick(uint32_t sysclk_hz);
@@ -24,5 +26,7 @@ uint32_t mrs_board_ms(void);
 void mrs_board_watchdog_start(void);
 void mrs_board_watchdog_kick(void);
 void mrs_board_fault_led(int on);
+/* Enable an interrupt line of the NVIC at a priority (0 highest .. 15). */
+void mrs_board_irq(uint32_t irqn, uint32_t priority);
 
 #endif

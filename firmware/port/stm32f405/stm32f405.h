@@ -4,6 +4,8 @@
 
 #include <stdint.h>
 
+#include "mrs_periph.h"
+
 #define MRS_REG(addr) (*(volatile uint32_t *)(uintptr_t)(addr))
 
 /* RCC */
@@ -23,9 +25,14 @@
 #define MRS_RCC_CFGR_SWS_MASK (0x3u << 2)
 #define MRS_RCC_CFGR_SWS_PLL (0x2u << 2)
 #define MRS_RCC_AHB1ENR_GPIOA (1u << 0)
+#define MRS_RCC_AHB1ENR_GPIOB (1u << 1)
 #define MRS_RCC_AHB1ENR_GPIOC (1u << 2)
+#define MRS_RCC_APB1ENR_TIM2 (1u << 0)
+#define MRS_RCC_APB1ENR_TIM3 (1u << 1)
 #define MRS_RCC_APB1ENR_USART2 (1u << 17)
+#define MRS_RCC_APB1ENR_CAN1 (1u << 25)
 #define MRS_RCC_APB2ENR_USART1 (1u << 4)
+#define MRS_RCC_APB2ENR_ADC1 (1u << 8)
 
 /* Flash interface: wait states for 168 MHz at 3.3 V */
 #define MRS_FLASH_ACR MRS_REG(0x40023C00u)
@@ -33,6 +40,7 @@
 
 /* GPIO */
 #define MRS_GPIOA_BASE 0x40020000u
+#define MRS_GPIOB_BASE 0x40020400u
 #define MRS_GPIOC_BASE 0x40020800u
 #define MRS_GPIO_MODER(base) MRS_REG((base) + 0x00u)
 #define MRS_GPIO_ODR(base) MRS_REG((base) + 0x14u)
@@ -57,6 +65,15 @@
 #define MRS_USART_CR1_UE (1u << 13)
 #define MRS_USART1_IRQN 37u
 #define MRS_USART2_IRQN 38u
+
+/* The peripherals driven through their register blocks (mrs_periph.h) */
+#define MRS_TIM2 ((mrs_tim_regs_t *)(uintptr_t)0x40000000u)
+#define MRS_TIM3 ((mrs_tim_regs_t *)(uintptr_t)0x40000400u)
+#define MRS_ADC1 ((mrs_adc_regs_t *)(uintptr_t)0x40012000u)
+#define MRS_CAN1 ((mrs_bxcan_regs_t *)(uintptr_t)0x40006400u)
+#define MRS_ADC_CCR MRS_REG(0x40012304u)
+#define MRS_CAN1_RX0_IRQN 20u
+#define MRS_TIM2_IRQN 28u
 
 /* Independent watchdog */
 #define MRS_IWDG_KR MRS_REG(0x40003000u)

@@ -22,11 +22,11 @@ from scipy.optimize import fsolve
 from ..canmsg import BusSchedule, command_view, load_schedule, message_set
 from ..config import load_named
 from ..control import core
-from ..physics import injury
+from ..physics import injury, native
 from ..physics.actuated import ActuatedPlant, load_sensor_model
 from ..physics.integrate import StepSettings
 from ..physics.plant import SeatSystem
-from ..physics.pulse import HalfSine, Triangle
+from ..physics.pulse import Constant, Shifted
 from ..physics.scenarios import InputError, Scenario, honeycomb_energy_J
 from ..tuning.ttc_table import table_for
 from ..units import G
@@ -206,19 +206,19 @@ class _Phase:
             self.impact_s = math.sqrt(2.0 * height / fall_accel)
             self.entry_speed = fall_accel * self.impact_s
             # falling: the base (floor) and the payload accelerate together at (1 - friction) g
-            falling = replace(base, gravity_ms2=fall_accel, pulse=_Constant(-fall_accel))
+            falling = replace(base, gravity_ms2=fall_accel, pulse=Constant(-fall_accel))
             self.systems = (falling, replace(base, pulse=None))
             y0 = base.initial_state(0.0, 1)
         elif self.name == "sled":
             self.impact_s = fw.pre_impact_s
             pulse = base.pulse
-            self.systems = (replace(base, pulse=_Shifted(pulse, fw.pre_impact_s)),) * 2
+            self.systems = (replace(base, pulse=Shifted(pulse, fw.pre_impact_s)),) * 2
             y0 = base.initial_state(0.0, 1)
             y0[2 * nb + 1] = 0.0  # at rest: the floor accelerates from 0 to +dv
         else:  # sink-rate, far-27-562: descending at v0 in static equilibrium
             self.impact_s = fw.pre_impact_s
             if base.pulse is not None:
-                pulse = _Shifted(base.pulse, fw.pre_impact_s)
+                pulse = Shifted(base.pulse, fw.pre_impact_s)
                 self.systems = (replace(base, pulse=pulse),) * 2
             else:
                 self.systems = (replace(base, pulse=None),) * 2
@@ -226,27 +226,6 @@ class _Phase:
             y0[:nb, 0] = static_equilibrium(base)
             y0[2 * nb + 1] = -self.v0
         self.y0 = y0
-
-
-@dataclass(frozen=True)
-class _Constant:
-    accel: float
-
-    def accel_ms2(self, t):
-        return self.accel
-
-
-@dataclass(frozen=True)
-class _Shifted:
-    pulse: HalfSine | Triangle
-    start_s: float
-
-    @property
-    def dv_m_s(self) -> float:
-        return self.pulse.dv_m_s
-
-    def accel_ms2(self, t):
-        return self.pulse.accel_ms2(t - self.start_s)
 
 
 def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, tick_s: float,
@@ -271,7 +250,7 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
     if send_vehicle:  # what the firmware decodes from VEHICLE
         vehicle_sink = vehicle_signals["sink_rate_m_s"].quantised(fw.vehicle_sink_m_s)
         vehicle_mass = vehicle_signals["occupant_mass_kg"].quantised(fw.vehicle_mass_kg or 0.0)
-    samples: list[tuple[float, Any, float]] = []
+    samples: list[np.ndarray] = []  # record rows of the compiled plant, a block per tick
     tick_rows: list[dict[str, float]] = []
     duty = 0.0
     quiet = 0
@@ -290,7 +269,7 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
         out = plant.outputs()
         true = plant.sensed(out)
         if observe is not None:  # a CAN link also sends the floor accelerometer (specific force)
-            observe(float(out.floor_accel_ms2[0]) + phase.true_gravity)
+            observe(float(out[native.COLUMN["floor_accel_ms2"]]) + phase.true_gravity)
         read = sensors.read(rng, **true)
         fresh = (core.FRESH_SENSORS if fw.schedule.due("SENSORS", k) else 0) | \
             (core.FRESH_AUX if fw.schedule.due("SENSORS_AUX", k) else 0)
@@ -309,7 +288,7 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
         duty = float(view["duty"])
         tick_rows.append({"load_N": read["load_N"], "stroke_m": read["stroke_m"], "seat_accel_ms2": read["seat_accel_ms2"],
                           "coil_current_A": read["coil_current_A"], **view, "field_A": plant.field_current_A})
-        samples.extend(plant.tick(duty))
+        samples.append(plant.tick(duty))
         k += 1
         if k > impact_tick:
             v_rel = float(plant.state[nb, 0] - plant.state[2 * nb + 1, 0])
@@ -318,24 +297,18 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
             pulse_end = fw.scenario.system.pulse.duration_s if fw.scenario.system.pulse is not None else 0.0
             if (quiet >= quiet_ticks and after > pulse_end) or after >= max_after:
                 break
-    t = np.array([s[0] for s in samples]) - phase.impact_s
-    outs = [s[1] for s in samples]
+    rows = np.concatenate(samples, axis=0)
+    column = native.COLUMN
+    accel = len(native.RECORD_COLUMNS)  # then one column per body
     occupant = fw.scenario.system.occupant
-    signals = {
-        "stroke_m": np.array([o.stroke_m[0] for o in outs]),
-        "rel_velocity_m_s": np.array([o.rel_velocity_m_s[0] for o in outs]),
-        "damper_N": np.array([o.damper_N[0] for o in outs]),
-        "accumulator_N": np.array([o.accumulator_N[0] for o in outs]),
-        "end_stop_N": np.array([o.end_stop_N[0] for o in outs]),
-        "yield_N": np.array([o.yield_N[0] for o in outs]),
-        "seat_accel_ms2": np.array([o.accel_ms2[0, 0] for o in outs]),
-        "pelvis_accel_ms2": np.array([o.accel_ms2[occupant.pelvis, 0] for o in outs]),
-        "chest_accel_ms2": np.array([o.accel_ms2[occupant.chest, 0] for o in outs]),
-        "head_accel_ms2": np.array([o.accel_ms2[occupant.head, 0] for o in outs]),
-        "lumbar_N": np.array([o.lumbar_N[0] for o in outs]),
-        "floor_accel_ms2": np.array([o.floor_accel_ms2[0] for o in outs]),
-        "coil_current_A": np.array([s[2] for s in samples]),
-    }
+    t = rows[:, column["t_s"]] - phase.impact_s
+    signals = {key: rows[:, column[key]].copy() for key in ("stroke_m", "rel_velocity_m_s", "damper_N",
+                                                              "accumulator_N", "end_stop_N", "yield_N", "lumbar_N",
+                                                              "floor_accel_ms2", "coil_current_A")}
+    signals.update({"seat_accel_ms2": rows[:, accel].copy(),
+                    "pelvis_accel_ms2": rows[:, accel + occupant.pelvis].copy(),
+                    "chest_accel_ms2": rows[:, accel + occupant.chest].copy(),
+                    "head_accel_ms2": rows[:, accel + occupant.head].copy()})
     ticks = {key: np.array([row[key] for row in tick_rows]) for key in tick_rows[0]}
     tick_t = np.arange(len(tick_rows)) * tick_s - phase.impact_s
     return FirmwareTrace(t, signals, tick_t, ticks, impact_tick)

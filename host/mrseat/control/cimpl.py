@@ -374,12 +374,6 @@ def lut_struct(lut: Any) -> MrsLut:
     return out
 
 
-def _get(inputs: Any, name: str) -> Any:
-    if isinstance(inputs, Mapping):
-        return inputs.get(name, 0)
-    return getattr(inputs, name)
-
-
 # ---------------------------------------------------------------------------------------- controller
 
 def configured(lib: ctypes.CDLL, params_values: Mapping[str, Any] | None, lut: Any, params_crc: int | None):
@@ -428,8 +422,12 @@ class CController:
     def step(self, inputs: Any) -> core.Outputs:
         """One tick. inputs: a core.Inputs (or any object or mapping with the mrs_inputs_t field names)."""
         c_in = self._in
-        for name in _INPUT_NAMES:
-            setattr(c_in, name, _get(inputs, name))
+        if isinstance(inputs, Mapping):
+            for name in _INPUT_NAMES:
+                setattr(c_in, name, inputs.get(name, 0))
+        else:
+            for name in _INPUT_NAMES:
+                setattr(c_in, name, getattr(inputs, name))
         self._lib.mrs_step(self._state, self._in_p, self._out_p)
         return self.outputs()
 

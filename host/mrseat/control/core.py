@@ -66,6 +66,7 @@ VEH_MASS_VALID = 0x02
 
 # float32 literals of the C
 _0 = F32(0.0)
+_F32_MAX = float(np.finfo(np.float32).max)
 _0_5 = F32(0.5)
 _1 = F32(1.0)
 _2 = F32(2.0)
@@ -97,9 +98,13 @@ class Inputs:
     vehicle_flags: int = 0
 
     def __post_init__(self):
-        with np.errstate(all="ignore"):
-            for name in INPUT_F32_FIELDS:
-                setattr(self, name, F32(getattr(self, name)))
+        for name in INPUT_F32_FIELDS:
+            value = getattr(self, name)
+            if -_F32_MAX <= value <= _F32_MAX:  # the common case needs no errstate (it costs microseconds)
+                setattr(self, name, F32(value))
+            else:  # NaN, inf or overflow: the C cast, without numpy's warning
+                with np.errstate(all="ignore"):
+                    setattr(self, name, F32(value))
         self.fresh = int(self.fresh) & _U8_MAX
         self.vehicle_flags = int(self.vehicle_flags) & _U8_MAX
 

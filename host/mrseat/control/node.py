@@ -31,6 +31,7 @@ class Node:
         self.messages = canmsg.message_set(config)
         self.inputs = core.Inputs()
         self.fresh = 0
+        self.duty = np.float32(0.0)
         self.last_counter: dict[int, int] = {}
         self.counts = dict.fromkeys(STATS, 0)
         self.tx_counter = {COMMAND: 0, STATUS: 0}
@@ -78,6 +79,7 @@ class Node:
     def step(self) -> list[tuple[int, bytes]]:
         self.inputs.fresh = self.fresh
         out = core.step(self.core, self.inputs)
+        self.duty = out.duty  # mrs_node_t.duty: what a board's PWM applies
         self.fresh = 0
         self.counts["steps"] += 1
         frames = []

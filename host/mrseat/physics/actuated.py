@@ -2,7 +2,8 @@
 by an H-bridge duty through the coil circuit and the field lag, sampled once per control tick.
 
 Within a tick the duty is held (zero-order hold) and the seat, the coil current and the field are
-integrated together with the same fixed-step RK4 as the analysis mode.
+integrated together with the same fixed-step RK4 as the analysis mode, in the compiled plant (physics/native,
+a term-by-term mirror of plant.py's kernel: numpy's per-call cost would be ~100 us a derivative at B = 1).
 """
 from __future__ import annotations
 
@@ -13,10 +14,11 @@ import numpy as np
 
 from ..canmsg import SENSOR_SIGNALS, message_set
 from ..config import load_named
-from .integrate import StepSettings, rk4_step, substep_for
-from .plant import Outputs, SeatSystem
+from . import native
+from .integrate import StepSettings, substep_for
+from .plant import SeatSystem
 
-COIL_STATES = 2  # coil current, field-equivalent current
+COIL_STATES = native.COIL_STATES  # coil current, field-equivalent current
 
 
 @dataclass(frozen=True)
@@ -37,12 +39,12 @@ class SensorModel:
 
     def read(self, rng: np.random.Generator, load_N: float, stroke_m: float, seat_accel_ms2: float,
              coil_current_A: float) -> dict[str, float]:
-        noise = rng.standard_normal(4)
+        noise = rng.standard_normal(4).tolist()
         noisy = {"load_N": load_N + self.load_noise_N * noise[0], "stroke_m": stroke_m + self.stroke_noise_m * noise[1],
                  "seat_accel_ms2": seat_accel_ms2 + self.accel_noise_ms2 * noise[2],
                  "coil_current_A": coil_current_A + self.current_noise_A * noise[3]}
         messages = message_set(self.config)
-        return {key: messages.signal(*SENSOR_SIGNALS[key]).quantised(float(value)) for key, value in noisy.items()}
+        return {key: messages.signal(*SENSOR_SIGNALS[key]).quantised(value) for key, value in noisy.items()}
 
 
 def load_sensor_model(config: Path | None = None) -> SensorModel:
@@ -59,16 +61,16 @@ def load_sensor_model(config: Path | None = None) -> SensorModel:
 
 
 class ActuatedPlant:
-    """One drop, advanced a control tick at a time. The system may be swapped between ticks (a phase
-    change: free fall to stroking) and velocities set (an impact), which is how scenarios start
-    before the impact."""
+    """One drop, advanced a control tick at a time in the compiled plant (physics/native). The system may be
+    swapped between ticks (a phase change: free fall to stroking) and velocities set (an impact), which is
+    how scenarios start before the impact."""
 
     def __init__(self, system: SeatSystem, y0: np.ndarray, tick_s: float, settings: StepSettings,
                  true_gravity_ms2: float, coil_current_A: float = 0.0, record_interval_s: float | None = None):
         self.tick_s = tick_s
         self.settings = settings
         self.true_gravity_ms2 = true_gravity_ms2
-        self.state = np.vstack([y0, np.full((COIL_STATES, 1), coil_current_A)])
+        self.state = np.ascontiguousarray(np.vstack([y0, np.full((COIL_STATES, 1), coil_current_A)]), dtype=float)
         self.t_s = 0.0
         self.record_interval_s = record_interval_s or settings.record_interval_s
         self.use(system)
@@ -76,10 +78,8 @@ class ActuatedPlant:
     def use(self, system: SeatSystem) -> None:
         """Switch to another system of the same bodies (the state carries over)."""
         self.system = system
-        self.kernel = system.kernel()
+        self.packed = native.pack(system)
         self.n = system.n_state
-        self.law = system.device.law
-        self.coil = system.device.coil
         # an integer number of substeps per tick, no longer than the stable substep
         self.substeps = int(np.ceil(self.tick_s / substep_for(system, self.settings) - 1e-9))
         self.dt = self.tick_s / self.substeps
@@ -96,35 +96,16 @@ class ActuatedPlant:
         if floor_velocity_m_s is not None:
             self.state[2 * nb + 1] = floor_velocity_m_s
 
-    def _rates(self, duty: float):
-        n = self.n
+    def outputs(self) -> np.ndarray:
+        """The record row (native.RECORD_COLUMNS, then the body accelerations) at the present state."""
+        return native.outputs(self.packed, self.t_s, self.state)
 
-        def f(t, Y):
-            current, field = Y[n], Y[n + 1]
-            dy, out = self.kernel.rates(t, Y[:n], self.law.yield_force_N(field))
-            dY = np.empty_like(Y)
-            dY[:n] = dy
-            dY[n] = self.coil.current_rate_A_per_s(current, duty)
-            dY[n + 1] = self.coil.field_rate_A_per_s(field, current)
-            return dY, out
-
-        return f
-
-    def outputs(self) -> Outputs:
-        n = self.n
-        return self.kernel.rates(self.t_s, self.state[:n], self.law.yield_force_N(self.state[n + 1]))[1]
-
-    def tick(self, duty: float) -> list[tuple[float, Outputs, float]]:
-        """Advance one control tick with the duty held; returns (t, outputs, coil current) recorded inside it."""
-        f = self._rates(float(np.clip(duty, -1.0, 1.0)))
-        recorded = []
-        for k in range(self.substeps):
-            nxt, out = rk4_step(f, self.t_s, self.state, self.dt)
-            if k % self.record_every == 0:
-                recorded.append((self.t_s, out, float(self.state[self.n, 0])))
-            self.state = nxt
-            self.t_s += self.dt
-        return recorded
+    def tick(self, duty: float) -> np.ndarray:
+        """Advance one control tick with the duty held; the record rows inside it (outputs at the start of
+        every record_every-th substep, coil current included)."""
+        self.t_s, rows = native.tick(self.packed, self.t_s, self.state, self.substeps, self.dt,
+                                     float(np.clip(duty, -1.0, 1.0)), self.record_every)
+        return rows
 
     @property
     def coil_current_A(self) -> float:
@@ -134,10 +115,11 @@ class ActuatedPlant:
     def field_current_A(self) -> float:
         return float(self.state[self.n + 1, 0])
 
-    def sensed(self, out: Outputs) -> dict[str, float]:
-        """The true values the sensors see: total absorber load, stroke, seat specific force, coil current."""
-        load = float(out.damper_N[0] + out.accumulator_N[0] + out.end_stop_N[0])
-        return {"load_N": load, "stroke_m": float(out.stroke_m[0]),
-                "seat_accel_ms2": float(out.accel_ms2[0, 0]) + self.true_gravity_ms2,
-                "coil_current_A": self.coil_current_A}
-
+    def sensed(self, row: np.ndarray) -> dict[str, float]:
+        """The true values the sensors see in a record row: total absorber load, stroke, seat specific force,
+        coil current."""
+        c = native.COLUMN
+        load = float(row[c["damper_N"]] + row[c["accumulator_N"]] + row[c["end_stop_N"]])
+        return {"load_N": load, "stroke_m": float(row[c["stroke_m"]]),
+                "seat_accel_ms2": float(row[len(native.RECORD_COLUMNS)]) + self.true_gravity_ms2,
+                "coil_current_A": float(row[c["coil_current_A"]])}

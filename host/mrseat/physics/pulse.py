@@ -61,3 +61,28 @@ class Triangle:
     def describe(self) -> dict:
         return {"shape": "triangle", "peak_g": self.peak_ms2 / G, "dv_m_s": self.dv_m_s,
                 "rise_s": self.rise_s, "duration_s": self.duration_s}
+
+
+@dataclass(frozen=True)
+class Constant:
+    """A constant floor acceleration (the drop tower's carriage falling with the payload)."""
+
+    accel: float
+
+    def accel_ms2(self, t):
+        return self.accel
+
+
+@dataclass(frozen=True)
+class Shifted:
+    """A pulse that starts at start_s instead of 0 (a scenario that runs before its impact)."""
+
+    pulse: HalfSine | Triangle
+    start_s: float
+
+    @property
+    def dv_m_s(self) -> float:
+        return self.pulse.dv_m_s
+
+    def accel_ms2(self, t):
+        return self.pulse.accel_ms2(t - self.start_s)

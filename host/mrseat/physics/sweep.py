@@ -4,20 +4,16 @@
 each at its own impact speed with its own constant yield force (a TTC-style constant command), on the
 sink-rate scenario's seat, gravity, end stop and device.
 
-How a batch is integrated. The drops are integrated together, one set of numpy calls per RK4 step (the
-`rk4_step` of integrate.py, with `run`'s substep, record grid and stopping rule), `chunk` drops at a
-time. The batch is a stream: a drop that has stopped leaves it at the next record and the next drop
-waiting takes its place, so the batch stays `chunk` wide until the last drops (a drop's time starts at
-its own impact; the sink-rate plant does not depend on absolute time: there is no floor pulse). The
-drops are shared out over `workers` processes (round robin, so sorted inputs still balance).
+How a batch is integrated. Each drop is integrated alone by the compiled plant (physics/native: plant.c,
+a term-by-term mirror of plant.py's Kernel.rates) with `run`'s RK4 substep, record grid and stopping rule
+(stroking has ended and settled, or max_duration); numpy's cost is per call, and a 4-DOF drop is ~10 000
+RK4 steps of a 15-state system, far too small to vectorise well. The metrics are then computed `chunk`
+drops at a time from each drop's own records and final state (HIC and DRI batched in numpy). The drops
+are shared out over `workers` processes (round robin, so sorted inputs still balance).
 
-Why the result does not depend on workers or chunk. Every drop is finished exactly where a single
-`run` of it would stop (its own stroking has ended and settled, or max_duration) and its metrics come
-from its own records and final state only. The drops of a batch do not interact and numpy's
-elementwise arithmetic gives the same bits for a drop whatever else is in the batch, so the outputs
-are bit-identical for any workers and chunk, and equal to single `run` calls. That last property is
-numpy's and BLAS's (the plant's incidence product is a matrix product), not a language guarantee:
-tests/physics/test_sweep.py checks both on the machine it runs on.
+Why the result does not depend on workers or chunk: a drop's integration and metrics use nothing of the
+other drops, so the outputs are bit-identical for any workers and chunk. They equal single `run` calls of
+the numpy kernel to rounding (tests/physics/test_sweep.py: 1e-12 relative).
 """
 from __future__ import annotations
 
@@ -33,8 +29,8 @@ import numpy as np
 from scipy import integrate
 
 from ..units import G, INCH
-from . import injury
-from .integrate import StepSettings, Trace, load_step_settings, rk4_step, substep_for
+from . import injury, native
+from .integrate import StepSettings, Trace, load_step_settings, substep_for
 from .occupant import Occupant, load_occupant, scaled
 from .plant import SeatSystem
 from .scenarios import Scenario, build
@@ -193,130 +189,39 @@ def trace_metrics(system: SeatSystem, trace: Trace, settings: StepSettings,
 
 # ---- the streamed batch ---------------------------------------------------------------------------------------------
 
-def _stream(scenario: Scenario, base: Occupant, mass: np.ndarray, v0: np.ndarray, force: np.ndarray, width: int,
-            settings: StepSettings, criteria: injury.InjuryCriteria) -> dict[str, np.ndarray]:
-    """Integrate the drops `width` at a time, each exactly as `run` integrates it alone; metrics per drop.
-
-    Per batch position: the drop it holds, the drop's step count and whether it is still running. A drop
-    that stops at a record leaves at the next record, where the next waiting drop takes its place (the
-    kernel is rebuilt then for the batch's occupants). Peaks are kept running; the head and seat
-    accelerations are kept per slot for HIC and DRI, which are computed once a group of drops is done.
-    """
+def _batch(scenario: Scenario, base: Occupant, mass: np.ndarray, v0: np.ndarray, force: np.ndarray, width: int,
+           settings: StepSettings, criteria: injury.InjuryCriteria) -> dict[str, np.ndarray]:
+    """Integrate each drop alone in the compiled plant (run()'s substep, record grid and stopping rule) and
+    compute the metrics `width` drops at a time (HIC and DRI are batched numpy over the group's records)."""
     n = mass.size
-
-    def system_for(drops: np.ndarray) -> SeatSystem:
-        return replace(scenario.system, occupant=scaled(base, mass[drops]))
-
-    probe = system_for(np.arange(min(n, 1)))
-    n_state = probe.n_state
+    probe = replace(scenario.system, occupant=scaled(base, mass[:1]))
     occupant = probe.occupant
     dt = substep_for(probe, settings)  # the seat mass is the same for every drop, so is the substep
     record_every = int(round(settings.record_interval_s / dt))
     record_dt = record_every * dt
     n_max = int(np.ceil(settings.max_duration_s / dt))
-    stopped_speed, settle = settings.stopped_speed_m_s, settings.settle_s
-
-    # per drop
-    peaks = {key: np.full(n, -np.inf) for key in _PEAKS}
-    started = np.zeros(n, dtype=bool)
-    stop_record = np.full(n, -1)
-    quiet_since = np.full(n, np.inf)
-    n_records = np.zeros(n, dtype=int)
-    settled = np.zeros(n, dtype=bool)
-    y_final = np.zeros((n_state, n))
+    capacity = n_max // record_every + 1
+    buffers = (np.empty(capacity), np.empty(capacity))
     results = {name: np.empty(n, dtype=bool if name == "settled" else float) for name in METRICS}
-    # per batch position
-    drop = np.zeros(0, dtype=int)
-    slot = np.zeros(0, dtype=int)
-    steps = np.zeros(0, dtype=int)
-    alive = np.zeros(0, dtype=bool)
-    y = np.zeros((n_state, 0))
-    # per slot (a row of the record buffers; a position keeps its slot while it holds a drop)
-    capacity = min(2048, n_max // record_every + 1)
-    head_buffer = np.zeros((width, capacity))
-    seat_buffer = np.zeros((width, capacity))
-    free_slots = list(range(width - 1, -1, -1))
-    finished: list[tuple[int, np.ndarray, np.ndarray]] = []
-    waiting = 0  # the next drop to start
-    kernel = None
-    yields = force[:0]
-
-    def reduce_finished() -> None:
-        ids = np.array([i for i, _, _ in finished])
-        longest = int(n_records[ids].max())
-        head = np.zeros((ids.size, longest))
-        seat = np.zeros((ids.size, longest))
-        for row, (_, h, s) in enumerate(finished):
-            head[row, :h.size], seat[row, :s.size] = h, s
-        system = system_for(ids)
-        values = _metrics(system, system.initial_state(v0[ids], ids.size), y_final[:, ids], settled[ids],
-                          n_records[ids], stop_record[ids], {key: peaks[key][ids] for key in _PEAKS}, head, seat,
-                          record_dt, criteria)
+    for start in range(0, n, width):
+        ids = np.arange(start, min(n, start + width))
+        system = replace(scenario.system, occupant=scaled(base, mass[ids]))
+        y0 = system.initial_state(v0[ids], ids.size)
+        drops = [native.drop(native.pack(system, j), y0[:, j], float(force[i]), dt, record_every, n_max,
+                             settings.stopped_speed_m_s, settings.settle_s, 0.0, occupant.pelvis, occupant.chest,
+                             occupant.head, buffers)
+                 for j, i in enumerate(ids)]
+        n_records = np.array([d.n_records for d in drops])
+        head = np.zeros((ids.size, int(n_records.max())))
+        seat = np.zeros_like(head)
+        for row, d in enumerate(drops):
+            head[row, :d.n_records], seat[row, :d.n_records] = d.head_ms2, d.seat_ms2
+        values = _metrics(system, y0, np.stack([d.y_final for d in drops], axis=1),
+                          np.array([d.settled for d in drops]), n_records, np.array([d.stop_record for d in drops]),
+                          {key: np.array([d.peaks[key] for d in drops]) for key in _PEAKS}, head, seat, record_dt,
+                          criteria)
         for name in METRICS:
             results[name][ids] = values[name]
-        finished.clear()
-
-    def finish(where: np.ndarray, state: np.ndarray) -> None:
-        for position in np.flatnonzero(where):
-            i, s = drop[position], slot[position]
-            finished.append((i, head_buffer[s, :n_records[i]].copy(), seat_buffer[s, :n_records[i]].copy()))
-            free_slots.append(s)
-        y_final[:, drop[where]] = state[:, where]
-        alive[where] = False
-        if len(finished) >= width:
-            reduce_finished()
-
-    k = 0
-    while True:
-        record = k % record_every == 0
-        if record and (not alive.all() or (alive.size < width and waiting < n)):
-            # the stopped drops leave, the waiting ones join (their step 0 is a record, like every position's)
-            joining = np.arange(waiting, min(n, waiting + width - int(alive.sum())))
-            waiting += joining.size
-            new_slots = np.array([free_slots.pop() for _ in joining], dtype=int)
-            drop = np.concatenate([drop[alive], joining])
-            slot = np.concatenate([slot[alive], new_slots])
-            steps = np.concatenate([steps[alive], np.zeros(joining.size, dtype=int)])
-            y = np.concatenate([y[:, alive], probe.initial_state(v0[joining], joining.size)], axis=1)
-            alive = np.ones(drop.size, dtype=bool)
-            if drop.size == 0:
-                break
-            kernel = system_for(drop).kernel()
-            yields = force[drop]
-        y_next, out = rk4_step(lambda t, state: kernel.rates(t, state, yields), k * dt, y, dt)
-        if record:  # every position records here: each drop started at a record step
-            r = n_records[drop]
-            if r.max() >= head_buffer.shape[1]:
-                grow = min(head_buffer.shape[1], n_max // record_every + 1 - head_buffer.shape[1])
-                head_buffer = np.concatenate([head_buffer, np.zeros((width, grow))], axis=1)
-                seat_buffer = np.concatenate([seat_buffer, np.zeros((width, grow))], axis=1)
-            head_buffer[slot, r] = out.accel_ms2[occupant.head]
-            seat_buffer[slot, r] = out.accel_ms2[0]
-            for key, value in (("stroke", out.stroke_m), ("load", out.damper_N + out.accumulator_N),
-                               ("pelvis", out.accel_ms2[occupant.pelvis]), ("chest", out.accel_ms2[occupant.chest]),
-                               ("lumbar", out.lumbar_N)):
-                peaks[key][drop] = np.maximum(peaks[key][drop], value)
-            moving = out.rel_velocity_m_s < -stopped_speed  # as analysis.run.stroking_metrics
-            ended = started[drop] & (stop_record[drop] < 0) & ~moving
-            stop_record[drop[ended]] = r[ended]
-            started[drop] |= moving
-            n_records[drop] = r + 1
-            t = steps * dt  # as integrate.run: quiet, then settled for settle_s
-            quiet = (np.abs(out.rel_velocity_m_s) < stopped_speed) & (steps > 0)  # no pulse: pulse_end = 0
-            since = np.where(quiet, np.minimum(quiet_since[drop], t), np.inf)
-            quiet_since[drop] = since
-            done = t - since >= settle
-            if done.any():
-                settled[drop[done]] = True
-                finish(done, y)  # run() stops at this record: its final state is y here
-        timed_out = alive & (steps == n_max)
-        if timed_out.any():  # run() ends after its last step: the final state is y_next
-            finish(timed_out, y_next)
-        y = y_next
-        steps += 1
-        k += 1
-    if finished:
-        reduce_finished()
     return results
 
 
@@ -324,7 +229,7 @@ def _job(body_mass_kg: np.ndarray, v0_m_s: np.ndarray, yield_N: np.ndarray, occu
          stroke_m: float, device: str, model: str | None, config: str | None, width: int) -> dict[str, np.ndarray]:
     """One worker's share, from plain arrays and names (safe to run in a spawned process)."""
     scenario, base, settings, criteria = _setup(occupant, seat_mass_kg, stroke_m, device, model, config)
-    return _stream(scenario, base, body_mass_kg, v0_m_s, yield_N, width, settings, criteria)
+    return _batch(scenario, base, body_mass_kg, v0_m_s, yield_N, width, settings, criteria)
 
 
 # ---- the public call ----------------------------------------------------------------------------------------------

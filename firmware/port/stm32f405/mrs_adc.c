@@ -1,0 +1,51 @@
+#include "mrs_adc.h"
+
+#include <math.h>
+#include <stddef.h>
+
+#define SMP_84_CYCLES 4u
+#define RAW_MASK 0xFFFu
+
+void mrs_adc_start(mrs_adc_regs_t *adc)
+{
+    if (adc == NULL) {
+        return;
+    }
+    adc->CR1 = 0u;                  /* 12 bits, no scan */
+    adc->SMPR2 = SMP_84_CYCLES;     /* channel 0 */
+    adc->SQR1 = 0u;                 /* one conversion */
+    adc->SQR3 = 0u;                 /* channel 0 first */
+    adc->CR2 = MRS_ADC_CR2_ADON;    /* right-aligned, single, software start */
+}
+
+int mrs_adc_convert(mrs_adc_regs_t *adc, uint32_t wait_spins, uint16_t *raw)
+{
+    uint32_t spins;
+    if (adc == NULL || raw == NULL || (adc->CR2 & MRS_ADC_CR2_ADON) == 0u) {
+        return 0;
+    }
+    (void)adc->DR; /* a late result of an earlier conversion: reading DR clears its EOC */
+    adc->CR2 |= MRS_ADC_CR2_SWSTART;
+    for (spins = 0u; spins < wait_spins; spins++) {
+        if ((adc->SR & MRS_ADC_SR_EOC) != 0u) {
+            *raw = (uint16_t)(adc->DR & RAW_MASK); /* reading DR clears EOC */
+            return 1;
+        }
+    }
+    return 0;
+}
+
+float mrs_adc_coil_current_A(uint16_t raw)
+{
+    const float volts = (float)(raw & RAW_MASK) * (MRS_ADC_VREF_V / MRS_ADC_FULL_SCALE);
+    return (volts - MRS_ADC_ZERO_V) / MRS_ADC_V_PER_A;
+}
+
+float mrs_adc_read_coil_current_A(mrs_adc_regs_t *adc, uint32_t wait_spins)
+{
+    uint16_t raw = 0u;
+    if (!mrs_adc_convert(adc, wait_spins, &raw)) {
+        return NAN;
+    }
+    return mrs_adc_coil_current_A(raw);
+}

@@ -1,0 +1,343 @@
+"""The seat system compiled: plant.c (beside this file) built with the host gcc and loaded with ctypes.
+
+Why: numpy's cost is per call, and the plant's RK4 at the stiffness-bound substep makes four derivative calls
+every 20 us of simulated time; for one drop (the SIL bench) or a sweep of drops that is ~100 us of Python
+per call. plant.c mirrors physics/plant.py Kernel.rates term by term (and the coil of physics/actuated.py),
+so this module only packs a SeatSystem into the C struct and calls three functions:
+
+  tick     one control tick of the actuated plant (duty held, coil and field lag), record rows inside it
+  outputs  the record row at a state
+  drop     one drop at a constant yield force until it has stopped and settled (integrate.run's rule)
+
+The numpy kernel stays the reference (tests/physics/test_native.py holds the two to 1e-12 relative) and the
+only implementation of what is not here: analysis-mode yield laws of time and state (integrate.run).
+A record row is RECORD_COLUMNS then one acceleration per body.
+"""
+from __future__ import annotations
+
+import ctypes
+import os
+import shutil
+import subprocess
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ...config import REPO_ROOT
+from ..absorber import EmpiricalFit, LinearBingham, TabulatedViscous
+from ..occupant import LAWS
+from ..plant import N_ENERGY, SeatSystem
+from ..pulse import Constant, HalfSine, Shifted, Triangle
+
+SOURCE = Path(__file__).resolve().parent / "plant.c"
+BUILD_DIR = REPO_ROOT / "build" / "native"
+LIB_NAME = "libmrseat_plant.so"
+CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror", "-Wconversion", "-Wshadow",
+          "-pedantic", "-ffp-contract=off"]  # no fused multiply-add: round as numpy does
+
+MAX_BODIES, MAX_LINKS, LINK_PARAMS, MAX_FLUID_POINTS = 8, 16, 7, 32
+LAW_IDS = {"proposed": 0, "linear": 1, "cubic": 2, "linear-zeta": 3, "liu-seat": 4, "liu-spine": 5}
+VISCOUS_QUADRATIC, VISCOUS_LINEAR, VISCOUS_TABLE = 0, 1, 2
+YIELD_QUADRATIC, YIELD_LINEAR, YIELD_FLUID_TABLE = 0, 1, 2
+PULSE_NONE, PULSE_CONSTANT, PULSE_HALF_SINE, PULSE_TRIANGLE = 0, 1, 2, 3
+OK, BEYOND_TABLE, BAD_ARGUMENT = 0, 1, 2
+RECORD_COLUMNS = ("t_s", "stroke_m", "rel_velocity_m_s", "damper_N", "accumulator_N", "end_stop_N", "yield_N",
+                  "lumbar_N", "floor_accel_ms2", "coil_current_A")
+COLUMN = {name: i for i, name in enumerate(RECORD_COLUMNS)}
+COIL_STATES = 2
+
+
+class NativeError(RuntimeError):
+    """The compiled plant cannot be built, or refuses its arguments."""
+
+
+class Unsupported(NativeError):
+    """A SeatSystem with a part plant.c does not model."""
+
+
+_D = ctypes.c_double
+_I = ctypes.c_int32
+_PD = ctypes.POINTER(ctypes.c_double)
+
+
+class CPlant(ctypes.Structure):
+    _fields_ = [
+        ("n_bodies", _I), ("n_links", _I),
+        ("link_upper", _I * MAX_LINKS), ("link_lower", _I * MAX_LINKS), ("link_law", _I * MAX_LINKS),
+        ("link_param", (_D * LINK_PARAMS) * MAX_LINKS), ("mass_kg", _D * MAX_BODIES), ("gravity_ms2", _D),
+        ("lumbar_link", _I), ("lumbar_mass", _I),
+        ("viscous_kind", _I), ("viscous_quadratic", _D), ("viscous_linear", _D), ("viscous_speed", _PD),
+        ("viscous_force", _PD), ("viscous_n", _I), ("viscous_step", _D),
+        ("yield_kind", _I), ("yield_quadratic", _D), ("yield_linear", _D), ("max_current_A", _D),
+        ("max_yield_N", _D), ("fluid_turns", _D), ("fluid_length_m", _D), ("yield_per_stress_m2", _D),
+        ("fluid_field", _D * MAX_FLUID_POINTS), ("fluid_stress", _D * MAX_FLUID_POINTS), ("fluid_n", _I),
+        ("tanh_sharpness_s_per_m", _D), ("seal_friction_N", _D), ("end_stiffness_N_per_m", _D),
+        ("end_damping_N_s_per_m", _D), ("stroke_limit_m", _D), ("accumulator_preload_N", _D),
+        ("accumulator_stiffness_N_per_m", _D),
+        ("pulse_kind", _I), ("pulse_peak_ms2", _D), ("pulse_duration_s", _D), ("pulse_rise_s", _D),
+        ("pulse_fall_s", _D), ("pulse_start_s", _D),
+        ("coil_resistance_ohm", _D), ("coil_inductance_H", _D), ("coil_bus_voltage_V", _D), ("field_lag_s", _D),
+    ]
+
+
+class CDropResult(ctypes.Structure):
+    _fields_ = [("n_records", _I), ("stop_record", _I), ("settled", _I), ("status", _I),
+                ("peak_stroke_m", _D), ("peak_load_N", _D), ("peak_pelvis_ms2", _D), ("peak_chest_ms2", _D),
+                ("peak_lumbar_N", _D)]
+
+
+# ---- build and load ---------------------------------------------------------------------------------------------
+
+def library_path(build_dir: Path | None = None) -> Path:
+    """The compiled plant, built with gcc when missing or older than plant.c (one builder at a time)."""
+    build_dir = Path(build_dir) if build_dir is not None else BUILD_DIR
+    lib = build_dir / LIB_NAME
+    if lib.is_file() and lib.stat().st_mtime >= SOURCE.stat().st_mtime:
+        return lib
+    compiler = os.environ.get("CC", "gcc")
+    if shutil.which(compiler) is None:
+        raise NativeError(f"the compiled plant needs a C compiler ({compiler!r} not found): apt-get install gcc")
+    build_dir.mkdir(parents=True, exist_ok=True)
+    with open(build_dir / ".build.lock", "w") as lock:
+        import fcntl
+
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if lib.is_file() and lib.stat().st_mtime >= SOURCE.stat().st_mtime:
+            return lib  # another process built it meanwhile
+        partial = build_dir / f".{LIB_NAME}.{os.getpid()}"
+        proc = subprocess.run([compiler, *CFLAGS, str(SOURCE), "-o", str(partial), "-lm"], capture_output=True,
+                              text=True)
+        if proc.returncode != 0:
+            raise NativeError(f"building {lib} failed:\n{proc.stdout}{proc.stderr}")
+        partial.replace(lib)  # atomic: a concurrent loader never sees half a library
+    return lib
+
+
+_LIB: ctypes.CDLL | None = None
+
+
+def library() -> ctypes.CDLL:
+    global _LIB
+    if _LIB is None:
+        lib = ctypes.CDLL(str(library_path()))
+        for name in ("mrs_plant_sizeof", "mrs_drop_result_sizeof", "mrs_plant_max_bodies", "mrs_plant_max_links"):
+            getattr(lib, name).restype = _I
+        sizes = {"mrs_plant": (lib.mrs_plant_sizeof(), ctypes.sizeof(CPlant)),
+                 "mrs_drop_result": (lib.mrs_drop_result_sizeof(), ctypes.sizeof(CDropResult))}
+        wrong = [f"{name}: C {c} bytes, ctypes {py}" for name, (c, py) in sizes.items() if c != py]
+        if wrong or (lib.mrs_plant_max_bodies(), lib.mrs_plant_max_links()) != (MAX_BODIES, MAX_LINKS):
+            raise NativeError(f"{SOURCE.name} and {__name__} disagree on the struct layout: {'; '.join(wrong)}")
+        # arrays go as addresses (c_void_p from ndarray.ctypes.data): a ctypes cast per call costs microseconds
+        arr = ctypes.c_void_p
+        lib.mrs_plant_outputs.argtypes = [ctypes.POINTER(CPlant), _D, arr, arr]
+        lib.mrs_plant_outputs.restype = _I
+        lib.mrs_plant_tick.argtypes = [ctypes.POINTER(CPlant), ctypes.POINTER(_D), arr, _I, _D, _D, _I, arr, _I,
+                                       ctypes.POINTER(_I)]
+        lib.mrs_plant_tick.restype = _I
+        lib.mrs_plant_drop.argtypes = [ctypes.POINTER(CPlant), arr, _D, _D, _I, _I, _D, _D, _D, _I, _I, _I, arr,
+                                       arr, _I, ctypes.POINTER(CDropResult)]
+        lib.mrs_plant_drop.restype = _I
+        _LIB = lib
+    return _LIB
+
+
+def _pointer(array: np.ndarray):
+    """A double* for a struct field (set once per pack)."""
+    return array.ctypes.data_as(_PD)
+
+
+# ---- packing a SeatSystem ---------------------------------------------------------------------------------------
+
+def _column(value, drop: int | None) -> float:
+    """One drop's value of a parameter that is a scalar, (B,) or (1,)."""
+    array = np.asarray(value, dtype=float)
+    if array.ndim == 0:
+        return float(array)
+    return float(array[0] if array.size == 1 else array[drop or 0])
+
+
+def _pulse(c: CPlant, pulse) -> None:
+    start = 0.0
+    if isinstance(pulse, Shifted):
+        pulse, start = pulse.pulse, float(pulse.start_s)
+    c.pulse_start_s = start
+    if pulse is None:
+        c.pulse_kind = PULSE_NONE
+    elif isinstance(pulse, Constant):
+        c.pulse_kind, c.pulse_peak_ms2 = PULSE_CONSTANT, float(pulse.accel)
+    elif isinstance(pulse, HalfSine):
+        c.pulse_kind, c.pulse_peak_ms2, c.pulse_duration_s = PULSE_HALF_SINE, pulse.peak_ms2, pulse.duration_s
+    elif isinstance(pulse, Triangle):
+        c.pulse_kind, c.pulse_peak_ms2 = PULSE_TRIANGLE, pulse.peak_ms2
+        c.pulse_duration_s, c.pulse_rise_s, c.pulse_fall_s = pulse.duration_s, pulse.rise_s, pulse.fall_s
+    else:
+        raise Unsupported(f"floor pulse {type(pulse).__name__} is not modelled by {SOURCE.name}")
+
+
+def _force_law(c: CPlant, law, keep: list) -> None:
+    if isinstance(law, TabulatedViscous):
+        speeds = np.ascontiguousarray(law._speeds, dtype=float)
+        forces = np.ascontiguousarray(law._forces, dtype=float)
+        keep += [speeds, forces]
+        c.viscous_kind, c.viscous_speed, c.viscous_force = VISCOUS_TABLE, _pointer(speeds), _pointer(forces)
+        c.viscous_n, c.viscous_step = speeds.size, law.speed_step_m_s
+        inner = law.law
+        if not all(hasattr(inner, a) for a in ("geometry", "fluid", "circuit", "yield_force_per_stress_m2")):
+            raise Unsupported(f"yield law {type(inner).__name__} is not modelled by {SOURCE.name}")
+        fluid = inner.fluid
+        if len(fluid.field_A_per_m) > MAX_FLUID_POINTS:
+            raise Unsupported(f"fluid {fluid.name}: more than {MAX_FLUID_POINTS} points in its tau(H) table")
+        c.yield_kind, c.fluid_n = YIELD_FLUID_TABLE, len(fluid.field_A_per_m)
+        c.fluid_turns = float(inner.circuit.turns_per_coil)
+        c.fluid_length_m = inner.circuit.ampere_turns_per_fluid_field_m(inner.geometry)
+        c.yield_per_stress_m2 = inner.yield_force_per_stress_m2()
+        for i, (h, tau) in enumerate(zip(fluid.field_A_per_m, fluid.yield_stress_Pa)):
+            c.fluid_field[i], c.fluid_stress[i] = h, tau
+    elif isinstance(law, EmpiricalFit):
+        c.viscous_kind, c.viscous_quadratic, c.viscous_linear = (VISCOUS_QUADRATIC, law.viscous_quadratic,
+                                                                 law.viscous_linear)
+        c.yield_kind, c.yield_quadratic, c.yield_linear = YIELD_QUADRATIC, law.yield_quadratic, law.yield_linear
+    elif isinstance(law, LinearBingham):
+        c.viscous_kind, c.viscous_linear = VISCOUS_LINEAR, law.damping_N_s_per_m
+        c.yield_kind = YIELD_LINEAR
+    else:
+        raise Unsupported(f"force law {type(law).__name__} is not modelled by {SOURCE.name}")
+    c.max_current_A = law.max_current_A
+    c.max_yield_N = law.max_yield_force_N
+
+
+@dataclass
+class Packed:
+    """A SeatSystem (one drop of it) as the C struct, with the arrays its pointers refer to kept alive."""
+
+    struct: CPlant
+    n_bodies: int
+    n_state: int
+    keep: list
+
+    def __post_init__(self):
+        # made once: ctypes objects built per call cost microseconds at 2 kHz
+        self.ref = ctypes.pointer(self.struct)
+        self.t, self.n_rows = _D(0.0), _I(0)
+        self.t_ref, self.n_ref = ctypes.pointer(self.t), ctypes.pointer(self.n_rows)
+        self.width = record_width(self.n_bodies)
+
+
+def pack(system: SeatSystem, drop: int | None = None) -> Packed:
+    """The C form of a SeatSystem; `drop` picks one drop of a batched occupant (masses and link parameters (B, .))."""
+    c = CPlant()
+    keep: list = []
+    nb = system.n_bodies
+    if nb > MAX_BODIES:
+        raise Unsupported(f"{nb} bodies: {SOURCE.name} models at most {MAX_BODIES}")
+    masses = np.asarray(system.masses_kg, dtype=float)
+    c.n_bodies = nb
+    for i in range(nb):
+        c.mass_kg[i] = float(masses[i, 0] if masses.shape[1] == 1 else masses[i, drop or 0])
+    c.gravity_ms2 = system.gravity_ms2
+    occupant = system.occupant
+    link = 0
+    c.lumbar_link, c.lumbar_mass = -1, -1
+    for g, group in enumerate(occupant.groups):
+        if group.law not in LAW_IDS:
+            raise Unsupported(f"link law {group.law!r} is not modelled by {SOURCE.name}")
+        names = LAWS[group.law].params
+        for row, (upper, lower) in enumerate(zip(group.upper, group.lower)):
+            if link >= MAX_LINKS:
+                raise Unsupported(f"more than {MAX_LINKS} links")
+            c.link_upper[link], c.link_lower[link], c.link_law[link] = int(upper), int(lower), LAW_IDS[group.law]
+            for j, name in enumerate(names):
+                value = np.asarray(group.params[name], dtype=float)
+                c.link_param[link][j] = float(value[row] if value.ndim == 1 else value[drop or 0, row])
+            if occupant.lumbar_link == (g, row):
+                c.lumbar_link = link
+            link += 1
+    c.n_links = link
+    if occupant.lumbar_mass is not None:
+        c.lumbar_mass = int(occupant.lumbar_mass)
+    device = system.device
+    _force_law(c, device.law, keep)
+    c.tanh_sharpness_s_per_m = device.tanh_sharpness_s_per_m
+    c.seal_friction_N = device.seal_friction_N
+    c.end_stiffness_N_per_m = device.end_stop.stiffness_N_per_m
+    c.end_damping_N_s_per_m = device.end_stop.damping_N_s_per_m
+    c.stroke_limit_m = system.stroke_limit_m
+    c.accumulator_preload_N = system.precharge_Pa * device.rod_area_m2
+    c.accumulator_stiffness_N_per_m = device.accumulator_stiffness_N_per_m
+    _pulse(c, system.pulse)
+    coil = device.coil
+    c.coil_resistance_ohm, c.coil_inductance_H = coil.resistance_ohm, coil.inductance_H
+    c.coil_bus_voltage_V, c.field_lag_s = coil.bus_voltage_V, coil.field_lag_s
+    return Packed(c, nb, system.n_state, keep)
+
+
+def _check(status: int, what: str) -> None:
+    if status == BEYOND_TABLE:
+        raise NativeError(f"{what}: a piston speed beyond the viscous table of the absorber (30 m/s)")
+    if status != OK:
+        raise NativeError(f"{what}: {SOURCE.name} refused its arguments (status {status})")
+
+
+# ---- the three calls ----------------------------------------------------------------------------------------------
+
+def record_width(n_bodies: int) -> int:
+    return len(RECORD_COLUMNS) + n_bodies
+
+
+def outputs(plant: Packed, t_s: float, state: np.ndarray) -> np.ndarray:
+    """The record row of the actuated plant at (t, state); state (n_state + 2,) contiguous float64."""
+    row = np.empty(record_width(plant.n_bodies))
+    _check(library().mrs_plant_outputs(plant.ref, t_s, state.ctypes.data, row.ctypes.data), "outputs")
+    return row
+
+
+def tick(plant: Packed, t_s: float, state: np.ndarray, substeps: int, dt_s: float, duty: float,
+         record_every: int) -> tuple[float, np.ndarray]:
+    """Advance the actuated plant `substeps` RK4 steps with the duty held (state updated in place);
+    returns the new time and the record rows (outputs at the start of every record_every-th substep)."""
+    if state.dtype != np.float64 or not state.flags.c_contiguous or state.size != plant.n_state + COIL_STATES:
+        raise NativeError(f"state must be {plant.n_state + COIL_STATES} contiguous float64 values")
+    rows = np.empty(((substeps + record_every - 1) // record_every, plant.width))
+    t, n = plant.t, plant.n_rows
+    t.value = t_s
+    _check(library().mrs_plant_tick(plant.ref, plant.t_ref, state.ctypes.data, substeps, dt_s, duty, record_every,
+                                    rows.ctypes.data, rows.shape[0], plant.n_ref), "tick")
+    return t.value, rows[:n.value]
+
+
+@dataclass
+class DropResult:
+    y_final: np.ndarray
+    n_records: int
+    stop_record: int
+    settled: bool
+    peaks: dict[str, float]  # stroke, load, pelvis, chest, lumbar (sweep._PEAKS)
+    head_ms2: np.ndarray
+    seat_ms2: np.ndarray
+
+
+def drop(plant: Packed, y0: np.ndarray, yield_N: float, dt_s: float, record_every: int, n_max: int,
+         stopped_speed_m_s: float, settle_s: float, pulse_end_s: float, pelvis: int, chest: int, head: int,
+         buffers: tuple[np.ndarray, np.ndarray] | None = None) -> DropResult:
+    """One drop at a constant yield force, integrated and stopped as integrate.run does."""
+    y = np.array(y0, dtype=float).ravel()
+    if y.size != plant.n_state:
+        raise NativeError(f"state must have {plant.n_state} values, got {y.size}")
+    capacity = n_max // record_every + 1
+    head_buf, seat_buf = buffers if buffers is not None else (np.empty(capacity), np.empty(capacity))
+    if head_buf.size < capacity or seat_buf.size < capacity:
+        raise NativeError(f"record buffers hold fewer than {capacity} records")
+    result = CDropResult()
+    _check(library().mrs_plant_drop(plant.ref, y.ctypes.data, yield_N, dt_s, record_every, n_max, stopped_speed_m_s,
+                                    settle_s, pulse_end_s, pelvis, chest, head, head_buf.ctypes.data,
+                                    seat_buf.ctypes.data, head_buf.size, ctypes.byref(result)), "drop")
+    n = result.n_records
+    return DropResult(y, n, result.stop_record, bool(result.settled),
+                      {"stroke": result.peak_stroke_m, "load": result.peak_load_N, "pelvis": result.peak_pelvis_ms2,
+                       "chest": result.peak_chest_ms2, "lumbar": result.peak_lumbar_N},
+                      head_buf[:n].copy(), seat_buf[:n].copy())
+
+
+__all__ = ["N_ENERGY", "NativeError", "Unsupported", "pack", "outputs", "tick", "drop", "RECORD_COLUMNS", "COLUMN",
+           "record_width", "library_path"]
