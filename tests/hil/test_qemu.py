@@ -113,3 +113,82 @@ def test_campaign_with_the_image_under_qemu(tmp_path, capsys):
     capsys.readouterr()
     assert main(["campaign", "replay", str(tmp_path / "out" / "ttc" / "can.blf"), "--impl", "c", "--json"]) == 0
     assert json.loads(capsys.readouterr().out)["first_mismatch"] is None
+
+
+# ---- the board's own peripherals under QEMU: PWM, tick timer, ADC, bxCAN -----------------------------------------
+
+TIM3_ARR, TIM3_CCR1 = 0x4000042C, 0x40000434
+QEMU_TIMER_HZ, PWM_HZ = 48_000_000, 20_000  # QEMU's stm32f2xx_timer clock; port/stm32f405/mrs_timers.h
+STEP_ON_SYNC, STEP_ON_TICK = 1, 2  # main.c step_source_t
+BXCAN_NO_INIT_ACK = 2  # mrs_bxcan_status_t
+
+
+def test_lockstep_drives_the_pwm_and_latches_sync(drop, settings, tmp_path):
+    """After a lockstep drop the H-bridge timer holds the last COMMAND's duty (TIM3 read back through the QEMU
+    monitor), the image says SYNC drives its steps, and bxCAN reported no controller (QEMU has none)."""
+    from mrseat_hil.qemu import image_path, symbol_address
+
+    fw, params, lut, tick_s = drop
+    node = QemuNode(params, lut, tmp_path, icount_shift=0)
+    try:
+        bus = node.open_plant_bus()
+        trace = run_loop(fw, PlantLink(bus, tick_s, 2.0, None), settings, tick_s, 0.02)
+        bus.shutdown()
+        arr, _, ccr1, ccr2 = node.read_memory(TIM3_ARR, 4)
+        image = image_path()
+        source = node.read_memory(symbol_address(image, "mrs_step_source"), 1)[0]
+        bxcan = node.read_memory(symbol_address(image, "mrs_bxcan_status"), 1)[0]
+    finally:
+        node.stop()
+    assert arr == QEMU_TIMER_HZ // PWM_HZ - 1
+    duty = float(trace.ticks["duty"][-1])  # as COMMAND carried it (resolution below one count)
+    expected = round(abs(duty) * (arr + 1))
+    assert duty != 0.0
+    assert abs((ccr1 if duty > 0 else ccr2) - expected) <= 1 and (ccr2 if duty > 0 else ccr1) == 0
+    assert source == STEP_ON_SYNC
+    assert bxcan == BXCAN_NO_INIT_ACK
+
+
+def test_without_sync_the_tick_timer_steps_the_image(drop, tmp_path):
+    """A seat's bus has SENSORS but no SYNC: after 200 SENSORS frames the image steps on its own TIM2 tick,
+    reads its coil current from its ADC (which never converts under QEMU: NaN) and so reports
+    FAULT_CURRENT in FAULT mode, holding the fallback current open loop: a defined safe state."""
+    import can
+
+    _, params, lut, _ = drop
+    ms = canmsg.message_set()
+    sensors = ms["SENSORS"]
+    raw = {"load_N": sensors.signals["load_N"].raw_of(500.0), "stroke_m": sensors.signals["stroke_m"].raw_of(0.0),
+           "seat_accel_ms2": sensors.signals["seat_accel_ms2"].raw_of(9.81)}
+    node = QemuNode(params, lut, tmp_path)
+    commands, statuses = [], []
+    try:
+        bus = node.open_plant_bus()
+        for k in range(220):
+            bus.send(can.Message(arbitration_id=canmsg.SENSORS, data=sensors.pack(raw, k & 0xF),
+                                 is_extended_id=False))
+        deadline = 20.0
+        import time
+
+        end = time.monotonic() + deadline
+        while len(commands) < 20 and time.monotonic() < end:
+            msg = bus.recv(timeout=1.0)
+            if msg is None:
+                continue
+            if msg.arbitration_id == canmsg.COMMAND:
+                commands.append(ms["COMMAND"].unpack(bytes(msg.data)))
+            elif msg.arbitration_id == canmsg.STATUS:
+                statuses.append(ms["STATUS"].unpack(bytes(msg.data)))
+        bus.shutdown()
+    finally:
+        node.stop()
+    assert len(commands) >= 20, "the image did not step without SYNC"
+    assert statuses and statuses[-1]["faults"] & core.FAULT_CURRENT
+    assert statuses[-1]["mode"] == core.MODE_FAULT
+    # the fault fallback: FS_FALLBACK_A held open loop (duty = R I / V_bus) since the current cannot be measured
+    signals = ms["COMMAND"].signals
+    fallback = float(params.fs_fallback_a)
+    duty = float(params.cur_r_ohm) * fallback / float(params.cur_vbus_v)
+    for command in commands[-5:]:
+        assert command["current_cmd_A"] == signals["current_cmd_A"].fw_raw(fallback)
+        assert abs(command["duty"] - signals["duty"].fw_raw(duty)) <= 1

@@ -79,20 +79,21 @@ def test_tick_equals_the_numpy_kernel(name, stroke_m, v_rel, settings):
     t_ref, y_ref, rows_ref = numpy_tick(system, t0, state.copy(), 5, dt, 0.6)
     packed = native.pack(system)
     y = state.copy()
-    t, rows = native.tick(packed, t0, y, 5, dt, 0.6, 1)
+    t, rows = native.tick(packed, t0, native.ActuatedState(y, system.n_state), 5, dt, 0.6, 1)
     assert t == t_ref
     np.testing.assert_allclose(y, y_ref, rtol=1e-12, atol=1e-12 * np.max(np.abs(y_ref)))
     scale = np.max(np.abs(rows_ref), axis=0)
     np.testing.assert_allclose(rows, rows_ref, rtol=1e-12, atol=1e-12 * np.max(scale))
-    row = native.outputs(packed, t, y)
+    row = native.outputs(packed, t, native.ActuatedState(y, system.n_state))
     assert row[native.COLUMN["coil_current_A"]] == y[system.n_state, 0]
 
 
 def test_record_every_picks_the_substeps(settings):
     system = build("drop-tower", {}).system
     state = perturbed_state(system, np.random.default_rng(0), 0.05, -5.0)
-    all_rows = native.tick(native.pack(system), 0.0, state.copy(), 6, 1e-5, 0.0, 1)[1]
-    every_third = native.tick(native.pack(system), 0.0, state.copy(), 6, 1e-5, 0.0, 3)[1]
+    n = system.n_state
+    all_rows = native.tick(native.pack(system), 0.0, native.ActuatedState(state.copy(), n), 6, 1e-5, 0.0, 1)[1]
+    every_third = native.tick(native.pack(system), 0.0, native.ActuatedState(state.copy(), n), 6, 1e-5, 0.0, 3)[1]
     np.testing.assert_array_equal(every_third, all_rows[[0, 3]])
 
 
@@ -106,7 +107,7 @@ def test_coil_and_field_follow_the_numpy_laws(duty, current, field):
     state[n, 0], state[n + 1, 0] = current, field
     _, y_ref, rows_ref = numpy_tick(system, 0.0, state.copy(), 2, 2e-6, float(np.clip(duty, -1.0, 1.0)))
     y = state.copy()
-    _, rows = native.tick(native.pack(system), 0.0, y, 2, 2e-6, duty, 1)
+    _, rows = native.tick(native.pack(system), 0.0, native.ActuatedState(y, n), 2, 2e-6, duty, 1)
     np.testing.assert_allclose(y[n:], y_ref[n:], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(rows, rows_ref, rtol=1e-12, atol=1e-9)
 
@@ -139,16 +140,18 @@ def test_wrong_state_size_is_refused():
     system = build("drop-tower", {}).system
     packed = native.pack(system)
     with pytest.raises(native.NativeError, match="contiguous float64"):
-        native.tick(packed, 0.0, np.zeros(3), 1, 1e-5, 0.0, 1)
+        native.ActuatedState(np.zeros(3), system.n_state)
+    with pytest.raises(native.NativeError, match="contiguous float64"):
+        native.ActuatedState(np.zeros(system.n_state + 2, dtype=np.float32), system.n_state)
     with pytest.raises(native.NativeError, match="refused"):
-        native.tick(packed, 0.0, np.zeros(system.n_state + 2), 0, 1e-5, 0.0, 1)
+        native.tick(packed, 0.0, native.ActuatedState(np.zeros(system.n_state + 2), system.n_state), 0, 1e-5, 0.0, 1)
 
 
 def test_a_speed_beyond_the_viscous_table_is_an_error_not_a_clamp():
     system = build("sink-rate", {}).system  # study device: tabulated to 30 m/s
     state = perturbed_state(system, np.random.default_rng(0), 0.05, -40.0)
     with pytest.raises(native.NativeError, match="beyond the viscous table"):
-        native.tick(native.pack(system), 0.0, state, 1, 1e-6, 0.0, 1)
+        native.tick(native.pack(system), 0.0, native.ActuatedState(state, system.n_state), 1, 1e-6, 0.0, 1)
 
 
 def test_rigid_occupant_from_config_packs_no_links():

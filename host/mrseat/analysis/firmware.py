@@ -237,7 +237,7 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
     inject(k, inputs) may alter or drop (return None) the inputs of tick k: fault injection."""
     phase = _Phase(fw)
     sensors = load_sensor_model(config)
-    rng = sensors.generator()
+    reader = sensors.reader()
     armed = fw.params.get("CTL_ARMED_A", 0.0)
     plant = ActuatedPlant(phase.systems[0], phase.y0.copy(), tick_s, settings, phase.true_gravity, armed)
     max_after = max_after_impact_s if max_after_impact_s is not None else settings.max_duration_s
@@ -270,7 +270,7 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
         true = plant.sensed(out)
         if observe is not None:  # a CAN link also sends the floor accelerometer (specific force)
             observe(float(out[native.COLUMN["floor_accel_ms2"]]) + phase.true_gravity)
-        read = sensors.read(rng, **true)
+        read = reader.read(**true)
         fresh = (core.FRESH_SENSORS if fw.schedule.due("SENSORS", k) else 0) | \
             (core.FRESH_AUX if fw.schedule.due("SENSORS_AUX", k) else 0)
         inputs = core.Inputs(load_N=read["load_N"], stroke_m=read["stroke_m"], seat_accel_ms2=read["seat_accel_ms2"],

@@ -19,6 +19,7 @@ from .integrate import StepSettings, substep_for
 from .plant import SeatSystem
 
 COIL_STATES = native.COIL_STATES  # coil current, field-equivalent current
+SENSOR_KEYS = ("load_N", "stroke_m", "seat_accel_ms2", "coil_current_A")
 
 
 @dataclass(frozen=True)
@@ -37,14 +38,34 @@ class SensorModel:
     def generator(self) -> np.random.Generator:
         return np.random.default_rng(self.seed)
 
-    def read(self, rng: np.random.Generator, load_N: float, stroke_m: float, seat_accel_ms2: float,
-             coil_current_A: float) -> dict[str, float]:
-        noise = rng.standard_normal(4).tolist()
-        noisy = {"load_N": load_N + self.load_noise_N * noise[0], "stroke_m": stroke_m + self.stroke_noise_m * noise[1],
-                 "seat_accel_ms2": seat_accel_ms2 + self.accel_noise_ms2 * noise[2],
-                 "coil_current_A": coil_current_A + self.current_noise_A * noise[3]}
-        messages = message_set(self.config)
-        return {key: messages.signal(*SENSOR_SIGNALS[key]).quantised(value) for key, value in noisy.items()}
+    def reader(self) -> "SensorReader":
+        """A fresh, seeded reading stream for one run."""
+        return SensorReader(self)
+
+
+class SensorReader:
+    """One run's sensor readings: the model's seeded noise, drawn in blocks (numpy's Generator gives the same
+    sequence whatever the block size), then each value as the firmware decodes it from its CAN signal."""
+
+    BLOCK = 1024  # readings per draw
+
+    def __init__(self, model: SensorModel):
+        self.scale = (model.load_noise_N, model.stroke_noise_m, model.accel_noise_ms2, model.current_noise_A)
+        self.rng = model.generator()
+        messages = message_set(model.config)
+        self.codecs = tuple(messages.signal(*SENSOR_SIGNALS[key]) for key in SENSOR_KEYS)
+        self.noise: list[list[float]] = []
+        self.next = 0
+
+    def read(self, load_N: float, stroke_m: float, seat_accel_ms2: float, coil_current_A: float) -> dict[str, float]:
+        if self.next == len(self.noise):
+            self.noise = self.rng.standard_normal((self.BLOCK, 4)).tolist()
+            self.next = 0
+        noise = self.noise[self.next]
+        self.next += 1
+        values = (load_N, stroke_m, seat_accel_ms2, coil_current_A)
+        return {key: codec.quantised(value + scale * n)
+                for key, codec, value, scale, n in zip(SENSOR_KEYS, self.codecs, values, self.scale, noise)}
 
 
 def load_sensor_model(config: Path | None = None) -> SensorModel:
@@ -71,6 +92,7 @@ class ActuatedPlant:
         self.settings = settings
         self.true_gravity_ms2 = true_gravity_ms2
         self.state = np.ascontiguousarray(np.vstack([y0, np.full((COIL_STATES, 1), coil_current_A)]), dtype=float)
+        self._native_state = native.ActuatedState(self.state, system.n_state)
         self.t_s = 0.0
         self.record_interval_s = record_interval_s or settings.record_interval_s
         self.use(system)
@@ -98,13 +120,14 @@ class ActuatedPlant:
 
     def outputs(self) -> np.ndarray:
         """The record row (native.RECORD_COLUMNS, then the body accelerations) at the present state."""
-        return native.outputs(self.packed, self.t_s, self.state)
+        return native.outputs(self.packed, self.t_s, self._native_state)
 
     def tick(self, duty: float) -> np.ndarray:
         """Advance one control tick with the duty held; the record rows inside it (outputs at the start of
         every record_every-th substep, coil current included)."""
-        self.t_s, rows = native.tick(self.packed, self.t_s, self.state, self.substeps, self.dt,
-                                     float(np.clip(duty, -1.0, 1.0)), self.record_every)
+        held = min(max(float(duty), -1.0), 1.0) if duty == duty else 0.0  # NaN: clipped to 0 (the coast)
+        self.t_s, rows = native.tick(self.packed, self.t_s, self._native_state, self.substeps, self.dt, held,
+                                     self.record_every)
         return rows
 
     @property

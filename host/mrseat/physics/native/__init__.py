@@ -285,25 +285,44 @@ def record_width(n_bodies: int) -> int:
     return len(RECORD_COLUMNS) + n_bodies
 
 
-def outputs(plant: Packed, t_s: float, state: np.ndarray) -> np.ndarray:
-    """The record row of the actuated plant at (t, state); state (n_state + 2,) contiguous float64."""
-    row = np.empty(record_width(plant.n_bodies))
-    _check(library().mrs_plant_outputs(plant.ref, t_s, state.ctypes.data, row.ctypes.data), "outputs")
-    return row
+class ActuatedState:
+    """The actuated plant's state vector (n_state + 2 float64: the seat system, coil current, field) and the
+    buffers a tick writes, with their addresses taken once (numpy's .ctypes costs microseconds a call)."""
+
+    def __init__(self, state: np.ndarray, n_state: int):
+        if state.dtype != np.float64 or not state.flags.c_contiguous or state.size != n_state + COIL_STATES:
+            raise NativeError(f"state must be {n_state + COIL_STATES} contiguous float64 values")
+        self.array = state
+        self.address = state.ctypes.data
+        self._rows = np.empty(0)
+        self._rows_address = 0
+
+    def rows(self, n: int, width: int) -> tuple[np.ndarray, int]:
+        if self._rows.shape != (n, width):
+            self._rows = np.empty((n, width))
+            self._rows_address = self._rows.ctypes.data
+        return self._rows, self._rows_address
 
 
-def tick(plant: Packed, t_s: float, state: np.ndarray, substeps: int, dt_s: float, duty: float,
+def outputs(plant: Packed, t_s: float, state: ActuatedState) -> np.ndarray:
+    """The record row of the actuated plant at (t, state)."""
+    row, address = state.rows(1, plant.width)
+    _check(library().mrs_plant_outputs(plant.ref, t_s, state.address, address), "outputs")
+    return row[0].copy()
+
+
+def tick(plant: Packed, t_s: float, state: ActuatedState, substeps: int, dt_s: float, duty: float,
          record_every: int) -> tuple[float, np.ndarray]:
     """Advance the actuated plant `substeps` RK4 steps with the duty held (state updated in place);
     returns the new time and the record rows (outputs at the start of every record_every-th substep)."""
-    if state.dtype != np.float64 or not state.flags.c_contiguous or state.size != plant.n_state + COIL_STATES:
+    if state.array.size != plant.n_state + COIL_STATES:
         raise NativeError(f"state must be {plant.n_state + COIL_STATES} contiguous float64 values")
-    rows = np.empty(((substeps + record_every - 1) // record_every, plant.width))
+    rows, address = state.rows((substeps + record_every - 1) // record_every, plant.width)
     t, n = plant.t, plant.n_rows
     t.value = t_s
-    _check(library().mrs_plant_tick(plant.ref, plant.t_ref, state.ctypes.data, substeps, dt_s, duty, record_every,
-                                    rows.ctypes.data, rows.shape[0], plant.n_ref), "tick")
-    return t.value, rows[:n.value]
+    _check(library().mrs_plant_tick(plant.ref, plant.t_ref, state.address, substeps, dt_s, duty, record_every,
+                                    address, rows.shape[0], plant.n_ref), "tick")
+    return t.value, rows[:n.value].copy()
 
 
 @dataclass
@@ -339,5 +358,5 @@ def drop(plant: Packed, y0: np.ndarray, yield_N: float, dt_s: float, record_ever
                       head_buf[:n].copy(), seat_buf[:n].copy())
 
 
-__all__ = ["N_ENERGY", "NativeError", "Unsupported", "pack", "outputs", "tick", "drop", "RECORD_COLUMNS", "COLUMN",
-           "record_width", "library_path"]
+__all__ = ["N_ENERGY", "NativeError", "Unsupported", "ActuatedState", "pack", "outputs", "tick", "drop",
+           "RECORD_COLUMNS", "COLUMN", "record_width", "library_path"]
