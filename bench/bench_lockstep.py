@@ -75,6 +75,36 @@ def time_bus_only(impl, url, params, lut, tick_s, ticks, workdir):
         close()
 
 
+def qemu_usart_bytes_per_s(params, lut, workdir, frames: int = 400, extra_args=()) -> dict:
+    """How fast QEMU's USART model takes bytes in: `frames` SLCAN lines of an id the node ignores, then a SYNC,
+    timed until the image's COMMAND answers (the bytes the image reads, over the wall time)."""
+    import can
+
+    from mrseat_hil.qemu import QemuNode
+
+    node = QemuNode(params, lut, workdir / "qemu-usart", extra_args=tuple(extra_args))
+    bus = node.open_plant_bus()
+    try:
+        ms = canmsg.message_set()
+        ignored = can.Message(arbitration_id=0x7FF, data=bytes(8), is_extended_id=False)  # 't7FF8' + 16 hex + CR
+        started = time.perf_counter()
+        for _ in range(frames):
+            bus.send(ignored)
+        bus.send(can.Message(arbitration_id=canmsg.SYNC, data=ms["SYNC"].pack({"tick": 0}, 0), is_extended_id=False))
+        while True:
+            msg = bus.recv(timeout=30.0)
+            if msg is None or msg.arbitration_id == canmsg.COMMAND:
+                break
+        wall = time.perf_counter() - started
+    finally:
+        bus.shutdown()
+        node.stop()
+    line = 22  # bytes of one SLCAN data frame line
+    return {"frames": frames + 1, "bytes": (frames + 1) * line, "wall_s": wall,
+            "bytes_per_s": (frames + 1) * line / wall, "us_per_byte": 1e6 * wall / ((frames + 1) * line),
+            "answered": msg is not None}
+
+
 def time_drop(name, overrides, controller, impl, url, settings, workdir, repeats):
     """The best of `repeats` whole drops (a shared machine: the best is the least disturbed)."""
     scenario = build(name, overrides)
@@ -115,6 +145,10 @@ def main() -> None:
         results["bus_only"].append({"transport": transport, "impl": impl, "ticks_per_s": rate,
                                     "real_time_factor": rate * tick_s})
         print(f"  {transport:32s} {impl:10s} {rate:9.0f} ticks/s  {rate * tick_s:6.1f}x real time")
+    usart = qemu_usart_bytes_per_s(params, lut, workdir)
+    results["qemu_usart"] = usart
+    print(f"\nQEMU's USART model takes {usart['bytes_per_s']:.0f} bytes/s ({usart['us_per_byte']:.1f} us a byte); a "
+          f"lockstep tick sends the image SENSORS, SYNC and every other tick SENSORS_AUX: 55 bytes of SLCAN")
     cases = [("drop-tower", {"payload_mass": 340 * LB, "drop_height": 35 * INCH}, "ttc", "rigid payload"),
              ("sink-rate", {"v0": 10.0}, "ttc", "4-DOF 50th male")]
     print("\nwhole drops with the plant (lockstep, plant + node in the loop):")

@@ -79,13 +79,14 @@ def test_tick_equals_the_numpy_kernel(name, stroke_m, v_rel, settings):
     t_ref, y_ref, rows_ref = numpy_tick(system, t0, state.copy(), 5, dt, 0.6)
     packed = native.pack(system)
     y = state.copy()
-    t, rows = native.tick(packed, t0, native.ActuatedState(y, system.n_state), 5, dt, 0.6, 1)
+    t, rows, end_row = native.tick(packed, t0, native.ActuatedState(y, system.n_state), 5, dt, 0.6, 1)
     assert t == t_ref
     np.testing.assert_allclose(y, y_ref, rtol=1e-12, atol=1e-12 * np.max(np.abs(y_ref)))
     scale = np.max(np.abs(rows_ref), axis=0)
     np.testing.assert_allclose(rows, rows_ref, rtol=1e-12, atol=1e-12 * np.max(scale))
     row = native.outputs(packed, t, native.ActuatedState(y, system.n_state))
     assert row[native.COLUMN["coil_current_A"]] == y[system.n_state, 0]
+    np.testing.assert_array_equal(end_row, row)  # the tick's end row is outputs() at its end state
 
 
 def test_record_every_picks_the_substeps(settings):
@@ -107,7 +108,7 @@ def test_coil_and_field_follow_the_numpy_laws(duty, current, field):
     state[n, 0], state[n + 1, 0] = current, field
     _, y_ref, rows_ref = numpy_tick(system, 0.0, state.copy(), 2, 2e-6, float(np.clip(duty, -1.0, 1.0)))
     y = state.copy()
-    _, rows = native.tick(native.pack(system), 0.0, native.ActuatedState(y, n), 2, 2e-6, duty, 1)
+    _, rows, _ = native.tick(native.pack(system), 0.0, native.ActuatedState(y, n), 2, 2e-6, duty, 1)
     np.testing.assert_allclose(y[n:], y_ref[n:], rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(rows, rows_ref, rtol=1e-12, atol=1e-9)
 

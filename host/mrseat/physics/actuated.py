@@ -101,6 +101,7 @@ class ActuatedPlant:
         """Switch to another system of the same bodies (the state carries over)."""
         self.system = system
         self.packed = native.pack(system)
+        self._end_row: np.ndarray | None = None
         self.n = system.n_state
         # an integer number of substeps per tick, no longer than the stable substep
         self.substeps = int(np.ceil(self.tick_s / substep_for(system, self.settings) - 1e-9))
@@ -112,6 +113,7 @@ class ActuatedPlant:
         return self.system.n_bodies
 
     def set_velocity(self, body_velocity_m_s: float | None = None, floor_velocity_m_s: float | None = None) -> None:
+        self._end_row = None
         nb = self.nb
         if body_velocity_m_s is not None:
             self.state[nb:2 * nb] = body_velocity_m_s
@@ -119,15 +121,18 @@ class ActuatedPlant:
             self.state[2 * nb + 1] = floor_velocity_m_s
 
     def outputs(self) -> np.ndarray:
-        """The record row (native.RECORD_COLUMNS, then the body accelerations) at the present state."""
-        return native.outputs(self.packed, self.t_s, self._native_state)
+        """The record row (native.RECORD_COLUMNS, then the body accelerations) at the present state (the one the
+        last tick computed at its end, unless the state or the system changed since)."""
+        if self._end_row is None:
+            self._end_row = native.outputs(self.packed, self.t_s, self._native_state)
+        return self._end_row
 
     def tick(self, duty: float) -> np.ndarray:
         """Advance one control tick with the duty held; the record rows inside it (outputs at the start of
         every record_every-th substep, coil current included)."""
         held = min(max(float(duty), -1.0), 1.0) if duty == duty else 0.0  # NaN: clipped to 0 (the coast)
-        self.t_s, rows = native.tick(self.packed, self.t_s, self._native_state, self.substeps, self.dt, held,
-                                     self.record_every)
+        self.t_s, rows, self._end_row = native.tick(self.packed, self.t_s, self._native_state, self.substeps,
+                                                    self.dt, held, self.record_every)
         return rows
 
     @property

@@ -133,7 +133,7 @@ def library() -> ctypes.CDLL:
         lib.mrs_plant_outputs.argtypes = [ctypes.POINTER(CPlant), _D, arr, arr]
         lib.mrs_plant_outputs.restype = _I
         lib.mrs_plant_tick.argtypes = [ctypes.POINTER(CPlant), ctypes.POINTER(_D), arr, _I, _D, _D, _I, arr, _I,
-                                       ctypes.POINTER(_I)]
+                                       ctypes.POINTER(_I), arr]
         lib.mrs_plant_tick.restype = _I
         lib.mrs_plant_drop.argtypes = [ctypes.POINTER(CPlant), arr, _D, _D, _I, _I, _D, _D, _D, _I, _I, _I, arr,
                                        arr, _I, ctypes.POINTER(CDropResult)]
@@ -296,6 +296,8 @@ class ActuatedState:
         self.address = state.ctypes.data
         self._rows = np.empty(0)
         self._rows_address = 0
+        self.row = np.empty(0)  # outputs()'s row
+        self.row_address = 0
 
     def rows(self, n: int, width: int) -> tuple[np.ndarray, int]:
         if self._rows.shape != (n, width):
@@ -306,23 +308,27 @@ class ActuatedState:
 
 def outputs(plant: Packed, t_s: float, state: ActuatedState) -> np.ndarray:
     """The record row of the actuated plant at (t, state)."""
-    row, address = state.rows(1, plant.width)
-    _check(library().mrs_plant_outputs(plant.ref, t_s, state.address, address), "outputs")
-    return row[0].copy()
+    if state.row.size != plant.width:
+        state.row = np.empty(plant.width)
+        state.row_address = state.row.ctypes.data
+    _check(library().mrs_plant_outputs(plant.ref, t_s, state.address, state.row_address), "outputs")
+    return state.row.copy()
 
 
 def tick(plant: Packed, t_s: float, state: ActuatedState, substeps: int, dt_s: float, duty: float,
-         record_every: int) -> tuple[float, np.ndarray]:
-    """Advance the actuated plant `substeps` RK4 steps with the duty held (state updated in place);
-    returns the new time and the record rows (outputs at the start of every record_every-th substep)."""
+         record_every: int) -> tuple[float, np.ndarray, np.ndarray]:
+    """Advance the actuated plant `substeps` RK4 steps with the duty held (state updated in place); returns the
+    new time, the record rows (outputs at the start of every record_every-th substep) and the record row at the
+    new state (the same as outputs() there: computed in the same call)."""
     if state.array.size != plant.n_state + COIL_STATES:
         raise NativeError(f"state must be {plant.n_state + COIL_STATES} contiguous float64 values")
-    rows, address = state.rows((substeps + record_every - 1) // record_every, plant.width)
+    n_rows = (substeps + record_every - 1) // record_every
+    rows, address = state.rows(n_rows + 1, plant.width)  # the last row: the end state's
     t, n = plant.t, plant.n_rows
     t.value = t_s
     _check(library().mrs_plant_tick(plant.ref, plant.t_ref, state.address, substeps, dt_s, duty, record_every,
-                                    address, rows.shape[0], plant.n_ref), "tick")
-    return t.value, rows[:n.value].copy()
+                                    address, n_rows, plant.n_ref, address + n_rows * plant.width * 8), "tick")
+    return t.value, rows[:n.value].copy(), rows[n_rows].copy()
 
 
 @dataclass

@@ -407,9 +407,11 @@ int32_t mrs_plant_outputs(const mrs_plant *p, double t, const double *y, double 
 }
 
 /* One control tick of the actuated plant (ActuatedPlant.tick): `substeps` RK4 steps of dt with the duty held,
- * a record row (outputs at the start of the substep) every `record_every` substeps. *t advances by dt a step. */
+ * a record row (outputs at the start of the substep) every `record_every` substeps. *t advances by dt a step.
+ * end_row (optional): the record row at the final state, what the next tick's sensors read. */
 int32_t mrs_plant_tick(const mrs_plant *p, double *t, double *y, int32_t substeps, double dt, double duty,
-                       int32_t record_every, double *records, int32_t max_records, int32_t *n_records)
+                       int32_t record_every, double *records, int32_t max_records, int32_t *n_records,
+                       double *end_row)
 {
     if (!valid(p) || t == NULL || y == NULL || n_records == NULL || substeps < 1 || record_every < 1 ||
         !(dt > 0.0) || (records == NULL && max_records > 0)) {
@@ -433,6 +435,12 @@ int32_t mrs_plant_tick(const mrs_plant *p, double *t, double *y, int32_t substep
             (*n_records)++;
         }
         *t += dt;
+    }
+    if (end_row != NULL) {
+        double dy[MRS_MAX_STATE];
+        mrs_outputs out;
+        actuated_rates(p, *t, y, 0.0, dy, &out, &status);
+        write_record(end_row, *t, &out, y[n - 2], nb);
     }
     return status;
 }
