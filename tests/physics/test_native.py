@@ -160,3 +160,15 @@ def test_rigid_occupant_from_config_packs_no_links():
     system = replace(build("sink-rate", {}).system, occupant=occupant)
     packed = native.pack(system).struct
     assert packed.n_bodies == 1 and packed.n_links == 0 and packed.lumbar_link == -1
+
+
+def test_plant_c_is_cppcheck_clean():
+    """The compiled plant keeps the firmware's static-analysis bar (it is built with -Werror at load)."""
+    import shutil
+    import subprocess
+
+    if shutil.which("cppcheck") is None:
+        pytest.skip("cppcheck is not installed (apt-get install cppcheck)")
+    proc = subprocess.run(["cppcheck", "--std=c99", "--enable=warning,style,performance,portability",
+                           "--error-exitcode=1", "--quiet", str(native.SOURCE)], capture_output=True, text=True)
+    assert proc.returncode == 0, proc.stderr

@@ -18,15 +18,21 @@ uint32_t mrs_timer_arr(uint32_t timer_hz, uint32_t rate_hz, uint32_t max_arr)
     return counts - 1u;
 }
 
+/* Stopped, undivided, with its period: what both timers start from. */
+static void stop_with_period(mrs_tim_regs_t *tim, uint32_t arr)
+{
+    tim->CR1 = 0u;
+    tim->PSC = 0u;
+    tim->ARR = arr;
+}
+
 int mrs_tick_start(mrs_tim_regs_t *tim, uint32_t timer_hz, uint32_t rate_hz)
 {
     const uint32_t arr = mrs_timer_arr(timer_hz, rate_hz, TIM2_ARR_MAX);
     if (tim == NULL || arr == 0u) {
         return 0;
     }
-    tim->CR1 = 0u;
-    tim->PSC = 0u;
-    tim->ARR = arr;
+    stop_with_period(tim, arr);
     tim->EGR = MRS_TIM_EGR_UG; /* load PSC and ARR now */
     tim->SR = 0u;
     tim->DIER = MRS_TIM_DIER_UIE;
@@ -84,9 +90,7 @@ int mrs_pwm_start(mrs_tim_regs_t *tim, uint32_t timer_hz)
     if (tim == NULL || arr == 0u) {
         return 0;
     }
-    tim->CR1 = 0u;
-    tim->PSC = 0u;
-    tim->ARR = arr;
+    stop_with_period(tim, arr);
     tim->CCR1 = 0u;
     tim->CCR2 = 0u;
     tim->CCMR1 = MRS_TIM_CCMR_PWM1_PRELOAD | (MRS_TIM_CCMR_PWM1_PRELOAD << 8);

@@ -259,7 +259,7 @@ static void rates(const mrs_plant *p, double t, const double *y, double yield_cm
     }
     const double seat_force = end_stop + accumulator - damper;
 
-    double body_force[MRS_MAX_BODIES];
+    double body_force[MRS_MAX_BODIES] = {0.0};
     for (int32_t i = 0; i < nb; i++) {
         body_force[i] = -(p->mass_kg[i] * p->gravity_ms2);
     }
@@ -281,7 +281,7 @@ static void rates(const mrs_plant *p, double t, const double *y, double yield_cm
             lumbar = -force;
         }
     }
-    double accel[MRS_MAX_BODIES];
+    double accel[MRS_MAX_BODIES] = {0.0};
     for (int32_t i = 0; i < nb; i++) {
         if (p->n_links > 0) { /* as plant.py: body_force += incidence @ link_force */
             body_force[i] += link_total[i];
