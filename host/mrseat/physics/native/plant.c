@@ -30,7 +30,7 @@ enum { PULSE_NONE = 0, PULSE_CONSTANT, PULSE_HALF_SINE, PULSE_TRIANGLE };
 
 /* Return codes */
 #define MRS_OK 0
-#define MRS_BEYOND_TABLE 1 /* a speed past the viscous table: the Python law must evaluate it */
+#define MRS_BEYOND_TABLE 1 /* a speed past the viscous table (the binding raises: no silent clamp) */
 #define MRS_BAD_ARGUMENT 2
 
 /* One record row: t, stroke, v_rel, damper (positive compressing), accumulator, end stop, yield, lumbar,
@@ -57,7 +57,7 @@ typedef struct {
     int32_t viscous_n;
     double viscous_step;
     int32_t yield_kind;
-    double yield_quadratic; /* YIELD_QUADRATIC: c I^2 + d I; YIELD_LINEAR: I * yield_linear */
+    double yield_quadratic; /* YIELD_QUADRATIC: c I^2 + d I (YIELD_LINEAR: I max_yield / max_current) */
     double yield_linear;
     double max_current_A;
     double max_yield_N;
