@@ -113,6 +113,11 @@ class SignalCodec:
         for name in ("scale", "offset", "minimum", "maximum"):
             object.__setattr__(self, f"_{name}32", np.float32(getattr(self, name)))
             object.__setattr__(self, f"_{name}_f", _f32(getattr(self, name)))
+        # the raw codes a finite value may take (the not-available code kept out), made once as well
+        lo, hi = self.raw_min, self.raw_max
+        if self.not_available is not None:
+            lo, hi = (lo + 1, hi) if self.not_available == lo else (lo, hi - 1)
+        object.__setattr__(self, "_finite_range", (lo, hi))
 
     @property
     def raw_min(self) -> int:
@@ -124,12 +129,10 @@ class SignalCodec:
 
     def raw_of(self, value: float) -> int:
         """Plant side: the raw field carrying value (saturating; non-finite -> not available)."""
-        lo, hi = self.raw_min, self.raw_max
-        if self.not_available is not None:
-            if not math.isfinite(value):
+        lo, hi = self._finite_range
+        if not math.isfinite(value):
+            if self.not_available is not None:
                 return self.not_available
-            lo, hi = (lo + 1, hi) if self.not_available == lo else (lo, hi - 1)
-        elif not math.isfinite(value):
             return 0 if math.isnan(value) else (hi if value > 0 else lo)
         raw = round(float((value - self.offset) / self.scale))  # half to even, as np.round
         return min(max(raw, lo), hi)
@@ -149,7 +152,7 @@ class SignalCodec:
 
     def fw_raw(self, value: float) -> int:
         """Firmware side: NaN-safe clamp to the DBC range, then the generated C encode (float32 arithmetic)."""
-        v = _f32(float(value))
+        v = float(value) if type(value) is np.float32 else _f32(float(value))  # a float32 is exact already
         if v != v:
             v = 0.0
         v = min(max(v, self._minimum_f), self._maximum_f)
@@ -328,13 +331,19 @@ SENSOR_SIGNALS = {"load_N": ("SENSORS", "load_N"), "stroke_m": ("SENSORS", "stro
                   "seat_accel_ms2": ("SENSORS", "seat_accel_ms2"), "coil_current_A": ("SENSORS_AUX", "coil_current_A")}
 
 
-def command_view(duty: float, current_cmd_A: float, yield_cmd_N: float, mode: int, faults: int, v0_est_m_s: float,
-                 v0_source: int, mass_est_kg: float, config: Path | None = None) -> dict[str, float | int]:
-    """What the plant reads of one controller step from COMMAND and STATUS (the firmware's encoding, the
-    plant's decoding): the duty it applies and what the trace records."""
-    ms = message_set(config)
-    cmd, status = ms.messages["COMMAND"].signals, ms.messages["STATUS"].signals
-    return {"duty": cmd["duty"].wire(duty), "current_cmd_A": cmd["current_cmd_A"].wire(current_cmd_A),
-            "yield_cmd_N": cmd["yield_cmd_N"].wire(yield_cmd_N), "mode": int(mode), "faults": int(faults),
-            "v0_est_m_s": status["v0_est_m_s"].wire(v0_est_m_s), "v0_source": int(v0_source),
-            "mass_est_kg": status["mass_est_kg"].wire(mass_est_kg)}
+class CommandView:
+    """What the plant reads of one controller step from COMMAND and STATUS (the firmware's encoding, the plant's
+    decoding), with the signal codecs looked up once (a loop calls it every tick)."""
+
+    def __init__(self, config: Path | None = None):
+        ms = message_set(config)
+        cmd, status = ms.messages["COMMAND"].signals, ms.messages["STATUS"].signals
+        self._duty, self._current, self._yield = cmd["duty"], cmd["current_cmd_A"], cmd["yield_cmd_N"]
+        self._v0, self._mass = status["v0_est_m_s"], status["mass_est_kg"]
+
+    def __call__(self, duty: float, current_cmd_A: float, yield_cmd_N: float, mode: int, faults: int,
+                 v0_est_m_s: float, v0_source: int, mass_est_kg: float) -> dict[str, float | int]:
+        return {"duty": self._duty.wire(duty), "current_cmd_A": self._current.wire(current_cmd_A),
+                "yield_cmd_N": self._yield.wire(yield_cmd_N), "mode": int(mode), "faults": int(faults),
+                "v0_est_m_s": self._v0.wire(v0_est_m_s), "v0_source": int(v0_source),
+                "mass_est_kg": self._mass.wire(mass_est_kg)}

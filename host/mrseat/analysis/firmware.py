@@ -19,7 +19,7 @@ from typing import Any, Callable, Protocol
 import numpy as np
 from scipy.optimize import fsolve
 
-from ..canmsg import BusSchedule, command_view, load_schedule, message_set
+from ..canmsg import BusSchedule, CommandView, load_schedule, message_set
 from ..config import load_named
 from ..control import core
 from ..physics import injury, native
@@ -58,18 +58,20 @@ class FirmwareSetup:
 
 class Controller(Protocol):
     """What the loop needs of an implementation: step(inputs) -> outputs (core.Inputs / core.Outputs), or
-    the plant's view of them (command_view keys) from a controller that answers over CAN."""
+    the plant's view of them (CommandView keys) from a controller that answers over CAN."""
 
     def step(self, inputs: core.Inputs) -> core.Outputs | dict[str, float | int]: ...
 
 
-def plant_view(outputs: core.Outputs | dict[str, float | int], config: Path | None = None) -> dict[str, float | int]:
-    """What the plant reads of a controller step, as COMMAND and STATUS carry it."""
+def plant_view(outputs: core.Outputs | dict[str, float | int], config: Path | None = None,
+               view: CommandView | None = None) -> dict[str, float | int]:
+    """What the plant reads of a controller step, as COMMAND and STATUS carry it (view: a CommandView made once,
+    for a loop)."""
     if isinstance(outputs, dict):
         return outputs
-    return command_view(float(outputs.duty), float(outputs.current_cmd_A), float(outputs.yield_cmd_N),
-                        int(outputs.mode), int(outputs.faults), float(outputs.v0_est_m_s), int(outputs.v0_source),
-                        float(outputs.mass_est_kg), config)
+    view = view or CommandView(config)
+    return view(outputs.duty, outputs.current_cmd_A, outputs.yield_cmd_N, outputs.mode, outputs.faults,
+                outputs.v0_est_m_s, outputs.v0_source, outputs.mass_est_kg)
 
 
 def quadratic_fit(law, max_current_A: float) -> dict[str, float]:
@@ -238,6 +240,7 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
     phase = _Phase(fw)
     sensors = load_sensor_model(config)
     reader = sensors.reader()
+    command_view = CommandView(config)
     armed = fw.params.get("CTL_ARMED_A", 0.0)
     plant = ActuatedPlant(phase.systems[0], phase.y0.copy(), tick_s, settings, phase.true_gravity, armed)
     max_after = max_after_impact_s if max_after_impact_s is not None else settings.max_duration_s
@@ -284,7 +287,7 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
             inputs = inject(k, inputs)
         outputs = controller.step(inputs) if inputs is not None else controller.step(
             core.Inputs(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0))
-        view = plant_view(outputs, config)
+        view = plant_view(outputs, view=command_view)
         duty = float(view["duty"])
         tick_rows.append({"load_N": read["load_N"], "stroke_m": read["stroke_m"], "seat_accel_ms2": read["seat_accel_ms2"],
                           "coil_current_A": read["coil_current_A"], **view, "field_A": plant.field_current_A})

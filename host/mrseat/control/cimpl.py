@@ -157,8 +157,6 @@ _CHECKED = {"mrs_inputs_t": MrsInputs, "mrs_outputs_t": MrsOutputs, "mrs_lut_t":
             "mrs_param_meta_t": MrsParamMeta, "mrs_frame_t": MrsFrame, "mrs_node_stats_t": MrsNodeStats}
 
 _INPUT_NAMES = tuple(name for name, _ in MrsInputs._fields_)
-_OUTPUT_FLOATS = ("duty", "current_cmd_A", "yield_cmd_N", "force_target_N", "v0_est_m_s", "mass_est_kg")
-_OUTPUT_INTS = ("faults", "mode", "v0_source", "scheme")
 
 
 # ---------------------------------------------------------------------------------------- build
@@ -434,9 +432,10 @@ class CController:
     def outputs(self) -> core.Outputs:
         """The outputs of the last step, as the mirror's Outputs (float32 and int fields)."""
         o = self._out
-        values: dict[str, Any] = {name: F32(getattr(o, name)) for name in _OUTPUT_FLOATS}
-        values.update({name: int(getattr(o, name)) for name in _OUTPUT_INTS})
-        return core.Outputs(**values)
+        return core.Outputs(duty=F32(o.duty), current_cmd_A=F32(o.current_cmd_A), yield_cmd_N=F32(o.yield_cmd_N),
+                            force_target_N=F32(o.force_target_N), v0_est_m_s=F32(o.v0_est_m_s),
+                            mass_est_kg=F32(o.mass_est_kg), faults=int(o.faults), mode=int(o.mode),
+                            v0_source=int(o.v0_source), scheme=int(o.scheme))
 
     def state_bytes(self) -> bytes:
         """The raw mrs_state_t (for debugging and bit-repeatability checks)."""

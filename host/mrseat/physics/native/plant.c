@@ -127,10 +127,18 @@ static double interp(double x, const double *xp, const double *fp, int32_t n, do
         while (j < n - 2 && xp[j + 1] <= x) {
             j++;
         }
-    } else {
-        while (j < n - 2 && xp[j + 1] <= x) {
-            j++;
+    } else { /* bisection: xp[lo] <= x < xp[hi] */
+        int32_t lo = 0;
+        int32_t hi = n - 1;
+        while (hi - lo > 1) {
+            const int32_t mid = lo + (hi - lo) / 2;
+            if (xp[mid] <= x) {
+                lo = mid;
+            } else {
+                hi = mid;
+            }
         }
+        j = lo;
     }
     double slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j]);
     return slope * (x - xp[j]) + fp[j];
