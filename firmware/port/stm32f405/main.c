@@ -63,9 +63,9 @@ volatile uint32_t mrs_store_saved;  /* last save: 0 none, 1 to flash, 2 kept in 
 volatile uint32_t mrs_flash_status; /* mrs_flash_status_t of the last save */
 volatile uint32_t mrs_bxcan_status; /* mrs_bxcan_status_t of the start-up (QEMU: MRS_BXCAN_NO_INIT_ACK) */
 volatile uint32_t mrs_step_source;  /* step_source_t */
-volatile uint32_t mrs_tick_count;   /* TIM2 control ticks */
-volatile uint32_t mrs_tick_overruns; /* ticks that came before the last one was served */
-static volatile uint32_t tick_pending;
+volatile uint32_t mrs_tick_count;   /* TIM2 control ticks (written by its interrupt only) */
+volatile uint32_t mrs_tick_overruns; /* ticks not served: another came first (written by the main loop only) */
+static uint32_t ticks_served;       /* mrs_tick_count when the main loop last looked */
 static uint32_t sensors_without_sync; /* SENSORS frames while undecided (no SYNC yet) */
 
 void USART1_IRQHandler(void);
@@ -87,10 +87,6 @@ void TIM2_IRQHandler(void)
 {
     if (mrs_tick_isr(MRS_TIM2)) {
         mrs_tick_count = mrs_tick_count + 1u;
-        if (tick_pending != 0u) {
-            mrs_tick_overruns = mrs_tick_overruns + 1u;
-        }
-        tick_pending = 1u;
     }
 }
 
@@ -149,10 +145,12 @@ static void take_frame(const mrs_frame_t *frame)
 /* A TIM2 tick, once free-running: a step with the coil current the board measures itself. */
 static void serve_tick(void)
 {
-    if (tick_pending == 0u) {
+    const uint32_t count = mrs_tick_count; /* one read: the interrupt may add more meanwhile, served next loop */
+    if (count == ticks_served) {
         return;
     }
-    tick_pending = 0u;
+    mrs_tick_overruns = mrs_tick_overruns + (count - ticks_served - 1u); /* one step however many came */
+    ticks_served = count;
     if (mrs_step_source == (uint32_t)STEP_ON_TICK) {
         node.inputs.coil_current_A = mrs_adc_read_coil_current_A(MRS_ADC1, MRS_ADC_WAIT_SPINS);
         node.inputs.fresh |= MRS_FRESH_AUX; /* a failed conversion is NaN: MRS_FAULT_CURRENT */
@@ -315,7 +313,7 @@ int main(void)
         mrs_irq_disable();
         if (can_link.rx_head == can_link.rx_tail && can_link.tx_head == can_link.tx_tail &&
             mav_link.rx_head == mav_link.rx_tail && mav_link.tx_head == mav_link.tx_tail &&
-            can_bus.rx_head == can_bus.rx_tail && tick_pending == 0u) {
+            can_bus.rx_head == can_bus.rx_tail && mrs_tick_count == ticks_served) {
             mrs_wait_for_interrupt();
         }
         mrs_irq_enable();
