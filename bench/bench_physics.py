@@ -136,7 +136,7 @@ def main(argv=None) -> int:
     parser.add_argument("--ivp-cases", type=int, default=20, help="cases integrated by solve_ivp (default 20)")
     parser.add_argument("--single-drops", type=int, default=2500,
                         help="drops of the 1-worker run, the first of the batch (default 2500)")
-    parser.add_argument("--chunk", type=int, default=1000, help="drops integrated at once per process")
+    parser.add_argument("--chunk", type=int, default=1000, help="drops whose metrics are computed together")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--out", type=Path, default=RESULTS)
     args = parser.parse_args(argv)

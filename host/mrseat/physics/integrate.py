@@ -1,6 +1,7 @@
 """Fixed-step RK4 over a batch of drops, and the run loop that records traces (ARCHITECTURE.md).
 
-Fixed steps make every run bit-repeatable; a batch is one set of numpy calls per step.
+Fixed steps make every run bit-repeatable; a batch is one set of numpy calls per step (the compiled plant,
+physics/native, integrates the same scheme one drop at a time for the sweep and the actuated plant).
 """
 from __future__ import annotations
 

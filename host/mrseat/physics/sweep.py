@@ -243,7 +243,8 @@ def sink_rate_sweep(body_mass_kg, v0_m_s, yield_N, occupant: str = "50th-male", 
     is scaled to (SPEC §2.4 dimensional analysis), the impact speed, and the constant commanded yield force
     F_MR (clipped to [0, F_MR,max] by the plant). The seat, gravity, end stop and device are those of the
     sink-rate scenario (config/scenarios/base/sink-rate.toml) with the given seat mass, usable stroke,
-    device and absorber model. At most `chunk` drops are integrated at once per process (memory);
+    device and absorber model. Each drop is integrated alone (the compiled plant); the metrics are computed
+    `chunk` drops at a time (memory of their records);
     the drops are shared over `workers` processes.
 
     Returns: stroke_m (largest stroke), t_stop_s and duration_s (see T_STOP_DEFINITION),
