@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Set up, then run the whole test suite (slow campaigns are marked and left out; run them with -m slow).
+# Set up, then run the whole test suite (tests marked slow are left out; run them with -m slow; none at present).
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh

@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -107,11 +108,14 @@ def test_fault_campaign_meets_every_expected_outcome(tmp_path):
     assert by_name["lost-sensors-burst"]["frames_lost"] > 0
 
 
-@pytest.mark.slow
 @pytest.mark.parametrize("name", ["sled.toml", "sink_rate.toml"])
 def test_other_campaigns_run_clean(name, tmp_path):
+    """The sled and sink-rate campaigns (4-DOF occupants of three sizes): every run ends in a record, none is
+    an error, and their checks pass (marked slow until the compiled plant made them ~10 s each)."""
     results = run_campaign(SCENARIOS / name, "c", "virtual", tmp_path, workers=2, progress=False)
     assert results["campaign"]["errors"] == 0
+    assert results["campaign"]["checks_passed"] is not False
+    assert all(math.isfinite(r["stroke_m"]) for r in results["runs"])
 
 
 def test_every_shipped_campaign_loads():
