@@ -134,8 +134,10 @@ class SignalCodec:
             if self.not_available is not None:
                 return self.not_available
             return 0 if math.isnan(value) else (hi if value > 0 else lo)
-        raw = round(float((value - self.offset) / self.scale))  # half to even, as np.round
-        return min(max(raw, lo), hi)
+        scaled = float((value - self.offset) / self.scale)
+        if not math.isfinite(scaled):  # a finite value beyond float64 once scaled: saturates
+            return hi if scaled > 0 else lo
+        return min(max(round(scaled), lo), hi)  # round: half to even, as np.round
 
     def value_of(self, raw: int) -> float:
         """Plant side: raw * scale + offset in float64."""
@@ -165,7 +167,9 @@ class SignalCodec:
         raw = self.raw_of(value)
         if self.not_available is not None and raw == self.not_available:
             return math.nan
-        v = _f32(raw * self._scale_f)  # raw has at most 24 bits: exact in float32, as (float)raw in the C
+        if self.length > 24:  # (float)raw rounds in the C: take the numpy float32 path
+            return float(self.value_f32(raw))
+        v = _f32(raw * self._scale_f)  # raw is exact in float32, as (float)raw in the C
         return _f32(v + self._offset_f) if self.offset != 0.0 else v
 
     def wire(self, value: float) -> float:

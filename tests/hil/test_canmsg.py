@@ -64,3 +64,31 @@ def test_pack_sets_counter_and_crc():
     assert canmsg.crc_ok(data) and canmsg.counter(data) == 5
     assert MS["SENSORS"].unpack(data) == {"load_N": -5, "stroke_m": 123, "seat_accel_ms2": -3, "counter": 5,
                                           "crc": data[7]}
+
+
+ALL_FLOAT_SIGNALS = [sig for codec in MS.messages.values() for sig in codec.signals.values()
+                     if sig.name not in ("counter", "crc") and sig.scale != 1.0]
+
+
+def _reference_fw_raw(sig, value):
+    """The generated C encode in numpy float32 arithmetic (what SignalCodec.fw_raw computes faster)."""
+    with np.errstate(all="ignore"):
+        v = np.float32(value)
+        if v != v:
+            v = np.float32(0.0)
+        v = min(max(v, np.float32(sig.minimum)), np.float32(sig.maximum))
+        if sig.offset != 0.0:
+            v = v - np.float32(sig.offset)
+        return int(canmsg.roundf(float(v / np.float32(sig.scale))))
+
+
+@pytest.mark.parametrize("sig", ALL_FLOAT_SIGNALS, ids=lambda s: f"{s.message}.{s.name}")
+@given(x=st.one_of(st.floats(allow_nan=True, allow_infinity=True), st.floats(-1e5, 1e5),
+                   st.floats(-1e5, 1e5).map(np.float32)))
+def test_fast_float32_codec_equals_numpy_float32(sig, x):
+    """fw_raw and quantised (Python floats rounded through a C float) equal the numpy float32 forms bit for bit."""
+    assert sig.fw_raw(x) == _reference_fw_raw(sig, x)
+    if not isinstance(x, np.float32):
+        expected = float(sig.value_f32(sig.raw_of(x)))
+        got = sig.quantised(x)
+        assert (math.isnan(got) and math.isnan(expected)) or got == expected
