@@ -295,7 +295,7 @@ def images(generated_lut) -> list[bytes]:
     return [store.store_image(custom_params(), custom_lut()), store.store_image(load_defaults(), generated_lut)]
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(data=st.data())
 def test_any_single_bit_flip_is_refused(library, images, data):
     image = data.draw(st.sampled_from(images), label="image")
@@ -313,7 +313,7 @@ def test_any_single_bit_flip_is_refused(library, images, data):
 finite_f32 = st.floats(width=32, allow_nan=False, allow_infinity=False)
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 @given(n_v=st.integers(2, 32), n_m=st.integers(2, 32), data=st.data())
 def test_any_table_round_trips(library, n_v, n_m, data):
     axes = [data.draw(finite_f32) for _ in range(4)]
