@@ -1,11 +1,14 @@
 #!/usr/bin/env bash
 # Create .venv at the repository root and install mrseat (editable) with its test and flash extras.
-# As root on Debian, also install the firmware toolchain the tests use, if it is missing.
+# As root on Debian, also install what is missing of the C toolchains: gcc and make build the compiled plant
+# (host/mrseat/physics/native) and the host firmware library; the rest is the firmware's cross build and tests.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
-DEBIAN_PACKAGES="gcc-arm-none-eabi libnewlib-arm-none-eabi cppcheck valgrind qemu-system-arm clang"
+DEBIAN_PACKAGES="gcc make gcc-arm-none-eabi libnewlib-arm-none-eabi cppcheck valgrind qemu-system-arm clang"
 missing=""
+command -v gcc >/dev/null 2>&1 || missing="yes"
+command -v make >/dev/null 2>&1 || missing="yes"
 command -v arm-none-eabi-gcc >/dev/null 2>&1 || missing="yes"
 command -v cppcheck >/dev/null 2>&1 || missing="yes"
 command -v valgrind >/dev/null 2>&1 || missing="yes"
@@ -18,7 +21,7 @@ if [ -n "$missing" ]; then
     DEBIAN_FRONTEND=noninteractive apt-get update -qq
     DEBIAN_FRONTEND=noninteractive apt-get install -y -qq $DEBIAN_PACKAGES >/dev/null
   else
-    echo "setup: firmware tests need: $DEBIAN_PACKAGES (not root or no apt-get: install them yourself)" >&2
+    echo "setup: the plant and the firmware tests need: $DEBIAN_PACKAGES (not root or no apt-get: install them yourself)" >&2
   fi
 fi
 if [ ! -x .venv/bin/python ]; then
