@@ -11,6 +11,8 @@ from .fw import add_parser as _fw_parser, run as cmd_fw
 from .link.flash_cli import add_parser as _flash_parser, run as cmd_flash
 from .link.params_cli import add_parser as _params_parser, run as cmd_params
 from .config import ConfigError
+from .control.cimpl import BuildError
+from .physics.native import NativeError
 from .physics.absorber import ABSORBER_MODELS, DEVICES
 from .physics.occupant import OCCUPANTS
 from .physics.scenarios import SCENARIOS, InputError
@@ -467,6 +469,9 @@ def main(argv: list[str] | None = None) -> int:
     except ConfigError as exc:
         print(f"mrseat {args.command}: configuration error: {exc}", file=sys.stderr)
         return 2
+    except (BuildError, NativeError) as exc:  # a C part (firmware library, compiled plant) cannot be built or run
+        print(f"mrseat {args.command}: error: {exc}", file=sys.stderr)
+        return 1
 
 
 if __name__ == "__main__":

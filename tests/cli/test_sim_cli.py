@@ -118,3 +118,19 @@ def test_bad_config_names_file_and_key(capsys, tmp_path):
     path.write_text(path.read_text().replace('seat_mass = "13.5 kg"', 'seat_mass = "-13.5 kg"'))
     code, _, err = run_cli(capsys, "sim", "--scenario", "sink-rate", "--config", str(tmp_path / "config"))
     assert code == 2 and "sink-rate.toml" in err and "seat_mass" in err and "range" in err
+
+
+def test_a_compiled_plant_that_cannot_be_built_is_a_clear_error(monkeypatch, capsys):
+    """No C compiler (or a failing build): exit 1 with the reason, no traceback."""
+    from mrseat.cli import main
+    from mrseat.physics import native
+
+    def no_compiler(build_dir=None):
+        raise native.NativeError("the compiled plant needs a C compiler ('gcc' not found): apt-get install gcc")
+
+    monkeypatch.setattr(native, "_LIB", None)
+    monkeypatch.setattr(native, "library_path", no_compiler)
+    code = main(["sim", "--scenario", "drop-tower", "--mode", "firmware", "--controller", "ttc", "--json"])
+    err = capsys.readouterr().err
+    assert code == 1
+    assert "needs a C compiler" in err and "Traceback" not in err
