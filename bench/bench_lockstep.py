@@ -147,8 +147,13 @@ def main() -> None:
         print(f"  {transport:32s} {impl:10s} {rate:9.0f} ticks/s  {rate * tick_s:6.1f}x real time")
     usart = qemu_usart_bytes_per_s(params, lut, workdir)
     results["qemu_usart"] = usart
+    # the QEMU options that could change it (docs/ARCHITECTURE.md cites these figures)
+    results["qemu_usart_options"] = {" ".join(extra): qemu_usart_bytes_per_s(params, lut, workdir, 400, extra)
+                                     for extra in (("-icount", "shift=0,sleep=off"), ("-accel", "tcg,thread=single"))}
     print(f"\nQEMU's USART model takes {usart['bytes_per_s']:.0f} bytes/s ({usart['us_per_byte']:.1f} us a byte); a "
           f"lockstep tick sends the image SENSORS, SYNC and every other tick SENSORS_AUX: 55 bytes of SLCAN")
+    for option, figure in results["qemu_usart_options"].items():
+        print(f"  with {option}: {figure['us_per_byte']:.1f} us a byte")
     cases = [("drop-tower", {"payload_mass": 340 * LB, "drop_height": 35 * INCH}, "ttc", "rigid payload"),
              ("sink-rate", {"v0": 10.0}, "ttc", "4-DOF 50th male")]
     print("\nwhole drops with the plant (lockstep, plant + node in the loop):")
