@@ -6,8 +6,9 @@
 (b) N drops (default 10 000) in one `sink_rate_sweep` call, v0 uniform in [5, 10] m/s and body mass uniform in
     [54, 101] kg (5th female .. 95th male), each with the rigid closed-form yield force of
     sweep.rigid_closed_form_yield_N on 90% of the 16 in stroke (E/S minus the stroke-mean viscous force,
-    clipped to [0, F_MR,max]); timed with W workers on all N drops and with 1 worker on the first M of them
-    (default 2 500, to keep the default run near 3 minutes; pass --single-drops N for the full batch);
+    clipped to [0, F_MR,max]), each at the RK4 substep its yield allows (integrate.substep_for); timed with W
+    workers on all N drops and with 1 worker on the first M of them (default 2 500, to keep the default run
+    near 3 minutes; pass --single-drops N for the full batch);
 (c) scipy.integrate.solve_ivp on the first K of the same cases in a loop (Kernel.rates wrapped for B = 1),
     LSODA and Radau at rtol 1e-6, each to the drop's own end time; seconds per case, speed-up of the batch
     over the loop, and the agreement of the largest strokes with the batch.
@@ -158,8 +159,9 @@ def main(argv=None) -> int:
     print(f"(b) {args.drops} drops, {args.workers} workers: {timing_many['wall_s']:.1f} s (other processes "
           f"meanwhile: {timing_many['other_processes_cpu_s']:.0f} CPU s)", flush=True)
     identical = all(np.array_equal(one[key], many[key][:ones]) for key in one)
-    substep = substep_for(sweep_system(mass[:1]), settings)
-    record_s = int(round(settings.record_interval_s / substep)) * substep  # the batch's record grid
+    probe = sweep_system(mass[:1])
+    substeps_us = np.round([1e6 * substep_for(probe, settings, f) for f in force], 3)  # each drop's own (its yield)
+    record_s = settings.record_interval_s  # the batch's record grid (a whole number of each drop's substeps)
     report["batch"] = {
         "cases": {"v0_m_s": V0_RANGE, "body_mass_kg": MASS_RANGE, "seed": args.seed, "occupant": "50th-male scaled",
                   "device": "study (BPM)", "yield": f"rigid closed form E/S - mean F_V on {TARGET_FRACTION} x 16 in, "
@@ -168,6 +170,7 @@ def main(argv=None) -> int:
         "runs": [timing_one, timing_many],
         "identical_results_1_vs_many_workers": bool(identical),
         "mean_simulated_s_per_drop": float(many["duration_s"].mean()),
+        "drops_per_substep_us": {f"{u:g}": int(c) for u, c in zip(*np.unique(substeps_us, return_counts=True))},
         "stroke_m_range": [float(many["stroke_m"].min()), float(many["stroke_m"].max())],
         "max_abs_energy_balance_error": float(np.max(np.abs(many["energy_balance_error"]))),
         "all_settled": bool(np.all(many["settled"])),

@@ -9,7 +9,7 @@
  * provenance.gravity_ms2: 9.81
  * provenance.impact_delay_s: 0.002
  * provenance.iterations: 12
- * provenance.key: 6e6d641001c0fa46
+ * provenance.key: 75c189ad16c9d099
  * provenance.model: empirical
  * provenance.precharge_Pa: 3102640.7819256
  * provenance.scenario: drop-tower

@@ -2,7 +2,8 @@
 
 Every occupant law, every force law, every floor pulse and the coil: one control tick of the actuated plant
 from a perturbed state, compared with the same RK4 written in numpy over Kernel.rates (the reference), to
-1e-12 relative. Then the refusals: a layout check, unsupported parts, wrong state sizes.
+1e-12 relative. Then the refusals: a layout check, unsupported parts, wrong state sizes. Last, metrics.c's
+HIC and DRI against physics/injury.py.
 """
 from __future__ import annotations
 
@@ -12,7 +13,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings as hsettings, strategies as st
 
-from mrseat.physics import native
+from mrseat.physics import injury, native
 from mrseat.physics.integrate import rk4_step, substep_for
 from mrseat.physics.occupant import load_occupant
 from mrseat.physics.plant import SeatSystem
@@ -162,13 +163,55 @@ def test_rigid_occupant_from_config_packs_no_links():
     assert packed.n_bodies == 1 and packed.n_links == 0 and packed.lumbar_link == -1
 
 
-def test_plant_c_is_cppcheck_clean():
-    """The compiled plant keeps the firmware's static-analysis bar (it is built with -Werror at load)."""
+def test_sources_are_cppcheck_clean():
+    """plant.c and metrics.c keep the firmware's static-analysis bar (they are built with -Werror at load)."""
     import shutil
     import subprocess
 
     if shutil.which("cppcheck") is None:
         pytest.skip("cppcheck is not installed (apt-get install cppcheck)")
     proc = subprocess.run(["cppcheck", "--std=c99", "--enable=warning,style,performance,portability",
-                           "--error-exitcode=1", "--quiet", str(native.SOURCE)], capture_output=True, text=True)
+                           "--error-exitcode=1", "--quiet", *map(str, native.SOURCES)], capture_output=True, text=True)
     assert proc.returncode == 0, proc.stderr
+
+
+# ---- metrics.c against physics/injury.py ---------------------------------------------------------------------
+
+def _pulse_g(n: int, peak_g: float, width: int, start: int, noise_g: float, seed: int) -> np.ndarray:
+    """A half-sine head or seat pulse with noise and a rebound, as a drop's record looks."""
+    k = np.arange(n)
+    inside = (k >= start) & (k < start + width)
+    signal = np.where(inside, peak_g * np.sin(np.pi * (k - start) / max(width, 1)), 0.0)
+    signal -= 0.3 * peak_g * np.exp(-((k - start - 1.3 * width) / max(width / 4, 1)) ** 2)
+    return signal + np.random.default_rng(seed).normal(0.0, noise_g, n)
+
+
+@hsettings(max_examples=60)
+@given(n=st.integers(1, 2500), peak=st.floats(0.0, 300.0), width=st.integers(1, 800), start=st.integers(0, 1500),
+       noise=st.floats(0.0, 20.0), seed=st.integers(0, 2**16), dt=st.sampled_from([1e-4, 1e-4 / 3, 5e-5, 1e-3]))
+def test_hic_and_dri_equal_injury(n, peak, width, start, noise, seed, dt):
+    """The compiled HIC and DRI equal injury.hic and injury.dri (the references) on any record."""
+    accel_g = _pulse_g(n, peak, width, start, noise, seed)
+    hic = native.hic(accel_g, dt, 0.015)
+    assert hic == pytest.approx(injury.hic(accel_g, dt, 0.015)[0], rel=1e-12, abs=1e-12)
+    seat_ms2 = accel_g * 9.80665
+    assert native.dri(seat_ms2, dt, 52.9, 0.224) == pytest.approx(injury.dri(seat_ms2, dt, 52.9, 0.224),
+                                                                   rel=1e-12, abs=1e-12)
+
+
+@pytest.mark.parametrize("call", [
+    lambda: native.hic(np.array([]), 1e-4, 0.015),
+    lambda: native.hic(np.array([1.0, np.nan]), 1e-4, 0.015),
+    lambda: native.hic(np.ones((2, 3)), 1e-4, 0.015),
+    lambda: native.hic(np.ones(3), 0.0, 0.015),
+    lambda: native.hic(np.ones(3), 1e-4, -1.0),
+    lambda: native.dri(np.array([np.inf]), 1e-4, 52.9, 0.224),
+])
+def test_metric_refusals(call):
+    with pytest.raises(native.NativeError):
+        call()
+
+
+def test_dri_refuses_a_bad_model():
+    with pytest.raises(ValueError, match="DRI model"):
+        native.dri(np.ones(5), 1e-4, 52.9, 1.5)

@@ -12,7 +12,7 @@ from hypothesis import given, settings as hsettings, strategies as st
 
 from mrseat.analysis.run import energy_balance, stroking_metrics
 from mrseat.physics import injury
-from mrseat.physics.integrate import load_step_settings, run
+from mrseat.physics.integrate import load_step_settings, run, substep_for
 from mrseat.physics.scenarios import build
 from mrseat.physics.sweep import METRICS, rigid_closed_form_yield_N, sink_rate_sweep, sweep_system, trace_metrics
 
@@ -42,12 +42,17 @@ def reference(yields):
 
 
 def test_sweep_equals_single_runs(reference, yields, step_settings):
-    """Each drop equals a single numpy `run` of it to rounding (the sweep integrates in the compiled plant)."""
+    """Each drop equals a single numpy `run` of it to rounding (the sweep integrates in the compiled plant),
+    each at the substep its own yield allows (drops 0 and 2 at the configured step, drop 1 at the tanh cap)."""
     criteria = injury.load_criteria()
     scenario = build("sink-rate", {})
-    for i in (0, 2):
+    steps = [substep_for(sweep_system(MASS[i:i + 1]), step_settings, yields[i]) for i in (0, 1, 2)]
+    assert steps[0] == steps[2] == step_settings.substep_s > steps[1]
+    for i in (0, 1, 2):
         system = sweep_system(MASS[i:i + 1])
-        trace = run(system, lambda t, s, v, f=yields[i]: np.full_like(s, f), V0[i], 1, step_settings)
+        trace = run(system, lambda t, s, v, f=yields[i]: np.full_like(s, f), V0[i], 1, step_settings,
+                    max_yield_N=yields[i])
+        assert trace.t_s[1] == pytest.approx(step_settings.record_interval_s, rel=1e-12)
         single = trace_metrics(system, trace, step_settings, criteria)
         for name in METRICS:
             assert reference[name][i] == pytest.approx(single[name][0], rel=1e-12, abs=1e-12), (i, name)

@@ -92,34 +92,46 @@ def hic(accel_g: np.ndarray, dt: float, max_window_s: float = 0.015):
 # DRI
 
 
-def spine_compression_m(accel_ms2: np.ndarray, dt: float, omega: float = 52.9,
-                        zeta: float = 0.224) -> np.ndarray:
-    """delta(t) in m of delta'' + 2 zeta omega delta' + omega^2 delta = a, at rest at the first sample.
-
-    Exact for an input that is linear between samples. The transfer function is split into its
-    two poles, 1/((s - p1)(s - p2)) = r1/(s - p1) + r2/(s - p2), and each first-order mode is
-    stepped exactly with its own complex one-pole filter: one-pole recursions stay accurate at
-    high sampling rates, where a second-order polynomial filter loses digits. A zero-state
-    filter assumes the input was 0 before the first sample, so the input is split into
-    (a - a[0]), which starts at 0, and the constant a[0] applied from rest.
-    """
-    runs, single = _as_runs(accel_ms2, "DRI accel_ms2")
+def dri_modes(dt: float, omega: float = 52.9, zeta: float = 0.224) -> list[tuple[complex, complex, complex, complex]]:
+    """The DRI model's two first-order modes, stepped exactly every dt: for each pole (decay, w_new, w_old,
+    w_held), its decay per sample, the weights of the new and the old sample of an input linear between
+    samples, q[k+1] = decay q[k] + w_old u[k] + w_new u[k+1], and the weight of a constant held from rest
+    (see spine_compression_m). The second pole is the first's conjugate."""
     dt = _check_step(dt)
     if not (omega > 0.0 and 0.0 <= zeta < 1.0):
         raise ValueError(f"DRI model needs omega > 0 and 0 <= zeta < 1, got omega={omega!r}, zeta={zeta!r}")
     damped = omega * math.sqrt(1.0 - zeta * zeta)
     poles = np.array([complex(-zeta * omega, damped), complex(-zeta * omega, -damped)])
     residues = 1.0 / (poles - poles[::-1])
-    a0 = runs[:, :1]
-    delta = np.zeros(runs.shape, dtype=complex)
+    modes = []
     for pole, residue in zip(poles, residues):
         x = pole * dt
         decay = np.exp(x)
         whole = np.expm1(x) / pole  # integral of exp(pole (dt - tau)) over one step
         ramp = (np.expm1(x) - x) / (pole * x)  # same, weighted by tau / dt
-        # q[k+1] = decay q[k] + residue (whole - ramp) u[k] + residue ramp u[k+1]
-        varying = signal.lfilter(residue * np.array([ramp, whole - ramp]), [1.0, -decay], runs - a0, axis=-1)
-        constant = signal.lfilter(residue * np.array([0.0, whole]), [1.0, -decay], np.ones(runs.shape[-1]))
+        modes.append((complex(decay), complex(residue * ramp), complex(residue * (whole - ramp)),
+                      complex(residue * whole)))
+    return modes
+
+
+def spine_compression_m(accel_ms2: np.ndarray, dt: float, omega: float = 52.9,
+                        zeta: float = 0.224) -> np.ndarray:
+    """delta(t) in m of delta'' + 2 zeta omega delta' + omega^2 delta = a, at rest at the first sample.
+
+    Exact for an input that is linear between samples. The transfer function is split into its
+    two poles, 1/((s - p1)(s - p2)) = r1/(s - p1) + r2/(s - p2), and each first-order mode is
+    stepped exactly with its own complex one-pole filter (dri_modes): one-pole recursions stay
+    accurate at high sampling rates, where a second-order polynomial filter loses digits. A zero-state
+    filter assumes the input was 0 before the first sample, so the input is split into
+    (a - a[0]), which starts at 0, and the constant a[0] applied from rest.
+    """
+    runs, single = _as_runs(accel_ms2, "DRI accel_ms2")
+    modes = dri_modes(dt, omega, zeta)
+    a0 = runs[:, :1]
+    delta = np.zeros(runs.shape, dtype=complex)
+    for decay, w_new, w_old, w_held in modes:
+        varying = signal.lfilter(np.array([w_new, w_old]), [1.0, -decay], runs - a0, axis=-1)
+        constant = signal.lfilter(np.array([0.0, w_held]), [1.0, -decay], np.ones(runs.shape[-1]))
         delta += varying + a0 * constant
     return delta.real[0] if single else delta.real
 

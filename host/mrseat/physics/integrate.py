@@ -42,14 +42,23 @@ def load_step_settings(config: Path | None = None) -> StepSettings:
     return settings
 
 
-def substep_for(system: SeatSystem, settings: StepSettings) -> float:
+def substep_for(system: SeatSystem, settings: StepSettings, max_yield_N: float | None = None) -> float:
     """The configured substep for this kind of occupant, capped by the RK4 stability bound of the
-    absorber's tanh term near zero velocity (its rate is psi (F_MR,max + F_FR) / M_seat)."""
+    absorber's tanh term near zero velocity (its rate is psi (F_MR + F_FR) / M_seat).
+
+    max_yield_N: the largest yield force the run will command (a constant law's own value, as the sweep
+    gives); None takes the device's largest, F_MR,max, which bounds any law. A step chosen for a small yield
+    is longer: the tanh term is the only one that needs the short step (config/plant.toml)."""
     configured = settings.substep_rigid_s if system.occupant.rigid else settings.substep_s
     device = system.device
     seat_mass = float(np.min(system.masses_kg[0]))
-    rate = device.tanh_sharpness_s_per_m * (device.law.max_yield_force_N + device.seal_friction_N) / seat_mass
-    bound = 2.0 / rate
+    largest = device.law.max_yield_force_N
+    if max_yield_N is not None:
+        if not (np.isfinite(max_yield_N) and max_yield_N >= 0.0):
+            raise ValueError(f"max_yield_N must be a finite force >= 0 N, got {max_yield_N!r}")
+        largest = min(largest, float(max_yield_N))  # the plant clips a command to F_MR,max
+    rate = device.tanh_sharpness_s_per_m * (largest + device.seal_friction_N) / seat_mass
+    bound = 2.0 / rate if rate > 0.0 else np.inf
     # keep the record grid an integer number of substeps
     dt = min(configured, bound)
     every = int(np.ceil(settings.record_interval_s / dt - 1e-9))
@@ -99,20 +108,25 @@ def _record(out: Outputs, system: SeatSystem) -> dict[str, np.ndarray]:
 
 
 def run(system: SeatSystem, law: YieldLaw, v0_m_s, batch: int, settings: StepSettings,
-        give_up_past_m: float | None = None) -> Trace:
+        give_up_past_m: float | None = None, max_yield_N: float | None = None) -> Trace:
     """Integrate from impact until every drop has stopped stroking and settled (or max_duration).
 
     give_up_past_m: a search (TTC, optimisation) only needs to know that a candidate over-strokes;
-    a drop whose stroke passes this is treated as finished."""
+    a drop whose stroke passes this is treated as finished.
+    max_yield_N: the largest yield the law commands, if known (substep_for); the law must stay at or below it."""
     nb = system.n_bodies
     kernel = system.kernel()
-    dt = substep_for(system, settings)
+    dt = substep_for(system, settings, max_yield_N)
     record_every = int(round(settings.record_interval_s / dt))
 
     def f(t, y):
         stroke = y[2 * nb] - y[0]
         v_rel = y[nb] - y[2 * nb + 1]
-        return kernel.rates(t, y, law(t, stroke, v_rel))
+        yield_N = law(t, stroke, v_rel)
+        if max_yield_N is not None and np.any(yield_N > max_yield_N):
+            # the substep was chosen for max_yield_N: a larger yield could make the step unstable
+            raise ValueError(f"the law commanded {float(np.max(yield_N)):.6g} N, above max_yield_N = {max_yield_N:.6g} N")
+        return kernel.rates(t, y, yield_N)
 
     y = system.initial_state(v0_m_s, batch)
     y0 = y.copy()

@@ -5,11 +5,13 @@ each at its own impact speed with its own constant yield force (a TTC-style cons
 sink-rate scenario's seat, gravity, end stop and device.
 
 How a batch is integrated. Each drop is integrated alone by the compiled plant (physics/native: plant.c,
-a term-by-term mirror of plant.py's Kernel.rates) with `run`'s RK4 substep, record grid and stopping rule
-(stroking has ended and settled, or max_duration); numpy's cost is per call, and a 4-DOF drop is ~10 000
-RK4 steps of a 15-state system, far too small to vectorise well. The metrics are then computed `chunk`
-drops at a time from each drop's own records and final state (HIC and DRI batched in numpy). The drops
-are shared out over `workers` processes (round robin, so sorted inputs still balance).
+a term-by-term mirror of plant.py's Kernel.rates) with the RK4 substep `run` takes for its own yield
+(substep_for with max_yield_N: a small yield allows a longer step), `run`'s record grid and stopping rule
+(stroking has ended and settled, or max_duration); numpy's cost is per call, and a 4-DOF drop is 2 000-8 000
+RK4 steps of a 15-state system, far too small to vectorise well. Its HIC and DRI come from its records
+by metrics.c (physics/native; injury.py is the reference), and the energy terms from the final states of
+`chunk` drops at a time. The drops are shared out over `workers` processes (round robin, so sorted inputs
+still balance).
 
 Why the result does not depend on workers or chunk: a drop's integration and metrics use nothing of the
 other drops, so the outputs are bit-identical for any workers and chunk. They equal single `run` calls of
@@ -17,7 +19,6 @@ the numpy kernel to rounding (tests/physics/test_sweep.py: 1e-12 relative).
 """
 from __future__ import annotations
 
-import math
 import multiprocessing
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
@@ -26,7 +27,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import integrate
 
 from ..units import G, INCH
 from . import injury, native
@@ -41,9 +41,6 @@ T_STOP_DEFINITION = ("t_stop_s: the first record time, after the seat has starte
                      "-stopped_speed), at which it no longer strokes (as in mrseat.analysis.run.stroking_metrics); the "
                      "last record time if it never stops. duration_s: the time of the drop's last record (end of "
                      "stroking + settle, as in integrate.run, or max_duration).")
-# A head acceleration no HIC window can gain from: pads each drop's record past its own end, so a batched
-# HIC search scores exactly the windows inside each record (a window reaching the padding has a negative mean).
-_HIC_PAD_G = -1.0e9
 _PEAKS = ("stroke", "load", "pelvis", "chest", "lumbar")
 
 
@@ -107,38 +104,11 @@ def rigid_closed_form_yield_N(body_mass_kg, v0_m_s, occupant: str = "50th-male",
 
 # ---- metrics of finished drops ----------------------------------------------------------------------------------
 
-def _hic(head_g: np.ndarray, dt: float, max_window_s: float) -> np.ndarray:
-    """HIC of each row (injury.hic's definition: every window of up to max_window_s, trapezoid integral).
-
-    A faster search than injury.hic for a batch: for a fixed window length the score
-    width * mean^2.5 rises with the mean, so only the largest mean of each length is raised to the
-    power 2.5 (the same value, to rounding, as injury.hic's largest score). Rows may be padded
-    past their own record with a large negative acceleration (see _HIC_PAD_G), so windows reaching
-    the padding never score (nor do windows longer than a row's own record).
-    """
-    velocity = integrate.cumulative_trapezoid(head_g, dx=dt, axis=-1, initial=0.0)
-    n = head_g.shape[1]
-    max_lag = math.floor(max_window_s / dt + 1e-9)
-    best = np.zeros(head_g.shape[0])
-    buffer = np.empty((head_g.shape[0], max(n - 1, 0)))
-    for lag in range(1, min(max_lag, n - 1) + 1):
-        width_s = lag * dt
-        rise = np.subtract(velocity[:, lag:], velocity[:, :-lag], out=buffer[:, :n - lag])
-        best = np.maximum(best, width_s * np.maximum(rise.max(axis=1) / width_s, 0.0) ** 2.5)
-    return best
-
-
 def _metrics(system: SeatSystem, y0: np.ndarray, y_final: np.ndarray, settled: np.ndarray, n_records: np.ndarray,
-             stop_record: np.ndarray, peaks: dict[str, np.ndarray], head: np.ndarray, seat: np.ndarray,
-             record_dt: float, criteria: injury.InjuryCriteria) -> dict[str, np.ndarray]:
-    """Per-drop metrics from each drop's own records: head and seat accelerations (B, N), valid up to n_records."""
-    inside = np.arange(head.shape[1])[None, :] < n_records[:, None]
-    hic = _hic(np.where(inside, head / G, _HIC_PAD_G), record_dt, criteria.hic_window_s)
-    omega = criteria.dri_omega_rad_s
-    delta = np.atleast_2d(injury.spine_compression_m(np.where(inside, seat, 0.0), record_dt, omega,
-                                                     criteria.dri_zeta))
-    dri = omega * omega * np.max(np.where(inside, delta, -np.inf), axis=-1) / G  # as injury.dri
-
+             stop_record: np.ndarray, peaks: dict[str, np.ndarray], hic: np.ndarray, dri: np.ndarray,
+             record_dt: np.ndarray) -> dict[str, np.ndarray]:
+    """Per-drop metrics (B,) from each drop's peaks, HIC, DRI, record count and final state, recorded every
+    record_dt (B,) seconds (the record interval as a whole number of each drop's substeps)."""
     terms = system.energy_terms(y0, y_final)  # as mrseat.analysis.run.energy_balance
     supplied = terms["kinetic_initial_J"] + terms["gravity_work_J"] + terms["floor_work_J"]
     accounted = sum(terms[k] for k in ("kinetic_final_J", "absorber_dissipated_J", "occupant_dissipated_J",
@@ -161,11 +131,6 @@ def _metrics(system: SeatSystem, y0: np.ndarray, y_final: np.ndarray, settled: n
     }
 
 
-def _record_dt(system: SeatSystem, settings: StepSettings) -> float:
-    dt = substep_for(system, settings)
-    return int(round(settings.record_interval_s / dt)) * dt
-
-
 def trace_metrics(system: SeatSystem, trace: Trace, settings: StepSettings,
                   criteria: injury.InjuryCriteria | None = None) -> dict[str, np.ndarray]:
     """The sweep's metrics computed from a `run` trace of B = 1 drop (or a batch whose drops stopped together)."""
@@ -183,43 +148,48 @@ def trace_metrics(system: SeatSystem, trace: Trace, settings: StepSettings,
     peaks = {"stroke": sig["stroke_m"].max(axis=1), "load": (sig["damper_N"] + sig["accumulator_N"]).max(axis=1),
              "pelvis": sig["pelvis_accel_ms2"].max(axis=1), "chest": sig["chest_accel_ms2"].max(axis=1),
              "lumbar": sig["lumbar_N"].max(axis=1)}
+    record_dt = float(trace.t_s[1]) if n > 1 else settings.record_interval_s  # run records at k * dt
+    hic = np.atleast_1d(injury.hic(sig["head_accel_ms2"] / G, record_dt, criteria.hic_window_s)[0])
+    dri = np.atleast_1d(injury.dri(sig["seat_accel_ms2"], record_dt, criteria.dri_omega_rad_s, criteria.dri_zeta))
     return _metrics(system, trace.y0, trace.y_final, trace.stopped.copy(), np.full(batch, n), stop_record, peaks,
-                    sig["head_accel_ms2"], sig["seat_accel_ms2"], _record_dt(system, settings), criteria)
+                    hic, dri, np.full(batch, record_dt))
 
 
 # ---- the streamed batch ---------------------------------------------------------------------------------------------
 
 def _batch(scenario: Scenario, base: Occupant, mass: np.ndarray, v0: np.ndarray, force: np.ndarray, width: int,
            settings: StepSettings, criteria: injury.InjuryCriteria) -> dict[str, np.ndarray]:
-    """Integrate each drop alone in the compiled plant (run()'s substep, record grid and stopping rule) and
-    compute the metrics `width` drops at a time (HIC and DRI are batched numpy over the group's records)."""
+    """Integrate each drop alone in the compiled plant (run()'s substep for its yield, record grid and stopping
+    rule) with its HIC and DRI from its records (compiled too), then the energy terms `width` drops at a time."""
     n = mass.size
     probe = replace(scenario.system, occupant=scaled(base, mass[:1]))
     occupant = probe.occupant
-    dt = substep_for(probe, settings)  # the seat mass is the same for every drop, so is the substep
-    record_every = int(round(settings.record_interval_s / dt))
+    # each drop's own substep: the stability cap of substep_for follows its (constant) yield force
+    dt = np.array([substep_for(probe, settings, f) for f in force])
+    record_every = np.rint(settings.record_interval_s / dt).astype(int)
     record_dt = record_every * dt
-    n_max = int(np.ceil(settings.max_duration_s / dt))
-    capacity = n_max // record_every + 1
+    n_max = np.ceil(settings.max_duration_s / dt).astype(int)
+    capacity = int(np.max(n_max // record_every)) + 1
     buffers = (np.empty(capacity), np.empty(capacity))
+    omega, zeta, window = criteria.dri_omega_rad_s, criteria.dri_zeta, criteria.hic_window_s
     results = {name: np.empty(n, dtype=bool if name == "settled" else float) for name in METRICS}
     for start in range(0, n, width):
         ids = np.arange(start, min(n, start + width))
         system = replace(scenario.system, occupant=scaled(base, mass[ids]))
         y0 = system.initial_state(v0[ids], ids.size)
-        drops = [native.drop(native.pack(system, j), y0[:, j], float(force[i]), dt, record_every, n_max,
-                             settings.stopped_speed_m_s, settings.settle_s, 0.0, occupant.pelvis, occupant.chest,
-                             occupant.head, buffers)
-                 for j, i in enumerate(ids)]
-        n_records = np.array([d.n_records for d in drops])
-        head = np.zeros((ids.size, int(n_records.max())))
-        seat = np.zeros_like(head)
-        for row, d in enumerate(drops):
-            head[row, :d.n_records], seat[row, :d.n_records] = d.head_ms2, d.seat_ms2
+        hic, dri = np.empty(ids.size), np.empty(ids.size)
+        drops = []
+        for j, i in enumerate(ids):
+            d = native.drop(native.pack(system, j), y0[:, j], float(force[i]), float(dt[i]), int(record_every[i]),
+                            int(n_max[i]), settings.stopped_speed_m_s, settings.settle_s, 0.0, occupant.pelvis,
+                            occupant.chest, occupant.head, buffers)
+            hic[j] = native.hic(d.head_ms2 / G, float(record_dt[i]), window)
+            dri[j] = native.dri(d.seat_ms2, float(record_dt[i]), omega, zeta)
+            drops.append(d)
         values = _metrics(system, y0, np.stack([d.y_final for d in drops], axis=1),
-                          np.array([d.settled for d in drops]), n_records, np.array([d.stop_record for d in drops]),
-                          {key: np.array([d.peaks[key] for d in drops]) for key in _PEAKS}, head, seat, record_dt,
-                          criteria)
+                          np.array([d.settled for d in drops]), np.array([d.n_records for d in drops]),
+                          np.array([d.stop_record for d in drops]),
+                          {key: np.array([d.peaks[key] for d in drops]) for key in _PEAKS}, hic, dri, record_dt[ids])
         for name in METRICS:
             results[name][ids] = values[name]
     return results
@@ -243,9 +213,8 @@ def sink_rate_sweep(body_mass_kg, v0_m_s, yield_N, occupant: str = "50th-male", 
     is scaled to (SPEC §2.4 dimensional analysis), the impact speed, and the constant commanded yield force
     F_MR (clipped to [0, F_MR,max] by the plant). The seat, gravity, end stop and device are those of the
     sink-rate scenario (config/scenarios/base/sink-rate.toml) with the given seat mass, usable stroke,
-    device and absorber model. Each drop is integrated alone (the compiled plant); the metrics are computed
-    `chunk` drops at a time (memory of their records);
-    the drops are shared over `workers` processes.
+    device and absorber model. Each drop is integrated alone (the compiled plant) with its HIC and DRI; the
+    energy terms are computed `chunk` drops at a time; the drops are shared over `workers` processes.
 
     Returns: stroke_m (largest stroke), t_stop_s and duration_s (see T_STOP_DEFINITION),
     peak_stroking_load_N (damper + accumulator, what a series load cell reads), pelvis_peak_g, chest_peak_g

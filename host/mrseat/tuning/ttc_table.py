@@ -139,10 +139,12 @@ def table_key(base: SeatSystem, stroke_m: float, settings: StepSettings, variant
               grid: Grid, config: Path | None = None) -> str:
     """A digest of everything that determines a table: a stored table is used only if its key matches."""
     delay, tau = response_delays(base, config)
+    used = dict(settings.__dict__)
+    del used["substep_s" if variant == "rigid" else "substep_rigid_s"]  # the other kind of occupant's step
     key = json.dumps({"device": base.device.name, "model": base.device.model, "stroke": stroke_m,
                       "g": base.gravity_ms2, "pre": base.precharge_Pa, "end": base.stroke_limit_m,
                       "variant": variant, "seat": seat_mass_kg, "grid": grid.__dict__, "delay": delay, "tau": tau,
-                      "law": repr(base.device.law)[:2000], "settings": settings.__dict__}, sort_keys=True)
+                      "law": repr(base.device.law)[:2000], "settings": used}, sort_keys=True)
     return hashlib.sha256(key.encode()).hexdigest()[:16]
 
 

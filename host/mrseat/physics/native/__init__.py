@@ -1,13 +1,19 @@
-"""The seat system compiled: plant.c (beside this file) built with the host gcc and loaded with ctypes.
+"""The seat system compiled: plant.c and metrics.c (beside this file) built with the host gcc, loaded with ctypes.
 
 Why: numpy's cost is per call, and the plant's RK4 at the stiffness-bound substep makes four derivative calls
-every 20 us of simulated time; for one drop (the SIL bench) or a sweep of drops that is ~100 us of Python
+every 25-50 us of simulated time; for one drop (the SIL bench) or a sweep of drops that is ~100 us of Python
 per call. plant.c mirrors physics/plant.py Kernel.rates term by term (and the coil of physics/actuated.py),
 so this module only packs a SeatSystem into the C struct and calls three functions:
 
   tick     one control tick of the actuated plant (duty held, coil and field lag), record rows inside it
   outputs  the record row at a state
   drop     one drop at a constant yield force until it has stopped and settled (integrate.run's rule)
+
+and two metrics of a drop's records that the sweep would otherwise spend a third of its time on in numpy
+(metrics.c; physics/injury.py is their reference):
+
+  hic      injury.hic's value (the exact window search)
+  dri      injury.dri's value (the exact one-pole recursions of injury.dri_modes)
 
 The numpy kernel stays the reference (tests/physics/test_native.py holds the two to 1e-12 relative) and the
 only implementation of what is not here: analysis-mode yield laws of time and state (integrate.run).
@@ -16,21 +22,25 @@ A record row is RECORD_COLUMNS then one acceleration per body.
 from __future__ import annotations
 
 import ctypes
+import math
 import os
 import shutil
 import subprocess
 from dataclasses import dataclass
+from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 
 from ...config import REPO_ROOT
+from ...units import G
+from .. import injury
 from ..absorber import EmpiricalFit, LinearBingham, TabulatedViscous
 from ..occupant import LAWS
 from ..plant import N_ENERGY, SeatSystem
 from ..pulse import Constant, HalfSine, Shifted, Triangle
 
-SOURCE = Path(__file__).resolve().parent / "plant.c"
+SOURCES = tuple(Path(__file__).resolve().parent / name for name in ("plant.c", "metrics.c"))
 BUILD_DIR = REPO_ROOT / "build" / "native"
 LIB_NAME = "libmrseat_plant.so"
 CFLAGS = ["-std=c99", "-O2", "-fPIC", "-shared", "-Wall", "-Wextra", "-Werror", "-Wconversion", "-Wshadow",
@@ -89,11 +99,15 @@ class CDropResult(ctypes.Structure):
 
 # ---- build and load ---------------------------------------------------------------------------------------------
 
+def _fresh(lib: Path) -> bool:
+    return lib.is_file() and lib.stat().st_mtime >= max(source.stat().st_mtime for source in SOURCES)
+
+
 def library_path(build_dir: Path | None = None) -> Path:
-    """The compiled plant, built with gcc when missing or older than plant.c (one builder at a time)."""
+    """The compiled plant, built with gcc when missing or older than a source (one builder at a time)."""
     build_dir = Path(build_dir) if build_dir is not None else BUILD_DIR
     lib = build_dir / LIB_NAME
-    if lib.is_file() and lib.stat().st_mtime >= SOURCE.stat().st_mtime:
+    if _fresh(lib):
         return lib
     compiler = os.environ.get("CC", "gcc")
     if shutil.which(compiler) is None:
@@ -103,10 +117,10 @@ def library_path(build_dir: Path | None = None) -> Path:
         import fcntl
 
         fcntl.flock(lock, fcntl.LOCK_EX)
-        if lib.is_file() and lib.stat().st_mtime >= SOURCE.stat().st_mtime:
+        if _fresh(lib):
             return lib  # another process built it meanwhile
         partial = build_dir / f".{LIB_NAME}.{os.getpid()}"
-        proc = subprocess.run([compiler, *CFLAGS, str(SOURCE), "-o", str(partial), "-lm"], capture_output=True,
+        proc = subprocess.run([compiler, *CFLAGS, *map(str, SOURCES), "-o", str(partial), "-lm"], capture_output=True,
                               text=True)
         if proc.returncode != 0:
             raise NativeError(f"building {lib} failed:\n{proc.stdout}{proc.stderr}")
@@ -127,7 +141,7 @@ def library() -> ctypes.CDLL:
                  "mrs_drop_result": (lib.mrs_drop_result_sizeof(), ctypes.sizeof(CDropResult))}
         wrong = [f"{name}: C {c} bytes, ctypes {py}" for name, (c, py) in sizes.items() if c != py]
         if wrong or (lib.mrs_plant_max_bodies(), lib.mrs_plant_max_links()) != (MAX_BODIES, MAX_LINKS):
-            raise NativeError(f"{SOURCE.name} and {__name__} disagree on the struct layout: {'; '.join(wrong)}")
+            raise NativeError(f"plant.c and {__name__} disagree on the struct layout: {'; '.join(wrong)}")
         # arrays go as addresses (c_void_p from ndarray.ctypes.data): a ctypes cast per call costs microseconds
         arr = ctypes.c_void_p
         lib.mrs_plant_outputs.argtypes = [ctypes.POINTER(CPlant), _D, arr, arr]
@@ -138,6 +152,10 @@ def library() -> ctypes.CDLL:
         lib.mrs_plant_drop.argtypes = [ctypes.POINTER(CPlant), arr, _D, _D, _I, _I, _D, _D, _D, _I, _I, _I, arr,
                                        arr, _I, ctypes.POINTER(CDropResult)]
         lib.mrs_plant_drop.restype = _I
+        lib.mrs_hic.argtypes = [arr, _I, _D, _I, arr, ctypes.POINTER(_D)]
+        lib.mrs_hic.restype = _I
+        lib.mrs_dri_peak.argtypes = [arr, _I, arr, ctypes.POINTER(_D)]
+        lib.mrs_dri_peak.restype = _I
         _LIB = lib
     return _LIB
 
@@ -172,7 +190,7 @@ def _pulse(c: CPlant, pulse) -> None:
         c.pulse_kind, c.pulse_peak_ms2 = PULSE_TRIANGLE, pulse.peak_ms2
         c.pulse_duration_s, c.pulse_rise_s, c.pulse_fall_s = pulse.duration_s, pulse.rise_s, pulse.fall_s
     else:
-        raise Unsupported(f"floor pulse {type(pulse).__name__} is not modelled by {SOURCE.name}")
+        raise Unsupported(f"floor pulse {type(pulse).__name__} is not modelled by plant.c")
 
 
 def _force_law(c: CPlant, law, keep: list) -> None:
@@ -184,7 +202,7 @@ def _force_law(c: CPlant, law, keep: list) -> None:
         c.viscous_n, c.viscous_step = speeds.size, law.speed_step_m_s
         inner = law.law
         if not all(hasattr(inner, a) for a in ("geometry", "fluid", "circuit", "yield_force_per_stress_m2")):
-            raise Unsupported(f"yield law {type(inner).__name__} is not modelled by {SOURCE.name}")
+            raise Unsupported(f"yield law {type(inner).__name__} is not modelled by plant.c")
         fluid = inner.fluid
         if len(fluid.field_A_per_m) > MAX_FLUID_POINTS:
             raise Unsupported(f"fluid {fluid.name}: more than {MAX_FLUID_POINTS} points in its tau(H) table")
@@ -202,7 +220,7 @@ def _force_law(c: CPlant, law, keep: list) -> None:
         c.viscous_kind, c.viscous_linear = VISCOUS_LINEAR, law.damping_N_s_per_m
         c.yield_kind = YIELD_LINEAR
     else:
-        raise Unsupported(f"force law {type(law).__name__} is not modelled by {SOURCE.name}")
+        raise Unsupported(f"force law {type(law).__name__} is not modelled by plant.c")
     c.max_current_A = law.max_current_A
     c.max_yield_N = law.max_yield_force_N
 
@@ -230,7 +248,7 @@ def pack(system: SeatSystem, drop: int | None = None) -> Packed:
     keep: list = []
     nb = system.n_bodies
     if nb > MAX_BODIES:
-        raise Unsupported(f"{nb} bodies: {SOURCE.name} models at most {MAX_BODIES}")
+        raise Unsupported(f"{nb} bodies: plant.c models at most {MAX_BODIES}")
     masses = np.asarray(system.masses_kg, dtype=float)
     c.n_bodies = nb
     for i in range(nb):
@@ -241,7 +259,7 @@ def pack(system: SeatSystem, drop: int | None = None) -> Packed:
     c.lumbar_link, c.lumbar_mass = -1, -1
     for g, group in enumerate(occupant.groups):
         if group.law not in LAW_IDS:
-            raise Unsupported(f"link law {group.law!r} is not modelled by {SOURCE.name}")
+            raise Unsupported(f"link law {group.law!r} is not modelled by plant.c")
         names = LAWS[group.law].params
         for row, (upper, lower) in enumerate(zip(group.upper, group.lower)):
             if link >= MAX_LINKS:
@@ -276,7 +294,7 @@ def _check(status: int, what: str) -> None:
     if status == BEYOND_TABLE:
         raise NativeError(f"{what}: a piston speed beyond the viscous table of the absorber (30 m/s)")
     if status != OK:
-        raise NativeError(f"{what}: {SOURCE.name} refused its arguments (status {status})")
+        raise NativeError(f"{what}: plant.c refused its arguments (status {status})")
 
 
 # ---- the three calls ----------------------------------------------------------------------------------------------
@@ -364,5 +382,47 @@ def drop(plant: Packed, y0: np.ndarray, yield_N: float, dt_s: float, record_ever
                       head_buf[:n].copy(), seat_buf[:n].copy())
 
 
+# ---- metrics of a drop's records (metrics.c) ---------------------------------------------------------------------
+
+def _samples(values, what: str) -> np.ndarray:
+    array = np.ascontiguousarray(values, dtype=float)
+    if array.ndim != 1 or array.size == 0 or not np.all(np.isfinite(array)):
+        raise NativeError(f"{what}: expected a non-empty 1-D array of finite samples")
+    return array
+
+
+def hic(accel_g, dt_s: float, max_window_s: float) -> float:
+    """injury.hic's value for one record: the largest (t2 - t1) mean^2.5 over windows up to max_window_s."""
+    accel = _samples(accel_g, "hic accel_g")
+    if not (math.isfinite(dt_s) and dt_s > 0.0 and math.isfinite(max_window_s) and max_window_s > 0.0):
+        raise NativeError(f"hic needs dt_s > 0 and max_window_s > 0, got {dt_s!r}, {max_window_s!r}")
+    max_lag = min(math.floor(max_window_s / dt_s + 1e-9), accel.size - 1)  # as injury.hic
+    value, scratch = _D(), np.empty(accel.size + max_lag + 1)  # held here while C writes it
+    status = library().mrs_hic(accel.ctypes.data, accel.size, dt_s, max_lag, scratch.ctypes.data,
+                               ctypes.byref(value))
+    if status != OK:
+        raise NativeError(f"hic: metrics.c refused its arguments (status {status})")
+    return value.value
+
+
+@lru_cache(maxsize=16)
+def _dri_mode(dt_s: float, omega_rad_s: float, zeta: float) -> np.ndarray:
+    """The first pole's mode of injury.dri_modes as re, im pairs (the other pole is its conjugate)."""
+    mode = np.array([part for c in injury.dri_modes(dt_s, omega_rad_s, zeta)[0] for part in (c.real, c.imag)])
+    mode.setflags(write=False)
+    return mode
+
+
+def dri(accel_ms2, dt_s: float, omega_rad_s: float, zeta: float) -> float:
+    """injury.dri's value for one record of seat acceleration (up positive)."""
+    accel = _samples(accel_ms2, "DRI accel_ms2")
+    mode = _dri_mode(float(dt_s), float(omega_rad_s), float(zeta))
+    peak = _D()
+    status = library().mrs_dri_peak(accel.ctypes.data, accel.size, mode.ctypes.data, ctypes.byref(peak))
+    if status != OK:
+        raise NativeError(f"dri: metrics.c refused its arguments (status {status})")
+    return omega_rad_s * omega_rad_s * peak.value / G  # as injury.dri
+
+
 __all__ = ["N_ENERGY", "NativeError", "Unsupported", "ActuatedState", "pack", "outputs", "tick", "drop",
-           "RECORD_COLUMNS", "COLUMN", "record_width", "library_path"]
+           "RECORD_COLUMNS", "COLUMN", "record_width", "library_path", "hic", "dri"]
