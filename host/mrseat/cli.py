@@ -6,6 +6,7 @@ import json
 import sys
 from pathlib import Path
 
+from .analysis import sweep_cli
 from .codegen.cli import add_parser as _codegen_parser, run as cmd_codegen
 from .fw import add_parser as _fw_parser, run as cmd_fw
 from .link.flash_cli import add_parser as _flash_parser, run as cmd_flash
@@ -154,6 +155,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="mrseat", description="Adaptive crashworthy seat: physics, firmware, SIL")
     sub = parser.add_subparsers(dest="command", required=True)
     _sim_parser(sub)
+    sweep_cli.add_parser(sub)
     _tune_parser(sub)
     _absorber_parser(sub)
     _codegen_parser(sub)
@@ -206,6 +208,18 @@ def cmd_sim(args) -> int:
         print(text)
     else:
         print(_summary(record))
+    return 0
+
+
+def cmd_sweep(args) -> int:
+    try:
+        record = sweep_cli.run(args)
+    except sweep_cli.SweepUsageError as exc:
+        raise UsageError(str(exc)) from None
+    text = to_json(record)  # checks every value is finite before anything is written
+    if args.csv:
+        sweep_cli.write_csv(args.csv, record["per_drop"])
+    print(text if args.json else sweep_cli.summary(record))
     return 0
 
 
@@ -456,7 +470,7 @@ def cmd_can(args) -> int:
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
-    commands = {"sim": cmd_sim, "tune": cmd_tune, "absorber": cmd_absorber, "codegen": cmd_codegen,
+    commands = {"sim": cmd_sim, "sweep": cmd_sweep, "tune": cmd_tune, "absorber": cmd_absorber, "codegen": cmd_codegen,
                 "verify": cmd_verify, "fw": cmd_fw, "flash": cmd_flash, "params": cmd_params,
                 "campaign": cmd_campaign, "can": cmd_can}
     try:
