@@ -60,6 +60,8 @@ def test_summary_is_printed_without_json(capsys):
     (["--v0", "8,40"], "--v0"),
     (["--v0", "a:b:c"], "--v0"),
     (["--mass", "80:90:0"], "--mass"),
+    (["--mass", "80:90:1"], "--mass"),
+    (["--v0", "5:10:100000000000"], "--v0"),
     (["--mass", "-5"], "--mass"),
     (["--yield", "-3"], "--yield"),
     (["--yield", "nan"], "--yield"),

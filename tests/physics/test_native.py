@@ -212,6 +212,26 @@ def test_metric_refusals(call):
         call()
 
 
+def test_metrics_c_refuses_bad_arguments():
+    """metrics.c's own checks, below the Python wrappers: sizes, window and step, null pointers."""
+    import ctypes
+
+    lib = native.library()
+    accel, scratch, out = np.ones(8), np.empty(32), ctypes.c_double()
+    mode = np.zeros(8)
+    a, w, m = accel.ctypes.data, scratch.ctypes.data, mode.ctypes.data
+    for n, dt, lag, ptr in ((0, 1e-4, 0, a), (8, 1e-4, 8, a), (8, 1e-4, -1, a), (8, 0.0, 3, a), (8, np.nan, 3, a),
+                            (8, 1e-4, 3, None)):
+        assert lib.mrs_hic(ptr, n, dt, lag, w, ctypes.byref(out)) == native.BAD_ARGUMENT, (n, dt, lag)
+    assert lib.mrs_hic(a, 8, 1e-4, 7, None, ctypes.byref(out)) == native.BAD_ARGUMENT
+    assert lib.mrs_hic(a, 8, 1e-4, 7, w, None) == native.BAD_ARGUMENT
+    assert lib.mrs_hic(a, 8, 1e-4, 7, w, ctypes.byref(out)) == native.OK
+    assert lib.mrs_dri_peak(a, 0, m, ctypes.byref(out)) == native.BAD_ARGUMENT
+    assert lib.mrs_dri_peak(None, 8, m, ctypes.byref(out)) == native.BAD_ARGUMENT
+    assert lib.mrs_dri_peak(a, 8, None, ctypes.byref(out)) == native.BAD_ARGUMENT
+    assert lib.mrs_dri_peak(a, 8, m, ctypes.byref(out)) == native.OK
+
+
 def test_dri_refuses_a_bad_model():
     with pytest.raises(ValueError, match="DRI model"):
         native.dri(np.ones(5), 1e-4, 52.9, 1.5)

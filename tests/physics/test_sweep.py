@@ -1,6 +1,7 @@
-"""The batched sink-rate sweep: equal to single runs, independent of workers and chunk, energy-consistent.
+"""The batched sink-rate sweep: equal to single runs, independent of workers and chunk, energy-consistent,
+resolved at its substep even through an end-stop impact.
 
-Small batches only (a 4-DOF drop is ~10 000 RK4 steps); timings belong in bench/bench_physics.py.
+Small batches only (a 4-DOF drop is 2 000-8 000 RK4 steps); timings belong in bench/bench_physics.py.
 """
 from __future__ import annotations
 
@@ -72,6 +73,32 @@ def test_sweep_equals_single_runs(reference, yields, step_settings):
             assert reference[name][i] == pytest.approx(value, rel=1e-12, abs=1e-12), (i, name)
         assert reference["energy_balance_error"][i] == pytest.approx(balance["relative_error"], rel=1e-9, abs=1e-15)
         assert bool(reference["settled"][i]) == bool(trace.stopped[0])
+
+
+def test_end_stop_impacts_are_resolved_at_the_sweeps_substep(tmp_path):
+    """Drops with too little yield for the stroke strike the end stop, a one-sided contact where RK4 is only
+    first-order accurate: at the configured substep (50 us for these yields) their metrics stay within the
+    figures config/plant.toml states of the same drops at 2.5 us (measured 2026-12-15: body peaks 1e-3, HIC 7e-4,
+    DRI 6.3e-3, stroke 7e-5, t_stop one record)."""
+    import shutil
+
+    from mrseat.config import config_dir
+
+    fine = tmp_path / "config"
+    shutil.copytree(config_dir(), fine)
+    plant = fine / "plant.toml"
+    text = plant.read_text()
+    assert 'substep = "50 us"' in text
+    plant.write_text(text.replace('substep = "50 us"', 'substep = "2.5 us"'))
+    mass, v0, force = np.array([75.0, 60.0, 101.0]), np.array([9.0, 10.0, 10.0]), np.array([2500.0, 3000.0, 3000.0])
+    coarse, reference = sink_rate_sweep(mass, v0, force), sink_rate_sweep(mass, v0, force, config=fine)
+    assert np.all(reference["stroke_m"] > 16 * 0.0254)  # every drop reaches the end stop
+    tolerance = {"stroke_m": 2e-4, "pelvis_peak_g": 3e-3, "chest_peak_g": 3e-3, "lumbar_peak_N": 3e-3,
+                 "hic15": 3e-3, "dri": 1.5e-2, "energy_absorbed_J": 2e-4, "peak_stroking_load_N": 1e-6}
+    for name, rel in tolerance.items():
+        np.testing.assert_allclose(coarse[name], reference[name], rtol=rel, err_msg=name)
+    assert np.all(np.abs(coarse["t_stop_s"] - reference["t_stop_s"]) <= 1.5e-4)  # one record of 100 us
+    assert np.all(np.abs(coarse["energy_balance_error"]) < 1e-5)
 
 
 def test_workers_and_chunk_do_not_change_the_result(reference, yields):

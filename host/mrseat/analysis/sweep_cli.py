@@ -29,18 +29,22 @@ class SweepUsageError(ValueError):
 
 
 def grid_values(flag: str, text: str, low: float, high: float) -> np.ndarray:
-    """LO:HI:N (N evenly spaced values, ends included) or a comma list; every value in (low, high]."""
+    """LO:HI:N (N >= 2 evenly spaced values, both ends included) or a comma list; every value in (low, high]."""
+    usage = f"{flag} {text!r}: expected LO:HI:N (N >= 2) or a comma-separated list"
     try:
         if ":" in text:
             lo, hi, n = text.split(":")
-            count = int(n)
-            if count < 1:
-                raise ValueError
-            values = np.linspace(float(lo), float(hi), count)
+            ends, count = (float(lo), float(hi)), int(n)
         else:
             values = np.array([float(v) for v in text.split(",")])
     except ValueError:
-        raise SweepUsageError(f"{flag} {text!r}: expected LO:HI:N (N >= 1) or a comma-separated list") from None
+        raise SweepUsageError(usage) from None
+    if ":" in text:
+        if count < 2:
+            raise SweepUsageError(usage)
+        if count > MAX_DROPS:
+            raise SweepUsageError(f"{flag} {text!r}: {count} values, at most {MAX_DROPS} drops in a sweep")
+        values = np.linspace(*ends, count)
     if not np.all(np.isfinite(values)) or np.any(values <= low) or np.any(values > high):
         raise SweepUsageError(f"{flag} {text!r}: every value must lie in ({low:g}, {high:g}]")
     return values
@@ -59,8 +63,8 @@ def add_parser(sub) -> None:
     p.add_argument("--target-fraction", type=float, default=None, metavar="F",
                    help="with --yield closed-form: the stroke fraction to design for, (0, 1] (default 0.9)")
     p.add_argument("--occupant", default="50th-male", choices=[o for o in OCCUPANTS if "rigid" not in o],
-                   help="the compliant occupant scaled to each mass, one of proposed or linear links (50th-male, "
-                        "5th-female, 95th-male; default 50th-male)")
+                   help="the compliant occupant scaled to each mass: only occupants of proposed or linear links "
+                        "scale (of those shipped: 50th-male, 5th-female, 95th-male); others exit 2 (default 50th-male)")
     p.add_argument("--seat-mass", type=float, default=13.5, metavar="KG", help="seat pan mass, kg, (0, 100]")
     p.add_argument("--stroke", type=float, default=16 * INCH, metavar="M", help="usable stroke, m, (0, 2]")
     p.add_argument("--device", default="study", choices=DEVICES)

@@ -15,7 +15,9 @@ still balance).
 
 Why the result does not depend on workers or chunk: a drop's integration and metrics use nothing of the
 other drops, so the outputs are bit-identical for any workers and chunk. They equal single `run` calls of
-the numpy kernel to rounding (tests/physics/test_sweep.py: 1e-12 relative).
+the numpy kernel with max_yield_N = the drop's yield to rounding (tests/physics/test_sweep.py: 1e-12
+relative). A `run` without it (as `mrseat sim` integrates) takes the shorter step of F_MR,max: the same to
+1e-8 inside the stroke, to the end-stop figures of config/plant.toml on a drop that strikes the end stop.
 """
 from __future__ import annotations
 
