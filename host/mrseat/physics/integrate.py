@@ -47,8 +47,8 @@ def substep_for(system: SeatSystem, settings: StepSettings, max_yield_N: float |
     absorber's tanh term near zero velocity (its rate is psi (F_MR + F_FR) / M_seat).
 
     max_yield_N: the largest yield force the run will command (a constant law's own value, as the sweep
-    gives); None takes the device's largest, F_MR,max, which bounds any law. A step chosen for a small yield
-    is longer: the tanh term is the only one that needs the short step (config/plant.toml)."""
+    gives); None takes the device's largest, F_MR,max, which bounds any law. A small yield gets a longer step,
+    up to the configured one, which is set by the occupant's accuracy (config/plant.toml)."""
     configured = settings.substep_rigid_s if system.occupant.rigid else settings.substep_s
     device = system.device
     seat_mass = float(np.min(system.masses_kg[0]))
