@@ -219,6 +219,8 @@ def cmd_sweep(args) -> int:
     text = to_json(record)  # checks every value is finite before anything is written
     if args.csv:
         sweep_cli.write_csv(args.csv, record["per_drop"])
+    if args.plot:
+        sweep_cli.plot_sweep(args.plot, record)
     print(text if args.json else sweep_cli.summary(record))
     return 0
 

@@ -55,6 +55,14 @@ def test_summary_is_printed_without_json(capsys):
     assert code == 0 and "1 drops" in out and "drops/min" in out and "HIC15" in out
 
 
+@pytest.mark.parametrize("v0, mass", [("6:10:3", "60:100:3"), ("8", "80")])
+def test_plot_maps_the_grid(capsys, tmp_path, v0, mass):
+    plot = tmp_path / "maps" / "sweep.png"
+    code, _, _ = run_cli(capsys, "sweep", "--v0", v0, "--mass", mass, "--yield", "5000", "--plot", str(plot))
+    assert code == 0
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and plot.stat().st_size > 10_000
+
+
 @pytest.mark.parametrize("argv, flag", [
     (["--v0", "0:5:3"], "--v0"),
     (["--v0", "8,40"], "--v0"),

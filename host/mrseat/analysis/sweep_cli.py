@@ -4,7 +4,7 @@ Each drop scales the compliant occupant to its body mass (SPEC §2.4) and holds 
 same force for every drop (--yield N) or the rigid closed form that would stop each drop in target-fraction of
 the usable stroke (--yield closed-form, the default). Prints a summary, or with --json the inputs, the timing,
 each metric's range and the metrics of every drop (columns, in grid order: v0 outer, mass inner); --csv writes
-one row per drop.
+one row per drop; --plot maps stroke fraction, pelvis, lumbar and DRI over the grid.
 """
 from __future__ import annotations
 
@@ -73,6 +73,7 @@ def add_parser(sub) -> None:
     p.add_argument("--chunk", type=int, default=1000, help="drops whose energy terms are computed together")
     p.add_argument("--json", action="store_true", help="print inputs, timing, ranges and every drop as JSON")
     p.add_argument("--csv", metavar="FILE", help="write one row per drop")
+    p.add_argument("--plot", metavar="FILE", help="write a PNG: stroke fraction, pelvis, lumbar and DRI over the grid")
     p.add_argument("--config", metavar="DIR", type=Path, help="config directory (default: config/)")
 
 
@@ -157,6 +158,35 @@ def write_csv(path: str | Path, per_drop: dict[str, np.ndarray]) -> Path:
     return path
 
 
+# (metric, scale, label, a level to outline): SPEC §5's thresholds, the usable stroke
+_MAPS = (("stroke_m", None, "stroke / usable stroke", 1.0), ("pelvis_peak_g", 1.0, "pelvis peak (g)", 18.0),
+         ("lumbar_peak_N", 1e-3, "lumbar peak (kN)", 3.8), ("dri", 1.0, "DRI", 18.0))
+
+
+def plot_sweep(path: str | Path, record: dict) -> Path:
+    """Four maps over the grid (v0 across, body mass up), each with its threshold outlined where the grid
+    reaches it."""
+    from matplotlib.figure import Figure  # no pyplot: no global state, no display needed
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    v0, mass = np.asarray(record["inputs"]["v0_m_s"]), np.asarray(record["inputs"]["body_mass_kg"])
+    figure = Figure(figsize=(11, 8), layout="constrained")
+    for ax, (name, scale, label, level) in zip(figure.subplots(2, 2).ravel(), _MAPS):
+        values = np.asarray(record["per_drop"][name], dtype=float).reshape(v0.size, mass.size).T
+        values = values / record["inputs"]["stroke_m"] if scale is None else values * scale
+        mesh = ax.pcolormesh(v0, mass, values, shading="nearest")
+        figure.colorbar(mesh, ax=ax, label=label)
+        if v0.size > 1 and mass.size > 1 and values.min() < level < values.max():
+            ax.contour(v0, mass, values, levels=[level], colors="white", linewidths=1.5)
+        ax.set(xlabel="impact speed v0 (m/s)", ylabel="body mass (kg)", title=f"{label}, {level:g} outlined")
+    inputs = record["inputs"]
+    force = "closed-form yield" if inputs["yield"] == "closed-form" else f"yield {inputs['yield']:.0f} N"
+    figure.suptitle(f"sink-rate sweep: {record['drops']} drops, {inputs['occupant']} scaled, {force}")
+    figure.savefig(path, dpi=110)
+    return path
+
+
 def summary(record: dict) -> str:
     r, inputs = record["ranges"], record["inputs"]
     if inputs["yield"] == "closed-form":
@@ -176,4 +206,4 @@ def summary(record: dict) -> str:
     ])
 
 
-__all__ = ["add_parser", "run", "summary", "write_csv", "SweepUsageError", "grid_values"]
+__all__ = ["add_parser", "run", "summary", "write_csv", "plot_sweep", "SweepUsageError", "grid_values"]
