@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Create .venv at the repository root and install mrseat (editable) with its test and flash extras.
+# Create .venv at the repository root and install mrseat (editable) with its test and flash extras, with the code
+# generators at the exact versions of constraints.txt (their output is committed: firmware/gen).
 # As root on Debian, also install what is missing of the C toolchains: gcc and make build the compiled plant
 # (host/mrseat/physics/native) and the host firmware library; the rest is the firmware's cross build and tests.
 set -euo pipefail
@@ -28,4 +29,4 @@ if [ ! -x .venv/bin/python ]; then
   "$PYTHON" -m venv .venv
 fi
 .venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet -e '.[test,flash]'
+.venv/bin/python -m pip install --quiet -c constraints.txt -e '.[test,flash]'

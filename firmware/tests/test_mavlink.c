@@ -752,6 +752,32 @@ static void test_bad_crc_counted_and_ignored(void)
         feed_msg(&msg);
         CHECK_EQ_U(mav.stats.rx_ignored, before + 1u);
     }
+    /* COMMAND_INT is in the dialect though not handled: a ground station's is a good frame, ignored, unanswered */
+    {
+        const uint32_t before = mav.stats.rx_ignored;
+        const uint32_t bad_before = mav.stats.rx_bad_crc;
+        rx_reset(&rx);
+        (void)mavlink_msg_command_int_pack(GCS_SYS, GCS_COMP, &msg, MRS_MAV_SYSID, MRS_MAV_COMPID, 0u,
+                                           MAV_CMD_REQUEST_MESSAGE, 0u, 0u, (float)MAVLINK_MSG_ID_AUTOPILOT_VERSION,
+                                           0.0f, 0.0f, 0.0f, 0, 0, 0.0f);
+        feed_msg(&msg);
+        (void)drain(5u);
+        CHECK_EQ_U(mav.stats.rx_ignored, before + 1u);
+        CHECK_EQ_U(mav.stats.rx_bad_crc, bad_before);
+        CHECK_EQ_U(count_of(MAVLINK_MSG_ID_COMMAND_ACK), 0u);
+    }
+    /* a good frame of a common.xml message outside the dialect (SYSTEM_TIME, id 2, CRC_EXTRA 137 in common.xml):
+     * the parser has no CRC_EXTRA for it, so it counts with the bad checksums */
+    {
+        const uint32_t before = mav.stats.rx_bad_crc;
+        mavlink_status_t seal;
+        memset(&msg, 0, sizeof msg);
+        memset(&seal, 0, sizeof seal);
+        msg.msgid = 2u;
+        (void)mavlink_finalize_message_buffer(&msg, GCS_SYS, GCS_COMP, &seal, 12u, 12u, 137u);
+        feed_msg(&msg);
+        CHECK_EQ_U(mav.stats.rx_bad_crc, before + 1u);
+    }
     CHECK(mav.stats.rx_bytes > 600u);
 }
 

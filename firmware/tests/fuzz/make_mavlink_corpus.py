@@ -3,10 +3,11 @@
     .venv/bin/python firmware/tests/fuzz/make_mavlink_corpus.py
 
 Each file is one configuration byte (fuzz_mavlink.c: bit 0 STROKING, bits 1-3 the output size class, bits 4-7
-bytes between polls), a mode byte, and either (mode 0) a byte stream of frames packed by pymavlink's common
-dialect (MAVLink 2, and a few MAVLink 1 frames), or (mode 1, files *_sealed) the same MAVLink 2 frames as records
-[selector][length][payload] that the fuzzer seals again: the parameter protocol (list, reads, sets accepted and
-refused), the commands the endpoint answers, and damaged frames. Deterministic: running it again writes the same files. `make -C firmware fuzz`
+bytes between polls), a mode byte, and either (mode 0) a byte stream of frames packed by pymavlink with the mrseat
+dialect of config/mavlink/mrseat.xml (MAVLink 2, and a few MAVLink 1 frames), or (mode 1, files *_sealed) the
+same MAVLink 2 frames as records [selector][length][payload] that the fuzzer seals again: the parameter protocol
+(list, reads, sets accepted and refused), the commands the endpoint answers, and damaged frames. Deterministic:
+running it again writes the same files. `make -C firmware fuzz`
 copies the corpus into its build directory and never writes here.
 """
 from __future__ import annotations
@@ -16,7 +17,9 @@ import os
 from pathlib import Path
 
 os.environ["MAVLINK20"] = "1"
-from pymavlink.dialects.v20 import common as mav
+from mrseat.link.dialect import python_dialect  # noqa: E402 -- after MAVLINK20
+
+mav = python_dialect()
 
 HERE = Path(__file__).resolve().parent
 OUT = HERE / "corpus" / "mavlink"

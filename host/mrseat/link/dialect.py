@@ -1,11 +1,11 @@
 """The mrseat MAVLink dialect (config/mavlink/mrseat.xml) through pymavlink's mavgen, for C and for Python.
 
-config/mavlink/mrseat.xml includes common.xml. The definitions of common.xml (and standard.xml, minimal.xml,
-which it includes) are pymavlink's own copies (pymavlink/dialects/v20/*.xml), so the generated code is that of
-the installed pymavlink: the firmware's C (`mrseat codegen` -> firmware/gen/mavlink/) and the host's Python
-(python_dialect()) are generated from the same files, and `mrseat codegen --check` reports the C stale when
-pymavlink (its XML or its templates) changes. mavgen resolves an include next to the including file, so
-stage() copies mrseat.xml and the three upstream files into one temporary directory.
+config/mavlink/mrseat.xml includes minimal.xml, kept next to it (a copy of pymavlink's), and defines the few
+messages of common.xml the image speaks, copied verbatim (so their CRC extras are common's). The generator input
+is that directory alone, not the installed pymavlink's XML; the generator is pymavlink's mavgen, pinned exactly
+in constraints.txt (scripts/setup.sh installs with it). The firmware's C (`mrseat codegen` ->
+firmware/gen/mavlink/) and the host's Python (python_dialect()) are generated from the same files. mavgen
+resolves an include next to the including file, so it runs on config/mavlink/mrseat.xml where it is.
 
 Used by mrseat.codegen.mavlink (C) and mrseat.link.mavlink (Python); imports nothing of mrseat but config.
 """
@@ -16,18 +16,16 @@ import hashlib
 import importlib.util
 import io
 import os
-import shutil
 import sys
 import tempfile
 import types
-from collections.abc import Iterator
 from pathlib import Path
 
 from ..config import REPO_ROOT, ConfigError, config_dir
 
 DIALECT = "mrseat"
 XML_FILE = "mavlink/mrseat.xml"  # relative to the config directory
-UPSTREAM = ("common.xml", "standard.xml", "minimal.xml")
+INCLUDES = ("minimal.xml",)  # what mrseat.xml includes, next to it (copies of pymavlink's)
 WIRE_PROTOCOL = "2.0"
 
 
@@ -40,41 +38,28 @@ def pymavlink_version() -> str:
         return "unknown"
 
 
-def upstream_dir() -> Path:
-    """pymavlink's MAVLink 2 definitions (dialects/v20/*.xml)."""
-    import pymavlink
-
-    return Path(pymavlink.__file__).resolve().parent / "dialects" / "v20"
-
-
 def xml_path(config: str | Path | None = None) -> Path:
     return Path(config if config is not None else config_dir()) / XML_FILE
 
 
+def sources(config: str | Path | None = None) -> tuple[Path, ...]:
+    """mrseat.xml and the files it includes; a missing one is a ConfigError naming it."""
+    source = xml_path(config)
+    paths = (source, *(source.parent / name for name in INCLUDES))
+    for path in paths:
+        if not path.is_file():
+            raise ConfigError(str(path), "<file>", "not found" if path == source
+                              else f"not found (included by {source.name})")
+    return paths
+
+
 def sources_digest(config: str | Path | None = None) -> str:
-    """SHA-256 (hex, 16 digits) over mrseat.xml, the upstream XML and the pymavlink version: the key of a
-    generated Python dialect in the cache."""
+    """SHA-256 (hex, 16 digits) over the dialect's XML files and the pymavlink version: the key of a generated
+    Python dialect in the cache."""
     h = hashlib.sha256(pymavlink_version().encode())
-    for path in (xml_path(config), *(upstream_dir() / name for name in UPSTREAM)):
+    for path in sources(config):
         h.update(path.name.encode() + b"\0" + path.read_bytes() + b"\0")
     return h.hexdigest()[:16]
-
-
-@contextlib.contextmanager
-def stage(config: str | Path | None = None) -> Iterator[Path]:
-    """A temporary directory holding mrseat.xml and the upstream XML it includes; yields mrseat.xml's path."""
-    source = xml_path(config)
-    if not source.is_file():
-        raise ConfigError(str(source), "<file>", "not found")
-    upstream = upstream_dir()
-    with tempfile.TemporaryDirectory(prefix="mrseat-mavlink-") as tmp:
-        for name in UPSTREAM:
-            if not (upstream / name).is_file():
-                raise ConfigError(str(source), "<include>", f"pymavlink has no {upstream / name}")
-            shutil.copyfile(upstream / name, Path(tmp) / name)
-        target = Path(tmp) / source.name
-        shutil.copyfile(source, target)
-        yield target
 
 
 def run_mavgen(xml: Path, output: Path, language: str) -> str:
@@ -114,9 +99,9 @@ def _module_file(config: str | Path | None) -> Path:
         except OSError:
             continue
         # generate next to the target and rename: a concurrent user sees the whole file or none
-        with tempfile.TemporaryDirectory(prefix="gen-", dir=target.parent) as tmp, stage(config) as xml:
+        with tempfile.TemporaryDirectory(prefix="gen-", dir=target.parent) as tmp:
             out = Path(tmp) / f"{DIALECT}.py"
-            run_mavgen(xml, out, "Python3")
+            run_mavgen(sources(config)[0], out, "Python3")
             os.replace(out, target)
         return target
     raise OSError(f"no writable cache directory for the generated MAVLink dialect (tried {cache_dir()})")
