@@ -109,7 +109,8 @@ class Section:
 
     def numbers(self, key: str, length: int | None = None) -> list[float]:
         value = self.raw(key)
-        if not isinstance(value, list) or not all(isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
+        if not isinstance(value, list) or not all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in value):
             raise self.error(key, "expected an array of numbers")
         if length is not None and len(value) != length:
             raise self.error(key, f"expected {length} numbers, got {len(value)}")
@@ -133,6 +134,12 @@ def load(path: str | Path) -> Section:
             return Section(tomllib.load(handle), str(path))
     except FileNotFoundError:
         raise ConfigError(path, "<file>", "not found") from None
+    except IsADirectoryError:
+        raise ConfigError(path, "<file>", "is a directory, not a TOML file") from None
+    except PermissionError:
+        raise ConfigError(path, "<file>", "not readable (permission denied)") from None
+    except UnicodeDecodeError as exc:  # tomllib decodes UTF-8 itself: a binary or Latin-1 file ends here
+        raise ConfigError(path, "<file>", f"not a UTF-8 text file (byte {exc.start}: {exc.reason})") from None
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(path, "<syntax>", str(exc)) from None
 

@@ -1,5 +1,4 @@
-"""`mrseat fw build --target {host,stm32f405}`, `mrseat fw size --target stm32f405 [--json]` and
-`mrseat fw check IMAGE [--json]` (the checks `mrseat flash` runs first: mrseat.link.image).
+"""Building the firmware and measuring it (`mrseat fw build`, `mrseat fw size`: mrseat.cli.fw).
 
 Both drive firmware/Makefile. build: host = build/host/libmrseat.so (the ctypes library of
 `--impl c`), stm32f405 = build/stm32f405/mrseat.elf + .bin. size: arm-none-eabi-size of the core +
@@ -9,15 +8,13 @@ ram_bytes = data + bss (static RAM; the stack is not a section and is not counte
 no RAM of their own (0): the port owns one mrs_state_t, reported as controller_state_bytes (its sizeof on
 the target) and counted with ram_bytes against the 2 KB budget.
 
-A missing toolchain exits 2 with the apt package to install; a failing build exits 1 with make's output.
+A missing toolchain raises ToolchainMissing naming the apt package (the CLI: exit 2); a failing build BuildFailed
+with make's output (exit 1).
 """
 from __future__ import annotations
 
-import argparse
-import json
 import shutil
 import subprocess
-import sys
 from pathlib import Path
 
 from .config import REPO_ROOT
@@ -38,25 +35,8 @@ class ToolchainMissing(Exception):
     """A compiler or tool is not installed: the message names the apt package."""
 
 
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("fw", help="build the firmware (host library, STM32F405 image) and report its size")
-    verbs = p.add_subparsers(dest="fw_command", required=True)
-    b = verbs.add_parser("build", help="build the host shared library or the STM32F405 image")
-    b.add_argument("--target", required=True, choices=TARGETS)
-    b.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD, metavar="DIR",
-                   help="output directory (default: firmware/build)")
-    s = verbs.add_parser("size", help="flash and RAM of the core + generated units and of the whole image")
-    s.add_argument("--target", required=True, choices=("stm32f405",))
-    s.add_argument("--build-dir", type=Path, default=DEFAULT_BUILD, metavar="DIR",
-                   help="output directory (default: firmware/build)")
-    s.add_argument("--json", action="store_true", help="print the figures as JSON")
-    r = verbs.add_parser("run", help="boot the image in QEMU (netduinoplus2) and check its build id over MAVLink")
-    r.add_argument("--target", required=True, choices=("stm32f405",))
-    r.add_argument("--json", action="store_true")
-    from .link.flash_cli import add_check_parser
-
-    add_check_parser(verbs)
-    return p
+class BuildFailed(RuntimeError):
+    """make failed, or its output could not be read: the message carries make's output."""
 
 
 def check_toolchain(target: str) -> None:
@@ -83,11 +63,11 @@ def make(target: str, build_dir: Path, *extra: str) -> subprocess.CompletedProce
 
 
 def build(target: str, build_dir: Path = DEFAULT_BUILD) -> list[Path]:
-    """Build a target; the artefacts. Raises ToolchainMissing, or RuntimeError with make's output."""
+    """Build a target; the artefacts. Raises ToolchainMissing, or BuildFailed with make's output."""
     check_toolchain(target)
     proc = make(target, build_dir)
     if proc.returncode != 0:
-        raise RuntimeError(f"make {target} failed:\n{proc.stdout}{proc.stderr}")
+        raise BuildFailed(f"make {target} failed:\n{proc.stdout}{proc.stderr}")
     build_dir = Path(build_dir).resolve()
     if target == "host":
         return [build_dir / "host" / "libmrseat.so"]
@@ -131,7 +111,7 @@ def parse_size_output(output: str) -> dict:
         elif section == "state":
             state_bytes = bss
     if totals is None or image is None or state_bytes is None:
-        raise RuntimeError(f"could not read the output of make size:\n{output}")
+        raise BuildFailed(f"could not read the output of make size:\n{output}")
     return {"core_and_generated": dict(totals, objects=objects), "image": image, "state_bytes": state_bytes}
 
 
@@ -140,7 +120,7 @@ def size(build_dir: Path = DEFAULT_BUILD) -> dict:
     build("stm32f405", build_dir)
     proc = make("size", build_dir, "-s")
     if proc.returncode != 0:
-        raise RuntimeError(f"make size failed:\n{proc.stdout}{proc.stderr}")
+        raise BuildFailed(f"make size failed:\n{proc.stdout}{proc.stderr}")
     parts = parse_size_output(proc.stdout)
     core_gen = parts["core_and_generated"]
     record = {key: core_gen[key] for key in ("text", "data", "bss", "flash_bytes", "ram_bytes")}
@@ -158,43 +138,3 @@ def size(build_dir: Path = DEFAULT_BUILD) -> dict:
                           and core_gen["ram_bytes"] + parts["state_bytes"] <= RAM_BUDGET_BYTES),
     })
     return record
-
-
-def _print_size(record: dict) -> None:
-    rows = [("core + generated", record["core_and_generated"]), ("whole image", record["image"])]
-    print(f"{'':18s} {'text':>7s} {'data':>6s} {'bss':>6s} {'flash':>7s} {'RAM':>6s}")
-    for name, fig in rows:
-        print(f"{name:18s} {fig['text']:7d} {fig['data']:6d} {fig['bss']:6d} {fig['flash_bytes']:7d} {fig['ram_bytes']:6d}")
-    for name, fig in record["core_and_generated"]["objects"].items():
-        print(f"  {name:16s} {fig['text']:7d} {fig['data']:6d} {fig['bss']:6d}")
-    budget = record["budget"]
-    core_gen = record["core_and_generated"]
-    print(f"controller state (mrs_state_t, owned by the port): {record['controller_state_bytes']} B")
-    print(f"budget (core + generated): flash {core_gen['flash_bytes']} / {budget['flash_bytes']} B, "
-          f"RAM {core_gen['ram_bytes'] + record['controller_state_bytes']} / {budget['ram_bytes']} B "
-          f"(static + one state): "
-          f"{'within' if record['within_budget'] else 'OVER'}")
-
-
-def run(args) -> int:
-    if args.fw_command == "check":
-        from .link.flash_cli import run_check
-
-        return run_check(args)
-    try:
-        if args.fw_command == "build":
-            for path in build(args.target, args.build_dir):
-                print(path)
-            return 0
-        record = size(args.build_dir)
-    except ToolchainMissing as exc:
-        print(f"mrseat fw: {exc}", file=sys.stderr)
-        return 2
-    except RuntimeError as exc:
-        print(f"mrseat fw: {exc}", file=sys.stderr)
-        return 1
-    if args.json:
-        print(json.dumps(record, indent=2))
-    else:
-        _print_size(record)
-    return 0

@@ -6,7 +6,7 @@ import pytest
 
 from mrseat.physics.integrate import load_step_settings
 from mrseat.physics.scenarios import build
-from mrseat.tuning import gains
+from mrseat.analysis import gains
 from mrseat.tuning.ttc_table import Grid, load_grid, read_table, solve_table, stored_table_path, table_key
 
 

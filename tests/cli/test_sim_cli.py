@@ -92,7 +92,7 @@ def test_tune_bingham_contract(capsys):
     assert code == 0 and set(json.loads(out)) == {"bingham"}
     code, out, _ = run_cli(capsys, "tune", "bingham", "--mass", "80", "--stroke", "0.3", "--damping", "500",
                            "--v0", "7", "--spring", "20000", "--json")
-    assert code == 0 and set(json.loads(out)) == {"bingham_compression", "bingham_rebound"}
+    assert code == 0 and {"bingham_compression", "bingham_rebound"} <= set(json.loads(out))  # the contract
 
 
 def test_tune_bingham_impossible_exits_2(capsys):

@@ -7,7 +7,6 @@ directory, never into firmware/build. A test skips only when a tool is missing, 
 """
 from __future__ import annotations
 
-import argparse
 import json
 import re
 import shutil
@@ -152,9 +151,9 @@ def test_stm32_link_fails_when_malloc_is_pulled_in(tmp_path):
 
 
 def _fw(argv: list[str]) -> int:
-    parser = argparse.ArgumentParser(prog="mrseat")
-    fw.add_parser(parser.add_subparsers(dest="command", required=True))
-    return fw.run(parser.parse_args(argv))
+    from mrseat.cli import main
+
+    return main(argv)
 
 
 def test_fw_size_json_contract_and_budget(build_dir, capsys):

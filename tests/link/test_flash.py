@@ -25,7 +25,7 @@ from pathlib import Path
 import pytest
 
 from mrseat import cli, fw
-from mrseat.link import flash_cli, image
+from mrseat.link import flashing as flash_cli, image
 from mrseat.link.image import ImageError, check_bytes, check_image, read_image
 
 from an3155_fake import OLD_BYTE, SECTOR_SIZES, FakeBootloader

@@ -11,15 +11,16 @@ import math
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from mrseat.config import REPO_ROOT
+from mrseat.config import REPO_ROOT, ConfigError
 from mrseat.control import cimpl, core
 from mrseat.control.lut import Lut
 from mrseat.control.params import load_defaults, load_metadata
-from mrseat.link import dialect, params_cli
+from mrseat.link import dialect, param_files as params_cli
 from mrseat.link.mavlink import _f32
 from mrseat.link.store import store_image
 
@@ -46,8 +47,22 @@ def test_mrseat_status_message():
     assert fields == ["time_boot_ms", "mode", "scheme", "faults", "v0_source", "v0_est", "mass_est", "current_cmd",
                       "duty", "steps", "rx_crc_errors", "rx_lost"]
     # the id is free in every dialect pymavlink ships
-    upstream = dialect.upstream_dir()
+    import pymavlink
+
+    upstream = Path(pymavlink.__file__).resolve().parent / "dialects" / "v20"
     assert not any('id="42100"' in path.read_text() for path in upstream.glob("*.xml"))
+
+
+def test_dialect_reads_only_config_mavlink(tmp_path, monkeypatch):
+    """The generator input is config/mavlink alone: without its minimal.xml the dialect is refused, naming the
+    file, even though pymavlink has one."""
+    monkeypatch.setenv("MRSEAT_CACHE", str(tmp_path / "cache"))
+    (tmp_path / "mavlink").mkdir()
+    shutil.copy(REPO_ROOT / "config" / "mavlink" / "mrseat.xml", tmp_path / "mavlink" / "mrseat.xml")
+    with pytest.raises(ConfigError, match=r"minimal\.xml.*not found \(included by mrseat\.xml\)"):
+        dialect.python_dialect(tmp_path)
+    shutil.copy(REPO_ROOT / "config" / "mavlink" / "minimal.xml", tmp_path / "mavlink" / "minimal.xml")
+    assert dialect.python_dialect(tmp_path).MAVLINK_MSG_ID_MRSEAT_STATUS == 42100
 
 
 def test_python_dialect_is_cached(tmp_path, monkeypatch):
@@ -168,7 +183,7 @@ def test_unreachable_link_exits_2_naming_it():
     (["set", "FF_G1", "fast"], "VALUE: 'fast' is not a number"),
     (["get", "A_NAME_THAT_IS_TOO_LONG"], "is not 1..16 ASCII characters"),
     (["diff", "no/such/file.params"], "not found"),
-    (["list", "--timeout", "0"], "--timeout 0 is not positive"),
+    (["list", "--timeout", "0"], "argument --timeout: 0 is outside [0.001, 3600]"),
 ])
 def test_bad_input_exits_2_before_the_link_is_opened(args, reason):
     proc = cli(*args, "--link", "tcp:127.0.0.1:1")

@@ -23,7 +23,7 @@ from ..canmsg import BusSchedule, CommandView, load_schedule, message_set
 from ..config import load_named
 from ..control import core
 from ..physics import injury, native
-from ..physics.actuated import ActuatedPlant, load_sensor_model
+from ..physics.actuated import ActuatedPlant
 from ..physics.integrate import StepSettings
 from ..physics.plant import SeatSystem
 from ..physics.pulse import Constant, Shifted
@@ -31,6 +31,7 @@ from ..physics.scenarios import InputError, Scenario, honeycomb_energy_J
 from ..tuning.ttc_table import table_for
 from ..units import G
 from .run import end_stop_impact_speed_m_s, stroking_metrics
+from .sensors import load_sensor_model
 
 # analysis controller name -> firmware scheme
 SCHEMES = {"passive": core.SCHEME_PASSIVE, "fixed-current": core.SCHEME_FIXED, "cslc": core.SCHEME_CSLC,

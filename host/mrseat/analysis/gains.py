@@ -14,10 +14,18 @@ from pathlib import Path
 
 import numpy as np
 
-from ..analysis.firmware import simulate_firmware
 from ..physics.integrate import StepSettings
 from ..physics.scenarios import build
+from .firmware import simulate_firmware
 
+# the drops each scenario's gains are tuned on (`mrseat tune gains --scenario`)
+GAIN_CASES = {
+    "drop-tower": [("drop-tower", {"payload_mass": 108.86, "drop_height": 0.889}),
+                   ("drop-tower", {"payload_mass": 154.22, "drop_height": 1.524})],
+    "sled": [("sled", {"pulse_g": 30.0, "pulse_dv": 9.56}), ("sled", {"pulse_g": 40.0, "pulse_dv": 12.72})],
+    "sink-rate": [("sink-rate", {"v0": 6.0}), ("sink-rate", {"v0": 10.0})],
+    "far-27-562": [("far-27-562", {})],
+}
 G1_GRID_A_PER_KN = (0.25, 0.5, 0.75, 1.0, 1.5)
 G2_GRID_A_PER_KN_S = (0.0, 1.5, 10.0, 100.0)
 

@@ -3,7 +3,7 @@
 Without --check, writes the generated files into --out and lists them. With --check, regenerates
 into a temporary directory and compares byte for byte with --out: exit 1 listing every file that
 differs, is missing, or carries the banner but is no longer generated; exit 0 when all are current.
-Configuration errors propagate as mrseat.config.ConfigError (the main CLI prints them, exit 2).
+Configuration errors propagate as mrseat.config.ConfigError (cli.errors answers them, exit 2).
 """
 from __future__ import annotations
 
@@ -13,24 +13,24 @@ import tempfile
 from pathlib import Path
 
 from ..config import REPO_ROOT
+from .common import output_dir
 
 DEFAULT_OUT = REPO_ROOT / "firmware" / "gen"
 
 
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("codegen", help="generate firmware/gen from config/ (parameters, TTC table, CAN codec, "
+def register(verbs) -> None:
+    p = verbs.add("codegen", run, help="generate firmware/gen from config/ (parameters, TTC table, CAN codec, "
                                               "MAVLink dialect)")
     p.add_argument("--config", metavar="DIR", type=Path, help="config directory (default: config/)")
     p.add_argument("--out", metavar="DIR", type=Path, default=DEFAULT_OUT,
                    help="output directory (default: firmware/gen)")
     p.add_argument("--check", action="store_true",
                    help="write nothing; exit 1 listing the files in --out that are stale")
-    return p
 
 
 def stale_files(config_dir: Path | None, out_dir: Path) -> list[str]:
     """Names of the files in out_dir that differ from a fresh generation (with the reason)."""
-    from .generate import generate, is_generated
+    from ..codegen.generate import generate, is_generated
 
     problems = []
     with tempfile.TemporaryDirectory(prefix="mrseat-codegen-") as tmp:
@@ -41,6 +41,12 @@ def stale_files(config_dir: Path | None, out_dir: Path) -> list[str]:
                 problems.append(f"{target}: missing")
             elif target.read_bytes() != path.read_bytes():
                 problems.append(f"{target}: differs from a fresh generation")
+    # with the repository's firmware/gen: the mirror's host/mrseat/control/params_gen.py too
+    from ..codegen.generate import python_module, python_problems
+
+    module = python_module(out_dir)
+    if module is not None:
+        problems += python_problems(config_dir, module)
     if out_dir.is_dir():
         # the top level, and the subdirectories written by codegen (mavlink/): a file there with the banner
         # that is no longer produced is stale
@@ -54,8 +60,10 @@ def stale_files(config_dir: Path | None, out_dir: Path) -> list[str]:
     return problems
 
 
-def run(args) -> int:
-    from .generate import generate
+def run(args: argparse.Namespace) -> int:
+    from ..codegen.generate import generate
+
+    output_dir("--out", args.out)
 
     if args.check:
         problems = stale_files(args.config, args.out)
@@ -76,4 +84,9 @@ def run(args) -> int:
             counts[args.out / relative.parts[0]] = counts.get(args.out / relative.parts[0], 0) + 1
     for directory, count in counts.items():
         print(f"{directory}/ ({count} files)")
+    from ..codegen.generate import generate_python, python_module
+
+    module = python_module(args.out)
+    if module is not None:  # the repository's firmware/gen: the mirror's table goes with it
+        print(generate_python(args.config, module))
     return 0

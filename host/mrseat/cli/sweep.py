@@ -18,13 +18,15 @@ import numpy as np
 from ..physics.absorber import ABSORBER_MODELS, DEVICES
 from ..physics.occupant import OCCUPANTS, load_occupant, scaled
 from ..units import INCH
+from .common import PLOT_SUFFIXES, json_text, output_file
+from .errors import UsageError
 
 MAX_DROPS = 1_000_000
 V0_RANGE_M_S = (0.0, 30.0)  # open below
 MASS_RANGE_KG = (0.0, 500.0)
 
 
-class SweepUsageError(ValueError):
+class SweepUsageError(UsageError):
     """Bad sweep input: the message names the flag and its allowed range."""
 
 
@@ -50,8 +52,8 @@ def grid_values(flag: str, text: str, low: float, high: float) -> np.ndarray:
     return values
 
 
-def add_parser(sub) -> None:
-    p = sub.add_parser("sweep", help="a grid of sink-rate drops (v0 x body mass) in one batched call")
+def register(verbs) -> None:
+    p = verbs.add("sweep", cmd_sweep, help="a grid of sink-rate drops (v0 x body mass) in one batched call")
     p.add_argument("--v0", default="5:10:6", metavar="LO:HI:N|A,B,..",
                    help=f"impact speeds, m/s, in ({V0_RANGE_M_S[0]:g}, {V0_RANGE_M_S[1]:g}] (default 5:10:6)")
     p.add_argument("--mass", default="54:101:5", metavar="LO:HI:N|A,B,..",
@@ -206,4 +208,17 @@ def summary(record: dict) -> str:
     ])
 
 
-__all__ = ["add_parser", "run", "summary", "write_csv", "plot_sweep", "SweepUsageError", "grid_values"]
+def cmd_sweep(args) -> int:
+    plot_path = output_file("--plot", args.plot, PLOT_SUFFIXES)
+    csv_path = output_file("--csv", args.csv)
+    record = run(args)
+    text = json_text(record)  # checks every value is finite before anything is written
+    if csv_path:
+        write_csv(csv_path, record["per_drop"])
+    if plot_path:
+        plot_sweep(plot_path, record)
+    print(text if args.json else summary(record))
+    return 0
+
+
+__all__ = ["register", "run", "summary", "write_csv", "plot_sweep", "SweepUsageError", "grid_values"]

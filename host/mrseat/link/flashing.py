@@ -1,4 +1,4 @@
-"""`mrseat flash --port DEV IMAGE` and `mrseat fw check IMAGE`.
+"""Flashing an STM32F405 over its UART ROM bootloader (`mrseat flash --port DEV IMAGE`: mrseat.cli.flash).
 
 flash checks the image (mrseat.link.image.check_image: a refused image exits 2 before the port is opened), then
 runs stm32loader (ST's AN3155 UART bootloader protocol; GPL, so always as a separate program: `python -m
@@ -27,12 +27,9 @@ printed); 2 the image was refused, stm32loader is not installed, or the port doe
 """
 from __future__ import annotations
 
-import argparse
 import importlib.util
-import json
 import os
 import re
-import shlex
 import shutil
 import subprocess
 import sys
@@ -41,7 +38,7 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .image import CODE_REGION_BYTES, FLASH_BASE, ImageError, ImageInfo, check_image, read_image
+from .image import CODE_REGION_BYTES, FLASH_BASE, ImageInfo, read_image
 
 # RM0090 table 5: sectors 0-3 16 KB, 4 64 KB, 5-11 128 KB; sector 11 is the store.
 SECTOR_SIZES = (0x4000,) * 4 + (0x10000,) + (0x20000,) * 7
@@ -65,39 +62,6 @@ class Step:
 
 class FlashError(Exception):
     """stm32loader failed (exit 1)."""
-
-
-def add_parser(subparsers) -> argparse.ArgumentParser:
-    p = subparsers.add_parser("flash", help="check an STM32F405 image and flash it over the UART bootloader "
-                                            "(stm32loader)",
-                              description="Check IMAGE (`mrseat fw check`), then erase the flash sectors it needs, "
-                                          "write it at 0x08000000 and verify it with stm32loader (AN3155). The "
-                                          "parameter store (sector 11) is kept.")
-    p.add_argument("image", type=Path, metavar="IMAGE", help="build/stm32f405/mrseat.bin or mrseat.elf")
-    p.add_argument("--port", required=True, metavar="DEV", help="the board's UART, e.g. /dev/ttyUSB0")
-    p.add_argument("--baud", type=int, default=115200, help="bootloader baud rate (1200..115200, default 115200)")
-    p.add_argument("--no-go", action="store_true", help="leave the board in its bootloader (no GO at 0x08000000)")
-    p.add_argument("--dry-run", action="store_true", help="check the image and print the stm32loader commands")
-    p.add_argument("--json", action="store_true", help="print the result as JSON")
-    return p
-
-
-def add_check_parser(verbs) -> argparse.ArgumentParser:
-    """`fw check` (wired by mrseat.fw)."""
-    c = verbs.add_parser("check", help="check an STM32F405 image: size, vector table, header, CRC, build id")
-    c.add_argument("image", type=Path, metavar="IMAGE", help="build/stm32f405/mrseat.bin or mrseat.elf")
-    c.add_argument("--json", action="store_true", help="print the image information as JSON")
-    return c
-
-
-def run_check(args) -> int:
-    try:
-        info = check_image(args.image)
-    except ImageError as exc:
-        print(f"mrseat fw check: refused: {exc}", file=sys.stderr)
-        return 2
-    print(json.dumps(info.to_dict(), indent=2) if args.json else info.summary())
-    return 0
 
 
 def find_stm32loader() -> list[str] | None:
@@ -163,58 +127,6 @@ def _run_step(step: Step, env: dict[str, str]) -> dict:
 def _child_env() -> dict[str, str]:
     # STM32LOADER_FAMILY would make stm32loader read the UID block, STM32LOADER_SERIAL_PORT is given by --port
     return {k: v for k, v in os.environ.items() if not k.startswith("STM32LOADER_")}
-
-
-def _print_steps(steps: list[Step], fmt: str, image: Path) -> None:
-    for step in steps:
-        print(shlex.join(step.argv))
-    if fmt == "elf":
-        print(f"# {image} is an ELF: its loadable segments are written to TMPDIR/{image.stem}.bin first")
-
-
-def run(args) -> int:
-    try:
-        info = check_image(args.image)
-    except ImageError as exc:
-        print(f"mrseat flash: refused: {exc}", file=sys.stderr)
-        return 2
-    if not BAUD_RANGE[0] <= args.baud <= BAUD_RANGE[1]:
-        print(f"mrseat flash: error: --baud {args.baud} is outside {BAUD_RANGE[0]}..{BAUD_RANGE[1]} "
-              "(the bootloader's autobaud range)", file=sys.stderr)
-        return 2
-    loader = find_stm32loader()
-    if loader is None:
-        if not args.dry_run:
-            print("mrseat flash: stm32loader is not installed: pip install -e '.[flash]' (or pip install "
-                  "'stm32loader>=0.7')", file=sys.stderr)
-            return 2
-        loader = [sys.executable, "-m", "stm32loader"]
-    if args.dry_run:
-        image_bin = str(args.image) if info.format == "bin" else f"TMPDIR/{args.image.stem}.bin"
-        steps = loader_steps(loader, args.port, args.baud, image_bin, info.size_bytes, not args.no_go)
-        if args.json:
-            print(json.dumps({"dry_run": True, "image": info.to_dict(), "port": args.port, "baud": args.baud,
-                              "commands": [s.argv for s in steps], "timeouts_s": [s.timeout_s for s in steps]},
-                             indent=2))
-        else:
-            _print_steps(steps, info.format, args.image)
-        return 0
-    if os.sep in args.port and not os.path.exists(args.port):
-        print(f"mrseat flash: error: port {args.port} does not exist", file=sys.stderr)
-        return 2
-    try:
-        result = flash(info, loader, args.port, args.baud, not args.no_go)
-    except FlashError as exc:
-        print(f"mrseat flash: {exc}", file=sys.stderr)
-        return 1
-    if args.json:
-        print(json.dumps(result, indent=2))
-    else:
-        print(f"flashed {info.path} to {args.port}: {info.size_bytes} bytes at 0x{FLASH_BASE:08x}, CRC "
-              f"0x{info.crc32:08x}, build id {info.build_id}; sectors 0-{result['sectors_erased'][-1]} erased "
-              f"(store sector {STORE_SECTOR} kept), written, verified"
-              + (", started (GO 0x08000000)" if result["started"] else ", left in the bootloader"))
-    return 0
 
 
 def flash(info: ImageInfo, loader: list[str], port: str, baud: int, go: bool = True) -> dict:

@@ -24,7 +24,8 @@ DEVICES = ("built", "study")
 class ForceLaw(Protocol):
     """What the plant needs from an absorber model."""
 
-    max_current_A: float
+    @property
+    def max_current_A(self) -> float: ...  # read-only: the laws are frozen dataclasses
 
     def viscous_force_N(self, speed_m_s): ...
 
@@ -32,6 +33,8 @@ class ForceLaw(Protocol):
 
     @property
     def max_yield_force_N(self) -> float: ...
+
+    def current_for_yield_A(self, yield_N): ...
 
 
 @dataclass(frozen=True)
@@ -85,6 +88,11 @@ class LinearBingham:
         return np.clip(yield_N, 0.0, self.max_yield_N) * self.max_current_A / self.max_yield_N
 
 
+# The viscous table's top speed: twice the largest impact speed any tool accepts (30 m/s), so a legal drop's piston
+# (which can pass v0 while the seat falls onto the absorber or rebounds off the end stop) stays inside it.
+VISCOUS_TABLE_MAX_M_S = 60.0
+
+
 @dataclass(frozen=True)
 class TabulatedViscous:
     """A force law whose viscous force is tabulated once on a fine speed grid and interpolated.
@@ -94,9 +102,9 @@ class TabulatedViscous:
     about 0.01 N for these devices; beyond the table the model is evaluated directly.
     """
 
-    law: object
+    law: ForceLaw
     speed_step_m_s: float = 0.01
-    speed_max_m_s: float = 30.0
+    speed_max_m_s: float = VISCOUS_TABLE_MAX_M_S
 
     def __post_init__(self):
         speeds = np.arange(0.0, self.speed_max_m_s + self.speed_step_m_s / 2, self.speed_step_m_s)

@@ -1,5 +1,6 @@
-"""The plant as the firmware sees it (issue 3 `--mode firmware`, issue 4 SIL): the seat system driven
-by an H-bridge duty through the coil circuit and the field lag, sampled once per control tick.
+"""The plant as the firmware drives it (issue 3 `--mode firmware`, issue 4 SIL): the seat system driven
+by an H-bridge duty through the coil circuit and the field lag, sampled once per control tick. What its sensors
+read (noise, the CAN signals' resolution) is mrseat.analysis.sensors: the physics knows no message set.
 
 Within a tick the duty is held (zero-order hold) and the seat, the coil current and the field are
 integrated together with the same fixed-step RK4 as the analysis mode, in the compiled plant (physics/native,
@@ -7,78 +8,13 @@ a term-by-term mirror of plant.py's kernel: numpy's per-call cost would be ~100 
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
-from pathlib import Path
-
 import numpy as np
 
-from ..canmsg import SENSOR_SIGNALS, message_set
-from ..config import load_named
 from . import native
 from .integrate import StepSettings, substep_for
 from .plant import SeatSystem
 
 COIL_STATES = native.COIL_STATES  # coil current, field-equivalent current
-SENSOR_KEYS = ("load_N", "stroke_m", "seat_accel_ms2", "coil_current_A")
-
-
-@dataclass(frozen=True)
-class SensorModel:
-    """Gaussian noise (seeded) on each sensor the controller reads; the reading is then what the firmware
-    decodes from its CAN signal (resolution, saturation: mrseat.canmsg), so the in-process loop and the
-    SIL bench over CAN see the same values."""
-
-    seed: int
-    load_noise_N: float
-    stroke_noise_m: float
-    accel_noise_ms2: float
-    current_noise_A: float
-    config: Path | None = None
-
-    def generator(self) -> np.random.Generator:
-        return np.random.default_rng(self.seed)
-
-    def reader(self) -> "SensorReader":
-        """A fresh, seeded reading stream for one run."""
-        return SensorReader(self)
-
-
-class SensorReader:
-    """One run's sensor readings: the model's seeded noise, drawn in blocks (numpy's Generator gives the same
-    sequence whatever the block size), then each value as the firmware decodes it from its CAN signal."""
-
-    BLOCK = 1024  # readings per draw
-
-    def __init__(self, model: SensorModel):
-        self.scale = (model.load_noise_N, model.stroke_noise_m, model.accel_noise_ms2, model.current_noise_A)
-        self.rng = model.generator()
-        messages = message_set(model.config)
-        self.codecs = tuple(messages.signal(*SENSOR_SIGNALS[key]) for key in SENSOR_KEYS)
-        self.noise: list[list[float]] = []
-        self.next = 0
-
-    def read(self, load_N: float, stroke_m: float, seat_accel_ms2: float, coil_current_A: float) -> dict[str, float]:
-        if self.next == len(self.noise):
-            self.noise = self.rng.standard_normal((self.BLOCK, 4)).tolist()
-            self.next = 0
-        noise = self.noise[self.next]
-        self.next += 1
-        values = (load_N, stroke_m, seat_accel_ms2, coil_current_A)
-        return {key: codec.quantised(value + scale * n)
-                for key, codec, value, scale, n in zip(SENSOR_KEYS, self.codecs, values, self.scale, noise)}
-
-
-def load_sensor_model(config: Path | None = None) -> SensorModel:
-    section = load_named("controller/firmware_mode.toml", config).sub("sensors")
-    section.check_keys(["seed", "load_noise", "stroke_noise", "accel_noise", "current_noise"])
-    return SensorModel(
-        seed=section.integer("seed", 0, 2 ** 31 - 1),
-        load_noise_N=section.quantity("load_noise", "force", 0.0, 1e4),
-        stroke_noise_m=section.quantity("stroke_noise", "length", 0.0, 0.01),
-        accel_noise_ms2=section.quantity("accel_noise", "acceleration", 0.0, 100.0),
-        current_noise_A=section.quantity("current_noise", "current", 0.0, 1.0),
-        config=config,
-    )
 
 
 class ActuatedPlant:

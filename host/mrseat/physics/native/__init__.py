@@ -29,13 +29,14 @@ import subprocess
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
 from ...config import REPO_ROOT
 from ...units import G
 from .. import injury
-from ..absorber import EmpiricalFit, LinearBingham, TabulatedViscous
+from ..absorber import VISCOUS_TABLE_MAX_M_S, EmpiricalFit, LinearBingham, TabulatedViscous
 from ..occupant import LAWS
 from ..plant import N_ENERGY, SeatSystem
 from ..pulse import Constant, HalfSine, Shifted, Triangle
@@ -200,7 +201,7 @@ def _force_law(c: CPlant, law, keep: list) -> None:
         keep += [speeds, forces]
         c.viscous_kind, c.viscous_speed, c.viscous_force = VISCOUS_TABLE, _pointer(speeds), _pointer(forces)
         c.viscous_n, c.viscous_step = speeds.size, law.speed_step_m_s
-        inner = law.law
+        inner: Any = law.law  # any law with the BPM's attributes (checked next), not only BpmForceLaw
         if not all(hasattr(inner, a) for a in ("geometry", "fluid", "circuit", "yield_force_per_stress_m2")):
             raise Unsupported(f"yield law {type(inner).__name__} is not modelled by plant.c")
         fluid = inner.fluid
@@ -210,7 +211,7 @@ def _force_law(c: CPlant, law, keep: list) -> None:
         c.fluid_turns = float(inner.circuit.turns_per_coil)
         c.fluid_length_m = inner.circuit.ampere_turns_per_fluid_field_m(inner.geometry)
         c.yield_per_stress_m2 = inner.yield_force_per_stress_m2()
-        for i, (h, tau) in enumerate(zip(fluid.field_A_per_m, fluid.yield_stress_Pa)):
+        for i, (h, tau) in enumerate(zip(fluid.field_A_per_m, fluid.yield_stress_Pa, strict=True)):
             c.fluid_field[i], c.fluid_stress[i] = h, tau
     elif isinstance(law, EmpiricalFit):
         c.viscous_kind, c.viscous_quadratic, c.viscous_linear = (VISCOUS_QUADRATIC, law.viscous_quadratic,
@@ -261,7 +262,7 @@ def pack(system: SeatSystem, drop: int | None = None) -> Packed:
         if group.law not in LAW_IDS:
             raise Unsupported(f"link law {group.law!r} is not modelled by plant.c")
         names = LAWS[group.law].params
-        for row, (upper, lower) in enumerate(zip(group.upper, group.lower)):
+        for row, (upper, lower) in enumerate(zip(group.upper, group.lower, strict=True)):
             if link >= MAX_LINKS:
                 raise Unsupported(f"more than {MAX_LINKS} links")
             c.link_upper[link], c.link_lower[link], c.link_law[link] = int(upper), int(lower), LAW_IDS[group.law]
@@ -292,7 +293,8 @@ def pack(system: SeatSystem, drop: int | None = None) -> Packed:
 
 def _check(status: int, what: str) -> None:
     if status == BEYOND_TABLE:
-        raise NativeError(f"{what}: a piston speed beyond the viscous table of the absorber (30 m/s)")
+        raise NativeError(f"{what}: a piston speed beyond the viscous table of the absorber "
+                          f"({VISCOUS_TABLE_MAX_M_S:g} m/s)")
     if status != OK:
         raise NativeError(f"{what}: plant.c refused its arguments (status {status})")
 
@@ -312,7 +314,7 @@ class ActuatedState:
             raise NativeError(f"state must be {n_state + COIL_STATES} contiguous float64 values")
         self.array = state
         self.address = state.ctypes.data
-        self._rows = np.empty(0)
+        self._rows: np.ndarray = np.empty(0)
         self._rows_address = 0
         self.row = np.empty(0)  # outputs()'s row
         self.row_address = 0

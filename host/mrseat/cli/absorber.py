@@ -1,0 +1,24 @@
+"""`mrseat absorber curves`: force against piston speed for each absorber model."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..physics.absorber import DEVICES
+from .common import PLOT_SUFFIXES, emit_json, output_file
+
+
+def register(verbs) -> None:
+    verbs.group("absorber", help="absorber models")
+    c = verbs.add_to("absorber", "curves", cmd_curves,
+                     help="force against velocity, 0-5.5 A, for each absorber model")
+    c.add_argument("--device", default="built", choices=DEVICES)
+    c.add_argument("--out", required=True, metavar="FILE", help=f"the plot ({', '.join(PLOT_SUFFIXES)})")
+    c.add_argument("--config", metavar="DIR", type=Path)
+
+
+def cmd_curves(args: argparse.Namespace) -> int:
+    from ..absorber_curves import plot_curves
+
+    emit_json(plot_curves(args.device, output_file("--out", args.out, PLOT_SUFFIXES), args.config))
+    return 0

@@ -1,0 +1,120 @@
+"""`mrseat sim`: one drop or sled test, analysis mode (continuous time, exact knowledge) or firmware mode (the
+sampled controller in the loop), with every SPEC §5 metric."""
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from ..analysis.controllers import CONTROLLERS
+from ..analysis.firmware import SCHEMES
+from ..control.impl import IMPLS
+from ..physics.absorber import ABSORBER_MODELS, DEVICES
+from ..physics.occupant import OCCUPANTS
+from ..physics.scenarios import SCENARIOS
+from ..units import INCH
+from .common import PLOT_SUFFIXES, json_text, output_file
+from .errors import UsageError
+
+FIRMWARE_ONLY = tuple(name for name in SCHEMES if name not in CONTROLLERS)  # ttc, ttc-closed
+
+
+def register(verbs) -> None:
+    p = verbs.add("sim", cmd_sim, help="simulate one drop or sled test and report the SPEC §5 metrics")
+    p.add_argument("--scenario", required=True, choices=SCENARIOS)
+    p.add_argument("--v0", type=float, metavar="M_S", help="impact speed (sink-rate), m/s, (0, 30]")
+    p.add_argument("--stroke", type=float, metavar="M", help="usable stroke, m, (0, 2]")
+    p.add_argument("--seat-mass", type=float, metavar="KG", help="seat pan mass, kg")
+    p.add_argument("--payload-mass", type=float, metavar="KG", help="rigid payload mass incl. seat, kg")
+    p.add_argument("--drop-height", type=float, metavar="M", help="drop-tower release height, m")
+    p.add_argument("--pulse-g", type=float, metavar="G", help="floor pulse peak, g")
+    p.add_argument("--pulse-dv", type=float, metavar="M_S", help="floor pulse velocity change, m/s")
+    p.add_argument("--occupant", choices=OCCUPANTS)
+    p.add_argument("--controller", default="cslc", choices=(*CONTROLLERS, *FIRMWARE_ONLY),
+                   help=f"ideal mode: {', '.join(CONTROLLERS)}; firmware mode: "
+                        f"{', '.join(n for n in SCHEMES if n not in ('ttc-rc', 'ttc-cc'))} (ttc-rc/ttc-cc are taken "
+                        "as ttc, the lookup)")
+    p.add_argument("--current", type=float, metavar="A", help="coil current for --controller fixed-current")
+    p.add_argument("--limit-load", type=float, metavar="N", help="override the limit load F_DL, N")
+    p.add_argument("--device", choices=DEVICES)
+    p.add_argument("--absorber-model", choices=ABSORBER_MODELS)
+    p.add_argument("--mode", default="ideal", choices=("ideal", "firmware"))
+    p.add_argument("--impl", choices=IMPLS, help="firmware mode: the controller implementation (default c)")
+    p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
+                   help="firmware mode: override a firmware parameter of config/params.toml")
+    p.add_argument("--json", action="store_true", help="print the result record as JSON")
+    p.add_argument("--plot", metavar="FILE", help=f"write a plot of the run ({', '.join(PLOT_SUFFIXES)})")
+    p.add_argument("--csv", metavar="FILE", help="write the trace as CSV")
+    p.add_argument("--config", metavar="DIR", type=Path, help="config directory (default: config/)")
+
+
+def parameter_overrides(items: list[str]) -> dict[str, float]:
+    """--set NAME=VALUE items as {NAME: value}."""
+    values = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        try:
+            if not sep:
+                raise ValueError
+            values[name.strip().upper()] = float(text)
+        except ValueError:
+            raise UsageError(f"--set {item!r}: expected NAME=VALUE with a number") from None
+    return values
+
+
+def cmd_sim(args: argparse.Namespace) -> int:
+    from ..analysis.controllers import plan
+    from ..analysis.run import result_record, simulate
+    from ..physics.integrate import load_step_settings
+    from ..physics.scenarios import build
+    from ..results import plot_run, write_csv
+
+    plot_path = output_file("--plot", args.plot, PLOT_SUFFIXES)
+    csv_path = output_file("--csv", args.csv)
+    overrides = {"v0": args.v0, "stroke": args.stroke, "seat_mass": args.seat_mass,
+                 "payload_mass": args.payload_mass, "drop_height": args.drop_height, "pulse_g": args.pulse_g,
+                 "pulse_dv": args.pulse_dv, "occupant": args.occupant, "limit_load": args.limit_load,
+                 "device": args.device, "absorber_model": args.absorber_model}
+    scenario = build(args.scenario, overrides, args.config)
+    settings = load_step_settings(args.config)
+    if args.mode == "firmware":
+        from ..analysis.firmware import simulate_firmware
+
+        _, trace, record = simulate_firmware(scenario, args.controller, args.impl or "c", settings, args.current,
+                                             parameter_overrides(args.set), args.config)
+        t_s, signals = trace.t_s, trace.signals
+    else:
+        if args.impl is not None or args.set:
+            raise UsageError("--impl and --set apply to --mode firmware only")
+        if args.controller in FIRMWARE_ONLY:
+            raise UsageError(f"--controller {args.controller} is a firmware scheme; use --mode firmware "
+                             "(ideal mode has ttc-rc and ttc-cc)")
+        controller_plan = plan(args.controller, scenario, settings, args.current)
+        trace = simulate(scenario, controller_plan, settings)
+        record = result_record(scenario, controller_plan, trace, settings, args.mode)
+        t_s, signals = trace.t_s, {k: v[0] for k, v in trace.signals.items()}
+    text = json_text(record)  # checks every value is finite before anything is written
+    if csv_path:
+        write_csv(csv_path, t_s, signals)
+    if plot_path:
+        shown = t_s >= -0.02  # firmware mode starts long before the impact (a drop-tower fall): show its end
+        plot_run(plot_path, t_s[shown], {k: v[shown] for k, v in signals.items()}, record,
+                 f"{args.scenario}, {args.controller}, {args.mode}")
+    print(text if args.json else summary(record))
+    return 0
+
+
+def summary(record: dict) -> str:
+    lumbar = record.get("lumbar_peak_N")
+    lines = [
+        f"stroke {record['stroke_m'] / INCH:.2f} in ({record['stroke_fraction'] * 100:.0f}% of usable), "
+        f"stop at {record['t_stop_s'] * 1e3:.1f} ms, end-stop impact: {'yes' if record['end_stop_impact'] else 'no'}",
+        f"peak stroking load {record['peak_stroking_load_N'] / 1e3:.2f} kN, mean "
+        f"{record['mean_stroking_load_N'] / 1e3:.2f} kN, energy absorbed {record['energy_absorbed_J']:.0f} J",
+        f"pelvis {record['pelvis_peak_g']:.1f} g, chest {record['chest_peak_g']:.1f} g, "
+        f"lumbar {'n/a' if lumbar is None else f'{lumbar / 1e3:.2f} kN'}, HIC15 {record['hic15']:.0f}, "
+        f"DRI {record['dri']:.1f}",
+        f"AIS {record['ais']}",
+    ]
+    if record.get("yield_force_N") is not None:
+        lines.append(f"TTC yield force {record['yield_force_N'] / 1e3:.3f} kN")
+    return "\n".join(lines)
