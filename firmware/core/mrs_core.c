@@ -198,12 +198,11 @@ static void supervise(mrs_state_t *s, const mrs_inputs_t *in)
         const int sink = (in->vehicle_flags & MRS_VEH_SINK_VALID) != 0u;
         const int mass = (in->vehicle_flags & MRS_VEH_MASS_VALID) != 0u;
         int ok = 1;
-        if (sink && (!is_finite(in->sink_rate_m_s) || in->sink_rate_m_s < 0.0f ||
-                     in->sink_rate_m_s > p->veh_sink_max_ms)) {
+        if (sink &&
+            (!is_finite(in->sink_rate_m_s) || in->sink_rate_m_s < 0.0f || in->sink_rate_m_s > p->veh_sink_max_ms)) {
             ok = 0;
         }
-        if (mass && (!is_finite(in->vehicle_mass_kg) || in->vehicle_mass_kg < 10.0f ||
-                     in->vehicle_mass_kg > 500.0f)) {
+        if (mass && (!is_finite(in->vehicle_mass_kg) || in->vehicle_mass_kg < 10.0f || in->vehicle_mass_kg > 500.0f)) {
             ok = 0;
         }
         if (!ok) {
@@ -278,8 +277,8 @@ static void latch_impact(mrs_state_t *s)
                (s->free_fall_run_s > 0.0f || s->free_fall_age <= (uint16_t)(2u * p->imp_hold + 2u))) {
         /* a fall still running at the trigger, or one that just ended: the speed at its end, less what
          * a crush pad took first (drop-tower fixture) */
-        const float fall_s = (s->free_fall_run_s > 0.0f) ? s->free_fall_run_s - (float)s->above_count * s->dt_s
-                                                         : s->free_fall_s;
+        const float fall_s =
+            (s->free_fall_run_s > 0.0f) ? s->free_fall_run_s - (float)s->above_count * s->dt_s : s->free_fall_s;
         const float fall = p->est_ff_gain * MRS_G_MS2 * fall_s;
         float squared = fall * fall - 2.0f * p->est_ff_hc_j / s->mass_kg;
         if (squared < 0.0f) {

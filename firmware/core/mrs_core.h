@@ -36,16 +36,16 @@ typedef enum {
 } mrs_v0_source_t;
 
 /* Fault bits (latched until init). */
-#define MRS_FAULT_PARAM 0x0001u    /* parameter set out of range or CRC mismatch */
-#define MRS_FAULT_LUT 0x0002u      /* lookup table invalid (CRC, size, or a non-finite entry) */
-#define MRS_FAULT_LOAD 0x0004u     /* load cell NaN or out of range */
-#define MRS_FAULT_STROKE 0x0008u   /* stroke sensor NaN or out of range */
-#define MRS_FAULT_ACCEL 0x0010u    /* accelerometer NaN or out of range */
-#define MRS_FAULT_CURRENT 0x0020u  /* coil current sensor NaN or out of range */
-#define MRS_FAULT_STALE 0x0040u    /* SENSORS not refreshed: the sensor link is lost */
+#define MRS_FAULT_PARAM 0x0001u     /* parameter set out of range or CRC mismatch */
+#define MRS_FAULT_LUT 0x0002u       /* lookup table invalid (CRC, size, or a non-finite entry) */
+#define MRS_FAULT_LOAD 0x0004u      /* load cell NaN or out of range */
+#define MRS_FAULT_STROKE 0x0008u    /* stroke sensor NaN or out of range */
+#define MRS_FAULT_ACCEL 0x0010u     /* accelerometer NaN or out of range */
+#define MRS_FAULT_CURRENT 0x0020u   /* coil current sensor NaN or out of range */
+#define MRS_FAULT_STALE 0x0040u     /* SENSORS not refreshed: the sensor link is lost */
 #define MRS_FAULT_STALE_AUX 0x0080u /* SENSORS_AUX (coil current) not refreshed */
-#define MRS_FAULT_FROZEN 0x0100u   /* load, or stroke under load, frozen while stroking */
-#define MRS_FAULT_VEHICLE 0x0200u  /* VEHICLE message out of range (its data is then ignored) */
+#define MRS_FAULT_FROZEN 0x0100u    /* load, or stroke under load, frozen while stroking */
+#define MRS_FAULT_VEHICLE 0x0200u   /* VEHICLE message out of range (its data is then ignored) */
 /* Faults that put the device in FAULT; a bad VEHICLE message only means its data is not used. */
 #define MRS_FAULTS_CRITICAL ((uint16_t)(0xFFFFu & ~MRS_FAULT_VEHICLE))
 
@@ -59,27 +59,27 @@ typedef enum {
 #define MRS_VEH_MASS_VALID 0x02u
 
 typedef struct {
-    float load_N;           /* stroking load, compression positive */
-    float stroke_m;         /* absorber stroke, compression positive */
-    float seat_accel_ms2;   /* seat accelerometer along the spine: specific force, +g at rest, 0 in free fall */
-    float coil_current_A;   /* measured coil current */
-    float sink_rate_m_s;    /* VEHICLE: sink rate, downward positive */
-    float vehicle_mass_kg;  /* VEHICLE: mass carried by the seat */
-    uint8_t fresh;          /* MRS_FRESH_* */
-    uint8_t vehicle_flags;  /* MRS_VEH_* */
+    float load_N;          /* stroking load, compression positive */
+    float stroke_m;        /* absorber stroke, compression positive */
+    float seat_accel_ms2;  /* seat accelerometer along the spine: specific force, +g at rest, 0 in free fall */
+    float coil_current_A;  /* measured coil current */
+    float sink_rate_m_s;   /* VEHICLE: sink rate, downward positive */
+    float vehicle_mass_kg; /* VEHICLE: mass carried by the seat */
+    uint8_t fresh;         /* MRS_FRESH_* */
+    uint8_t vehicle_flags; /* MRS_VEH_* */
 } mrs_inputs_t;
 
 typedef struct {
-    float duty;             /* H-bridge duty, -1..1 */
-    float current_cmd_A;    /* commanded coil current after clamp and slew limit */
-    float yield_cmd_N;      /* yield force the scheme asks for */
-    float force_target_N;   /* stroking-load target (CSLC, OC), else 0 */
-    float v0_est_m_s;       /* drop velocity estimate */
-    float mass_est_kg;      /* total mass used (carried mass + CTL_SEAT_MASS_KG) */
-    uint16_t faults;        /* latched MRS_FAULT_* */
-    uint8_t mode;           /* mrs_mode_t */
-    uint8_t v0_source;      /* mrs_v0_source_t */
-    uint8_t scheme;         /* mrs_scheme_t */
+    float duty;           /* H-bridge duty, -1..1 */
+    float current_cmd_A;  /* commanded coil current after clamp and slew limit */
+    float yield_cmd_N;    /* yield force the scheme asks for */
+    float force_target_N; /* stroking-load target (CSLC, OC), else 0 */
+    float v0_est_m_s;     /* drop velocity estimate */
+    float mass_est_kg;    /* total mass used (carried mass + CTL_SEAT_MASS_KG) */
+    uint16_t faults;      /* latched MRS_FAULT_* */
+    uint8_t mode;         /* mrs_mode_t */
+    uint8_t v0_source;    /* mrs_v0_source_t */
+    uint8_t scheme;       /* mrs_scheme_t */
 } mrs_outputs_t;
 
 typedef struct {
@@ -91,14 +91,14 @@ typedef struct {
     uint16_t faults;
     /* estimation */
     float prev_stroke_m;
-    float rate_m_s;          /* low-passed stroke rate */
-    float free_fall_s;       /* length of the current (or last) free-fall interval */
-    float free_fall_run_s;   /* running free-fall time */
-    uint8_t above_count;     /* consecutive ticks above the free-fall level */
-    float vehicle_sink_m_s;  /* last valid VEHICLE sink rate */
-    float vehicle_mass_kg;   /* last valid VEHICLE mass */
-    uint16_t vehicle_age;    /* ticks since the last valid VEHICLE sink rate */
-    uint16_t free_fall_age;  /* ticks since the last free-fall interval ended */
+    float rate_m_s;         /* low-passed stroke rate */
+    float free_fall_s;      /* length of the current (or last) free-fall interval */
+    float free_fall_run_s;  /* running free-fall time */
+    uint8_t above_count;    /* consecutive ticks above the free-fall level */
+    float vehicle_sink_m_s; /* last valid VEHICLE sink rate */
+    float vehicle_mass_kg;  /* last valid VEHICLE mass */
+    uint16_t vehicle_age;   /* ticks since the last valid VEHICLE sink rate */
+    uint16_t free_fall_age; /* ticks since the last free-fall interval ended */
     uint8_t have_vehicle_sink;
     uint8_t have_vehicle_mass;
     uint8_t trigger_count;
@@ -107,7 +107,7 @@ typedef struct {
     float mass_kg;
     /* force feedback */
     float integral_kN_s;
-    float ttc_yield_N;       /* closed-loop TTC yield force (rate limited) */
+    float ttc_yield_N; /* closed-loop TTC yield force (rate limited) */
     /* current loop */
     float current_cmd_A;
     float current_integral;
@@ -123,9 +123,9 @@ typedef struct {
     float stroke_ok_m;
     float current_ok_A;
     float accel_ok_ms2;
-    float mass_meas_kg;      /* closed-loop TTC: load / specific force, low-passed */
+    float mass_meas_kg; /* closed-loop TTC: load / specific force, low-passed */
     uint16_t settle_count;
-    float settle_ref_m;      /* stroke when the settle count began */
+    float settle_ref_m; /* stroke when the settle count began */
     uint8_t have_prev;
 } mrs_state_t;
 

@@ -115,7 +115,7 @@ static void step_n(mrs_state_t *s, const mrs_inputs_t *in, mrs_outputs_t *out, i
 /* A rigid-seat drop: after free fall the seat strokes at a constant deceleration until it stops. The
  * coil current sensor follows the command exactly. Returns the number of ticks of the stroking phase. */
 typedef struct {
-    float v_m_s;      /* stroke rate */
+    float v_m_s; /* stroke rate */
     float stroke_m;
     float decel_ms2;
     int stopped_ticks;
@@ -496,7 +496,8 @@ static void test_schemes_targets(void)
         if (scheme == (uint8_t)MRS_SCHEME_OC) {
             const float m = out.mass_est_kg;
             const float v0 = out.v0_est_m_s;
-            CHECK_NEAR(out.force_target_N, (0.5f * m * v0 * v0 + m * MRS_G_MS2 * p.ctl_stroke_m) / p.ctl_stroke_m, 0.05);
+            CHECK_NEAR(out.force_target_N, (0.5f * m * v0 * v0 + m * MRS_G_MS2 * p.ctl_stroke_m) / p.ctl_stroke_m,
+                       0.05);
         }
         if (scheme == (uint8_t)MRS_SCHEME_TTC_CLOSED) {
             CHECK(out.yield_cmd_N > 0.0f);
@@ -881,10 +882,18 @@ static void test_duty_always_bounded(void)
                 if (run >= 3 && ((lcg_state >> 12) & 63u) == 0u) { /* sometimes, garbage */
                     const float g = ((lcg_state >> 20) & 1u) ? nanf("") : specials[(lcg_state >> 21) % 6u];
                     switch ((lcg_state >> 24) & 3u) {
-                    case 0u: rx.load_N = g; break;
-                    case 1u: rx.stroke_m = g; break;
-                    case 2u: rx.seat_accel_ms2 = g; break;
-                    default: rx.coil_current_A = g; break;
+                    case 0u:
+                        rx.load_N = g;
+                        break;
+                    case 1u:
+                        rx.stroke_m = g;
+                        break;
+                    case 2u:
+                        rx.seat_accel_ms2 = g;
+                        break;
+                    default:
+                        rx.coil_current_A = g;
+                        break;
                     }
                 }
                 if (run < 3) {
@@ -924,8 +933,9 @@ static void test_duty_always_bounded(void)
                 mrs_step(&s, &in, &out);
                 if (!duty_ok(&out) || !(out.current_cmd_A >= 0.0f && out.current_cmd_A <= p.cur_max_a)) {
                     if (bad < 5) {
-                        printf("  scheme %u run %d tick %d: duty %g current %g mode %u faults 0x%x\n", (unsigned)scheme, run, k,
-                               (double)out.duty, (double)out.current_cmd_A, (unsigned)out.mode, (unsigned)out.faults);
+                        printf("  scheme %u run %d tick %d: duty %g current %g mode %u faults 0x%x\n", (unsigned)scheme,
+                               run, k, (double)out.duty, (double)out.current_cmd_A, (unsigned)out.mode,
+                               (unsigned)out.faults);
                     }
                     bad++;
                 }

@@ -46,7 +46,7 @@ static void test_bit_timing(void)
     /* 500 kbit/s at 42 MHz: 21 quanta would need BS1 17 (> 16), so 14 quanta and prescaler 6 */
     CHECK_EQ_U(mrs_bxcan_timing(42000000u, 500000u), (1u << 20) | (10u << 16) | 5u);
     CHECK_EQ_U(mrs_bxcan_timing(42000000u, 0u), 0u);
-    CHECK_EQ_U(mrs_bxcan_timing(1000000u, 1000000u), 0u); /* fewer than 8 quanta per bit */
+    CHECK_EQ_U(mrs_bxcan_timing(1000000u, 1000000u), 0u);       /* fewer than 8 quanta per bit */
     CHECK_EQ_U(mrs_bxcan_timing(4294967295u, 4000000000u), 0u); /* bitrate x quanta overflows */
 }
 

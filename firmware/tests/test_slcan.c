@@ -147,8 +147,8 @@ static void test_init(void)
 
 static void test_commands(void)
 {
-    static const char *const ok[] = {"S0\r", "S1\r", "S2\r", "S3\r", "S4\r", "S5\r", "S6\r", "S7\r", "S8\r",
-                                     "s031C\r", "sabcd\r", "Z0\r", "Z1\r"};
+    static const char *const ok[] = {"S0\r", "S1\r", "S2\r",    "S3\r",    "S4\r", "S5\r", "S6\r",
+                                     "S7\r", "S8\r", "s031C\r", "sabcd\r", "Z0\r", "Z1\r"};
     feed_result_t r;
     size_t k;
     mrs_slcan_init(&slcan);
@@ -186,9 +186,9 @@ static void test_commands(void)
 
 static void test_unknown_commands(void)
 {
-    static const char *const bad[] = {"X\r", "o\r", "v\r", "OO\r", "O1\r", "C0\r", "S\r", "S9\r", "S10\r",
-                                      "SA\r", "s\r", "s031\r", "s031C0\r", "s03G1\r", "Z\r", "Z2\r", "L\r",
-                                      "VV\r", "\a\r", " O\r", "O \r"};
+    static const char *const bad[] = {"X\r",  "o\r",   "v\r",  "OO\r", "O1\r",   "C0\r",     "S\r",
+                                      "S9\r", "S10\r", "SA\r", "s\r",  "s031\r", "s031C0\r", "s03G1\r",
+                                      "Z\r",  "Z2\r",  "L\r",  "VV\r", "\a\r",   " O\r",     "O \r"};
     size_t k;
     mrs_slcan_init(&slcan);
     for (k = 0u; k < sizeof bad / sizeof bad[0]; k++) {
@@ -221,8 +221,7 @@ static void test_python_can_open_sequence(void)
 /* No reply could be read by python-can as a frame: it decodes lines starting with t T x r R d D b B. */
 static void test_replies_are_not_frames(void)
 {
-    static const char *const lines[] = {"O\r", "C\r", "S6\r", "s031C\r", "V\r", "N\r", "F\r", "Z0\r", "X\r",
-                                        "t800\r"};
+    static const char *const lines[] = {"O\r", "C\r", "S6\r", "s031C\r", "V\r", "N\r", "F\r", "Z0\r", "X\r", "t800\r"};
     size_t k;
     mrs_slcan_init(&slcan);
     for (k = 0u; k < sizeof lines / sizeof lines[0]; k++) {
@@ -328,14 +327,14 @@ static void test_remote_frames(void)
 static void test_bad_hex(void)
 {
     open_channel(&slcan);
-    check_malformed("tG001AA\r");   /* id */
+    check_malformed("tG001AA\r"); /* id */
     check_malformed("t1g01AA\r");
     check_malformed("t10 1AA\r");
-    check_malformed("t1001AG\r");   /* data */
+    check_malformed("t1001AG\r"); /* data */
     check_malformed("t1001gA\r");
     check_malformed("t1002AA-1\r");
     check_malformed("t1001 A\r");
-    check_malformed("t1001A\n\r");   /* '\n' is ignored: 1 digit */
+    check_malformed("t1001A\n\r"); /* '\n' is ignored: 1 digit */
     check_malformed("t10x1AA\r");
     check_malformed("t1001\xAA\xAA\r");
     {
@@ -354,9 +353,9 @@ static void test_bad_hex(void)
 static void test_wrong_data_length(void)
 {
     open_channel(&slcan);
-    check_malformed("t1002AA\r");            /* short */
-    check_malformed("t1001AABB\r");          /* long */
-    check_malformed("t1001A\r");             /* odd */
+    check_malformed("t1002AA\r");   /* short */
+    check_malformed("t1001AABB\r"); /* long */
+    check_malformed("t1001A\r");    /* odd */
     check_malformed("t1000AA\r");
     check_malformed("t1008001122334455667\r"); /* 15 digits */
     check_malformed("t100800112233445566778\r");

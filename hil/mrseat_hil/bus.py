@@ -131,6 +131,7 @@ def _port(url: str, text: str | None, what: str, zero_ok: bool = False) -> int:
 def _host_port(url: str, netloc: str, zero_ok: bool = False) -> tuple[str, int]:
     if not netloc:
         raise BusUrlError(url, "missing host:port")
+    port_s: str | None
     host, sep, port_s = netloc.rpartition(":")
     if not sep:
         host, port_s = netloc, None
@@ -293,6 +294,8 @@ def open_bus(url: str, *, role: str = "plant", **kwargs: Any) -> can.BusABC:
         return can.Bus(interface="virtual", channel=u.channel, **kwargs)
 
     if u.scheme == "socketcan":
+        if u.channel is None:  # parse_bus_url always names the interface
+            raise BusUrlError(u.url, "missing interface name (e.g. socketcan://vcan0)")
         ok, reason = vcan_available(u.channel)
         if not ok:
             raise BusUnavailable(

@@ -22,7 +22,7 @@ import uuid
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import can
 import numpy as np
@@ -38,6 +38,9 @@ from .bus import open_bus, parse_bus_url, with_free_ports
 from .faults import Expectation, Fault, Wire, judge, sensor_injector, window_of
 from .link import PlantLink, hold_ticks_for
 from .nodes import IMPLS, InProcessNode, ProcessNode, bus_arg_for_process, make_node
+
+if TYPE_CHECKING:
+    from .qemu import QemuNode  # imported when used: QEMU is optional
 
 DIMENSIONS = {"v0": "velocity", "stroke": "length", "seat_mass": "mass", "payload_mass": "mass",
               "drop_height": "length", "pulse_g": "dimensionless", "pulse_dv": "velocity", "limit_load": "force"}
@@ -145,9 +148,10 @@ def _check(section: Section) -> dict[str, Any]:
     section.check_keys(["description", "kind", "schemes", "metric", "min", "max", "where", "scheme", "than",
                         "ratio_max", "end_stop_impact"])
     kind = section.string("kind", ("range", "compare"))
-    check = {"description": section.string("description"), "kind": kind,
-             "metric": section.string("metric", ("stroke_in", "stroke_fraction", "peak_stroking_load_N",
-                                                 "pelvis_peak_g", "lumbar_peak_N"))}
+    check: dict[str, Any] = {
+        "description": section.string("description"), "kind": kind,
+        "metric": section.string("metric", ("stroke_in", "stroke_fraction", "peak_stroking_load_N",
+                                            "pelvis_peak_g", "lumbar_peak_N"))}
     if kind == "range":
         check.update(schemes=section.raw("schemes"), min=section.number("min"), max=section.number("max"),
                      end_stop_impact=section.boolean("end_stop_impact", default=False))
@@ -178,7 +182,9 @@ def run_one(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, config
     wire = Wire(spec.fault if spec.fault and spec.fault.kind in ("lost-frames", "corrupt-crc", "delayed-frames",
                                                                   "lost-command-link") else None, window, tick_s)
     log = can.BLFWriter(str(run_dir / "can.blf")) if (run_dir is not None and write_files) else None
-    node = process = None
+    node = None
+    process: ProcessNode | QemuNode | None = None
+    run_bus = bus_url  # the image under QEMU: its own SLCAN port
     parsed = parse_bus_url(bus_url)
     try:
         if impl == "c-process":
@@ -191,6 +197,7 @@ def run_one(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, config
 
             process = QemuNode(params, lut, (run_dir or Path(tempfile.mkdtemp())) / "qemu", schedule.process_timeout_s)
             plant_bus = process.open_plant_bus()
+            run_bus = process.url
             pump = None
         else:
             url = f"virtual:mrseat-{uuid.uuid4().hex[:12]}" if parsed.scheme == "virtual" else with_free_ports(bus_url)
@@ -215,7 +222,7 @@ def run_one(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, config
     rec = firmware_record(fw, trace, settings, impl)
     stats = link.stats
     n_ticks = len(trace.tick_t_s)
-    rec.update({"name": spec.name, "bus": process.url if impl == "qemu" else bus_url, "frames_sent": stats.frames_sent,
+    rec.update({"name": spec.name, "bus": run_bus, "frames_sent": stats.frames_sent,
                 "frames_lost": stats.frames_lost + wire.counts["dropped"], "frames_corrupt": stats.frames_corrupt,
                 "frames_received": stats.frames_received, "commands_held": stats.commands_held,
                 "wire": dict(wire.counts), "controller_node": node_stats, "ticks": n_ticks,

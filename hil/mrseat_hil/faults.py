@@ -111,14 +111,20 @@ class Wire:
         self.queue: list[tuple[int, can.Message]] = []
 
     def _active(self, tick: int, kind: str) -> bool:
-        return self.fault is not None and self.fault.kind == kind and tick in self.window
+        if self.fault is None or self.fault.kind != kind:
+            return False
+        if self.window is None:
+            raise ValueError(f"a {kind} fault needs its window (window_of)")
+        return tick in self.window
 
     def outgoing(self, tick: int, frames: list[can.Message]) -> list[can.Message]:
         f = self.fault
+        rate = f.rate if f is not None else 0.0
+        delay_s = f.delay_s if f is not None else 0.0
         out = []
         for msg in frames:
             targeted = f is not None and msg.arbitration_id == MESSAGES.get(f.message)
-            if targeted and self._active(tick, "lost-frames") and (f.rate == 0.0 or self.rng.random() < f.rate):
+            if targeted and self._active(tick, "lost-frames") and (rate == 0.0 or self.rng.random() < rate):
                 self.counts["dropped"] += 1
                 continue
             if targeted and self._active(tick, "corrupt-crc"):
@@ -127,7 +133,7 @@ class Wire:
                 msg = can.Message(arbitration_id=msg.arbitration_id, data=bytes(data), is_extended_id=False)
                 self.counts["corrupted"] += 1
             if targeted and self._active(tick, "delayed-frames"):
-                self.queue.append((tick + max(1, int(round(f.delay_s / self.tick_s))), msg))
+                self.queue.append((tick + max(1, int(round(delay_s / self.tick_s))), msg))
                 self.counts["delayed"] += 1
                 continue
             out.append(msg)
@@ -150,6 +156,8 @@ def sensor_injector(fault: Fault | None, window: Window | None):
     """inject(k, inputs) for run_loop: stuck sensors, NaN bursts, an out-of-range VEHICLE (None: no fault)."""
     if fault is None or fault.kind not in SENSOR_KINDS:
         return None
+    if window is None:
+        raise ValueError(f"a {fault.kind} fault needs its window (window_of)")
     held: dict[str, Any] = {}
 
     def inject(k: int, inputs: core.Inputs) -> core.Inputs:
@@ -158,10 +166,13 @@ def sensor_injector(fault: Fault | None, window: Window | None):
             return inputs
         if fault.kind == "stuck-sensor":
             return replace(inputs, **{fault.signal: held.get(fault.signal, getattr(inputs, fault.signal))})
+        # Inputs converts Python floats to float32 itself (the dicts are Any: its fields are typed float32)
         if fault.kind == "nan-burst":
-            return replace(inputs, **{fault.signal: math.nan})
+            nan: dict[str, Any] = {fault.signal: math.nan}
+            return replace(inputs, **nan)
         if inputs.fresh & core.FRESH_VEHICLE:  # vehicle-out-of-range
-            return replace(inputs, sink_rate_m_s=fault.value)
+            out_of_range: dict[str, Any] = {"sink_rate_m_s": fault.value}
+            return replace(inputs, **out_of_range)
         return inputs
 
     return inject

@@ -118,11 +118,11 @@ class PlantLink:
     def step(self, inputs: core.Inputs) -> dict[str, float | int]:
         started = time.perf_counter()
         asked = 0
-        for msg in self.wire.outgoing(self.tick, self.frames_for(inputs)):
-            self.bus.send(msg)
+        for sent in self.wire.outgoing(self.tick, self.frames_for(inputs)):
+            self.bus.send(sent)
             self.stats.frames_sent += 1
-            self._stamp(msg, rx=False)
-            if msg.arbitration_id == SYNC and canmsg.crc_ok(bytes(msg.data)):
+            self._stamp(sent, rx=False)
+            if sent.arbitration_id == SYNC and canmsg.crc_ok(bytes(sent.data)):
                 asked += 1  # a delayed SYNC may go out with this tick's: the node steps for each
         self.steps_asked += asked
         self.expected_counter = (self.steps_asked - 1) & 0xF

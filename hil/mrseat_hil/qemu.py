@@ -127,6 +127,7 @@ class QemuNode:
         connection that was already waiting when it started, so an unanswered attempt is closed and made again
         (the chardev serves one client at a time) until ready_timeout_s."""
         from .bus import BusUnavailable, open_bus
+        from .slcan_tcp import SlcanTcpBus
 
         deadline = time.monotonic() + self.ready_timeout_s
         while time.monotonic() < deadline:
@@ -137,6 +138,9 @@ class QemuNode:
             except BusUnavailable:
                 time.sleep(0.05)
                 continue
+            if not isinstance(bus, SlcanTcpBus):  # what open_bus gives for slcan+tcp://
+                bus.shutdown()
+                raise QemuUnavailable(f"{self.url} opened a {type(bus).__name__}, not an SLCAN bus")
             if bus.get_version(timeout=min(0.5, max(0.05, deadline - time.monotonic()))) != (None, None):
                 return bus
             bus.shutdown()
@@ -149,7 +153,7 @@ class QemuNode:
             raise QemuUnavailable("the monitor is only opened with icount_shift")
         with socket.create_connection(("127.0.0.1", self.monitor_port), timeout=5.0) as mon:
             mon.settimeout(5.0)
-            text = _read_until(mon, b"(qemu) ")
+            _read_until(mon, b"(qemu) ")  # the banner
             mon.sendall(f"xp /{words}wx {address:#x}\n".encode())
             text = _read_until(mon, b"(qemu) ").decode(errors="replace")
         values = []
@@ -167,6 +171,8 @@ class QemuNode:
         address = symbol_address(self.image, PROFILE_SYMBOL)
         header = 7
         words = self.read_memory(address, header + PROFILE_BINS // 2)
+        if self.icount_shift is None:  # read_memory refuses first
+            raise QemuUnavailable("the monitor is only opened with icount_shift")
         magic, steps, low, high, sum_lo, sum_hi, overflow = words[:header]
         if magic != PROFILE_MAGIC:
             raise QemuUnavailable(f"{PROFILE_SYMBOL} at {address:#x} has magic {magic:#x}, not {PROFILE_MAGIC:#x}")
@@ -198,8 +204,9 @@ class QemuNode:
         return self.stop()
 
     def stop(self) -> dict[str, Any]:
-        if getattr(self, "result", None) is not None:
-            return self.result
+        result = getattr(self, "result", None)  # None too when __init__ failed before setting it
+        if result is not None:
+            return result
         from .nodes import end_process
 
         _, err = end_process(self.proc)

@@ -18,11 +18,13 @@ def _criteria_lines() -> list[str]:
     c = load_criteria()
     return [
         "| region | criterion (SPEC §5) |", "|---|---|",
-        f"| pelvis | AIS 2 above {c.pelvis_moderate_peak_ms2 / G:.0f} g; AIS 4 above {c.pelvis_severe_level_ms2 / G:.0f} g "
+        f"| pelvis | AIS 2 above {c.pelvis_moderate_peak_ms2 / G:.0f} g; "
+        f"AIS 4 above {c.pelvis_severe_level_ms2 / G:.0f} g "
         f"for more than {1e3 * c.pelvis_severe_duration_s:.0f} ms |",
         f"| chest | AIS 4 above {c.chest_low_level_ms2 / G:.0f} g for {1e3 * c.chest_low_duration_s:.0f} ms or "
         f"{c.chest_high_level_ms2 / G:.0f} g for {1e3 * c.chest_high_duration_s:.0f} ms |",
-        f"| lumbar | AIS 4 above {c.lumbar_sustained_level_N / 1e3:.2f} kN for {1e3 * c.lumbar_sustained_duration_s:.0f} ms "
+        f"| lumbar | AIS 4 above {c.lumbar_sustained_level_N / 1e3:.2f} kN "
+        f"for {1e3 * c.lumbar_sustained_duration_s:.0f} ms "
         f"or a peak above {c.lumbar_peak_N / 1e3:.2f} kN |",
         f"| head | HIC15: AIS 2 above {c.hic_moderate:.0f}, AIS 4 above {c.hic_severe:.0f} |",
     ]
@@ -36,7 +38,8 @@ def _max_ais(rec: dict[str, Any]) -> str:
 def write_report(out: Path, results: dict[str, Any]) -> Path:
     head, runs = results["campaign"], results["runs"]
     lines = [f"# Campaign {head['name']}", "", head["description"], "",
-             f"- file: `{head['file']}`; scenario `{head['scenario']}`; controller `{head['impl']}` on bus `{head['bus']}`",
+             f"- file: `{head['file']}`; scenario `{head['scenario']}`; "
+             f"controller `{head['impl']}` on bus `{head['bus']}`",
              f"- {head['runs']} runs in {head['wall_s']:.1f} s wall ({head['workers']} worker(s)) on "
              f"{head['machine']['cpu_model']} ({head['machine']['cpu_count']} CPUs), {head['date']}",
              f"- errors: {head['errors']}; checks passed: {'yes' if head['checks_passed'] else 'NO'}"
@@ -44,8 +47,9 @@ def write_report(out: Path, results: dict[str, Any]) -> Path:
                 if head["expected_outcomes"] else ""), ""]
     lines += ["## Criteria", ""] + _criteria_lines() + [""]
     lines += ["## Summary", "",
-              "| run | scheme | stroke in (of usable) | end stop | peak load kN | mean load kN | pelvis g | chest g | "
-              "lumbar kN | lumbar >3.8 kN ms | HIC15 | DRI | max AIS | faults | final mode | frames sent/lost/corrupt |",
+              "| run | scheme | stroke in (of usable) | end stop | peak load kN | mean load kN | pelvis g | chest g "
+              "| lumbar kN | lumbar >3.8 kN ms | HIC15 | DRI | max AIS | faults | final mode "
+              "| frames sent/lost/corrupt |",
               "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in runs:
         if "error" in r:
@@ -55,7 +59,8 @@ def write_report(out: Path, results: dict[str, Any]) -> Path:
         faults = ", ".join(r.get("outcome", {}).get("faults", [])) if "outcome" in r else (
             f"0x{r['fault_codes']:03x}" if r["fault_codes"] else "none")
         lines.append(
-            f"| {r['name']} | {r['scheme']} | {_f(r['stroke_m'], '.2f', 1 / INCH)} ({_f(r['stroke_m'] / usable, '.0%')}) "
+            f"| {r['name']} | {r['scheme']} "
+            f"| {_f(r['stroke_m'], '.2f', 1 / INCH)} ({_f(r['stroke_m'] / usable, '.0%')}) "
             f"| {'**yes**' if r['end_stop_impact'] else 'no'} | {_f(r['peak_stroking_load_N'], '.2f', 1e-3)} "
             f"| {_f(r['load_after_5ms']['mean_N'], '.2f', 1e-3)} | {_f(r['pelvis_peak_g'], '.1f')} "
             f"| {_f(r['chest_peak_g'], '.1f')} | {_f(r['lumbar_peak_N'], '.2f', 1e-3)} "
@@ -65,7 +70,8 @@ def write_report(out: Path, results: dict[str, Any]) -> Path:
     lines.append("")
     expected = [r for r in runs if "expected_outcome_met" in r]
     if expected:
-        lines += ["## Expected outcomes", "", "| run | fault injected | expected | outcome | met |", "|---|---|---|---|---|"]
+        lines += ["## Expected outcomes", "",
+                  "| run | fault injected | expected | outcome | met |", "|---|---|---|---|---|"]
         for r in expected:
             lines.append(f"| {r['name']} | {r.get('fault', {}).get('description', 'none')} | {r['expected_outcome']} "
                          f"| {r['outcome']['summary']}; faults {', '.join(r['outcome']['faults']) or 'none'}, "
@@ -84,7 +90,8 @@ def write_report(out: Path, results: dict[str, Any]) -> Path:
     timing = [r for r in runs if r.get("real_time_factor")]
     if timing:
         rtf = sorted(r["real_time_factor"] for r in timing)
-        lines += ["## Speed", "", f"Lockstep real-time factor per run (simulated time / wall time, plant and controller "
+        lines += ["## Speed", "",
+                  "Lockstep real-time factor per run (simulated time / wall time, plant and controller "
                   f"together): min {rtf[0]:.2f}, median {rtf[len(rtf) // 2]:.2f}, max {rtf[-1]:.2f}.", ""]
     lines += ["## Plots", ""]
     for r in runs:

@@ -53,7 +53,7 @@ def plot_curves(device: str, out_path, config: Path | None = None) -> dict:
     FigureCanvasAgg(fig)  # Agg: draws to a file, needs no display
     axes = fig.subplots(1, len(ABSORBER_MODELS), sharey=True)
     models: dict[str, dict | None] = {}
-    for ax, model in zip(axes, ABSORBER_MODELS):
+    for ax, model in zip(axes, ABSORBER_MODELS, strict=True):
         ax.set_title(TITLES[model])
         ax.set_xlabel("piston speed [m/s]")
         ax.set_xlim(0.0, MAX_SPEED_M_S)

@@ -20,7 +20,7 @@ from __future__ import annotations
 import ctypes
 import math
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -107,6 +107,16 @@ class SignalCodec:
     minimum: float  # DBC design range
     maximum: float
     not_available: int | None  # raw code, or None
+    # made by __post_init__ (not arguments, not compared)
+    _scale32: np.float32 = field(init=False, repr=False, compare=False)
+    _offset32: np.float32 = field(init=False, repr=False, compare=False)
+    _minimum32: np.float32 = field(init=False, repr=False, compare=False)
+    _maximum32: np.float32 = field(init=False, repr=False, compare=False)
+    _scale_f: float = field(init=False, repr=False, compare=False)
+    _offset_f: float = field(init=False, repr=False, compare=False)
+    _minimum_f: float = field(init=False, repr=False, compare=False)
+    _maximum_f: float = field(init=False, repr=False, compare=False)
+    _finite_range: tuple[int, int] = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         # float32 constants of the generated C, made once (numpy scalar construction costs per tick)
@@ -152,7 +162,7 @@ class SignalCodec:
         value = np.float32(raw) * self._scale32
         return value + self._offset32 if self.offset != 0.0 else value
 
-    def fw_raw(self, value: float) -> int:
+    def fw_raw(self, value: float | np.float32) -> int:
         """Firmware side: NaN-safe clamp to the DBC range, then the generated C encode (float32 arithmetic)."""
         v = float(value) if type(value) is np.float32 else _f32(float(value))  # a float32 is exact already
         if v != v:
@@ -231,6 +241,8 @@ def _load(path: str) -> MessageSet:
         db = cantools.database.load_file(path, database_format="dbc", strict=True)
     except Exception as exc:  # cantools raises several types; all mean "this file is bad"
         raise ConfigError(path, "<dbc>", f"cantools cannot load it: {exc}") from None
+    if not isinstance(db, cantools.database.can.Database):  # database_format="dbc" gives one; narrowed for mypy
+        raise ConfigError(path, "<dbc>", f"not a CAN database ({type(db).__name__})")
     return MessageSet(Path(path), {m.name: MessageCodec(m) for m in db.messages})
 
 

@@ -11,7 +11,6 @@ import numpy as np
 
 from .units import G, INCH
 
-
 # The keys every `mrseat sim --json` record carries (issue 2's contract); other tools call them.
 SIM_JSON_KEYS = ("stroke_m", "stroke_fraction", "t_stop_s", "end_stop_impact", "peak_stroking_load_N",
                  "energy_absorbed_J", "pelvis_peak_g", "chest_peak_g", "lumbar_peak_N", "lumbar_time_above_3800N_s",

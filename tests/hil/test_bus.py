@@ -10,6 +10,7 @@ import time
 
 import can
 import pytest
+
 from mrseat_hil.bus import (
     ACCEPTED_FORMS,
     BusUnavailable,

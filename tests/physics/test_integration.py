@@ -133,7 +133,7 @@ def test_batch_equals_single_runs(settings):
     yields = np.array([5000.0, 6000.0, 7000.0])
     batch = run(scenario.system, lambda t, s, v: yields, v0, 3, settings)
     for i in range(3):
-        single = run(scenario.system, lambda t, s, v: np.full_like(s, yields[i]), v0[i], 1, settings)
+        single = run(scenario.system, lambda t, s, v, y=yields[i]: np.full_like(s, y), v0[i], 1, settings)
         n = single.t_s.size
         np.testing.assert_allclose(batch.signals["stroke_m"][i, :n], single.signals["stroke_m"][0], rtol=0, atol=1e-12)
 
@@ -149,7 +149,7 @@ def test_substep_follows_the_largest_yield(settings):
     assert steps == sorted(steps, reverse=True) and steps[2] < settings.substep_s
     assert steps[-1] == steps[-2] == substep_for(system, settings)
     seat = float(np.min(system.masses_kg[0]))
-    for f, dt in zip((6000.0, 9000.0), steps[2:4]):
+    for f, dt in zip((6000.0, 9000.0), steps[2:4], strict=True):
         assert dt <= 2.0 / (device.tanh_sharpness_s_per_m * (f + device.seal_friction_N) / seat)
     for dt in steps:
         every = settings.record_interval_s / dt

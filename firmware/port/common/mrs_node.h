@@ -39,18 +39,18 @@ typedef struct {
 
 typedef struct {
     mrs_state_t core;
-    mrs_inputs_t inputs;               /* latest decoded values; fresh = messages since the last step */
+    mrs_inputs_t inputs; /* latest decoded values; fresh = messages since the last step */
     mrs_node_stats_t stats;
-    float duty;                        /* the core's H-bridge duty of the last step (what a board's PWM applies) */
-    uint32_t status_period_ticks;      /* STATUS at least this often (100 Hz) */
-    uint32_t status_step;              /* stats.steps when STATUS was last sent */
-    uint16_t status_faults;            /* the six raw fields of the last STATUS sent */
+    float duty;                   /* the core's H-bridge duty of the last step (what a board's PWM applies) */
+    uint32_t status_period_ticks; /* STATUS at least this often (100 Hz) */
+    uint32_t status_step;         /* stats.steps when STATUS was last sent */
+    uint16_t status_faults;       /* the six raw fields of the last STATUS sent */
     uint16_t status_v0_raw;
     uint16_t status_mass_raw;
     uint8_t status_mode;
     uint8_t status_scheme;
     uint8_t status_v0_source;
-    uint8_t status_sent;               /* 0 until the first STATUS */
+    uint8_t status_sent; /* 0 until the first STATUS */
     uint8_t tx_command_counter;
     uint8_t tx_status_counter;
     uint8_t rx_seen[MRS_NODE_RX_COUNT];

@@ -10,8 +10,7 @@
 #define MRS_SLCAN_STD_ID_DIGITS 3u
 #define MRS_SLCAN_EXT_ID_DIGITS 8u
 
-static const char hex_digits[16] = {'0', '1', '2', '3', '4', '5', '6', '7',
-                                    '8', '9', 'A', 'B', 'C', 'D', 'E', 'F'};
+static const char hex_digits[16] = {'0', '1', '2', '3', '4', '5', '6', '7', '8', '9', 'A', 'B', 'C', 'D', 'E', 'F'};
 
 /* Replies (mrs_slcan.h). */
 static const char reply_ok[] = "\r";

@@ -26,8 +26,8 @@
 #include "mrs_usart.h"
 #include "stm32f405.h"
 
-#define MRS_BAUD 115200u /* the SLCAN and MAVLink links (QEMU ignores it) */
-#define MRS_CAN_BITRATE 1000000u /* config/can/bus.toml */
+#define MRS_BAUD 115200u               /* the SLCAN and MAVLink links (QEMU ignores it) */
+#define MRS_CAN_BITRATE 1000000u       /* config/can/bus.toml */
 #define MRS_FREE_RUN_AFTER_FRAMES 200u /* SENSORS frames without a SYNC (100 ms at 2 kHz): a seat, not a bench */
 #define MRS_SLCAN_OUT 32u
 #define MRS_MAV_OUT 256u /* MAVLink bytes per poll at most (>= MRS_MAV_FRAME_MAX) */
@@ -55,17 +55,17 @@ static mrs_mav_t mav;
 static uint8_t mav_out[MRS_MAV_OUT];
 static uint32_t store_ram[(MRS_STORE_RAM_BYTES + 3u) / 4u]; /* words: the flash is programmed by words */
 static uint32_t store_ram_length;                           /* 0: no RAM copy, the sector is the store */
-static mrs_lut_t lut_loaded;                                 /* scratch of a reload (too big for the stack) */
+static mrs_lut_t lut_loaded;                                /* scratch of a reload (too big for the stack) */
 /* What a debugger (or QEMU's gdb stub) can read: how the board came up. */
 volatile uint32_t mrs_store_status;
 volatile uint32_t mrs_loop_count;
-volatile uint32_t mrs_store_saved;  /* last save: 0 none, 1 to flash, 2 kept in RAM, 3 failed */
-volatile uint32_t mrs_flash_status; /* mrs_flash_status_t of the last save */
-volatile uint32_t mrs_bxcan_status; /* mrs_bxcan_status_t of the start-up (QEMU: MRS_BXCAN_NO_INIT_ACK) */
-volatile uint32_t mrs_step_source;  /* step_source_t */
-volatile uint32_t mrs_tick_count;   /* TIM2 control ticks (written by its interrupt only) */
-volatile uint32_t mrs_tick_overruns; /* ticks not served: another came first (written by the main loop only) */
-static uint32_t ticks_served;       /* mrs_tick_count when the main loop last looked */
+volatile uint32_t mrs_store_saved;    /* last save: 0 none, 1 to flash, 2 kept in RAM, 3 failed */
+volatile uint32_t mrs_flash_status;   /* mrs_flash_status_t of the last save */
+volatile uint32_t mrs_bxcan_status;   /* mrs_bxcan_status_t of the start-up (QEMU: MRS_BXCAN_NO_INIT_ACK) */
+volatile uint32_t mrs_step_source;    /* step_source_t */
+volatile uint32_t mrs_tick_count;     /* TIM2 control ticks (written by its interrupt only) */
+volatile uint32_t mrs_tick_overruns;  /* ticks not served: another came first (written by the main loop only) */
+static uint32_t ticks_served;         /* mrs_tick_count when the main loop last looked */
 static uint32_t sensors_without_sync; /* SENSORS frames while undecided (no SYNC yet) */
 
 void USART1_IRQHandler(void);
@@ -284,8 +284,8 @@ int main(void)
     mrs_store_status = (uint32_t)mrs_store_load(_mrs_store_start, store_size, &params, &crc, &lut);
     (void)mrs_pwm_start(MRS_TIM3, clocks.apb1_timer_hz); /* both bridge inputs low until the first step */
     mrs_adc_start(MRS_ADC1);
-    mrs_bxcan_status = (uint32_t)mrs_bxcan_init(&can_bus, MRS_CAN1, clocks.apb1_hz, MRS_CAN_BITRATE,
-                                                MRS_BXCAN_WAIT_SPINS);
+    mrs_bxcan_status =
+        (uint32_t)mrs_bxcan_init(&can_bus, MRS_CAN1, clocks.apb1_hz, MRS_CAN_BITRATE, MRS_BXCAN_WAIT_SPINS);
     start_control(crc);
     mrs_slcan_init(&slcan);
     build_id_length = mrs_mav_build_id_note(_mrs_build_id, MRS_BUILD_ID_NOTE_SIZE, &build_id);

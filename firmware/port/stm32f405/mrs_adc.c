@@ -11,11 +11,11 @@ void mrs_adc_start(mrs_adc_regs_t *adc)
     if (adc == NULL) {
         return;
     }
-    adc->CR1 = 0u;                  /* 12 bits, no scan */
-    adc->SMPR2 = SMP_84_CYCLES;     /* channel 0 */
-    adc->SQR1 = 0u;                 /* one conversion */
-    adc->SQR3 = 0u;                 /* channel 0 first */
-    adc->CR2 = MRS_ADC_CR2_ADON;    /* right-aligned, single, software start */
+    adc->CR1 = 0u;               /* 12 bits, no scan */
+    adc->SMPR2 = SMP_84_CYCLES;  /* channel 0 */
+    adc->SQR1 = 0u;              /* one conversion */
+    adc->SQR3 = 0u;              /* channel 0 first */
+    adc->CR2 = MRS_ADC_CR2_ADON; /* right-aligned, single, software start */
 }
 
 int mrs_adc_convert(mrs_adc_regs_t *adc, uint32_t wait_spins, uint16_t *raw)

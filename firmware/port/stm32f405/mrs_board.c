@@ -8,7 +8,7 @@
 #define HSI_HZ 16000000u
 #define EMULATED_SYSCLK_HZ 168000000u
 #define EMULATED_TIMER_HZ 48000000u /* QEMU's stm32f2xx_timer counts at a fixed 48 MHz */
-#define READY_SPINS 100000u /* bounded waits: a clock that does not come up is not waited for forever */
+#define READY_SPINS 100000u         /* bounded waits: a clock that does not come up is not waited for forever */
 
 static volatile uint32_t ms_count;
 
@@ -83,16 +83,16 @@ void mrs_board_pins(void)
     MRS_RCC_AHB1ENR |= MRS_RCC_AHB1ENR_GPIOA | MRS_RCC_AHB1ENR_GPIOB | MRS_RCC_AHB1ENR_GPIOC;
     MRS_RCC_APB2ENR |= MRS_RCC_APB2ENR_USART1 | MRS_RCC_APB2ENR_ADC1;
     MRS_RCC_APB1ENR |= MRS_RCC_APB1ENR_USART2 | MRS_RCC_APB1ENR_TIM2 | MRS_RCC_APB1ENR_TIM3 | MRS_RCC_APB1ENR_CAN1;
-    alternate(MRS_GPIOA_BASE, 6u, 2u);  /* TIM3_CH1: H-bridge IN1 */
-    alternate(MRS_GPIOA_BASE, 7u, 2u);  /* TIM3_CH2: H-bridge IN2 */
-    alternate(MRS_GPIOB_BASE, 8u, 9u);  /* CAN1_RX */
-    alternate(MRS_GPIOB_BASE, 9u, 9u);  /* CAN1_TX */
+    alternate(MRS_GPIOA_BASE, 6u, 2u);         /* TIM3_CH1: H-bridge IN1 */
+    alternate(MRS_GPIOA_BASE, 7u, 2u);         /* TIM3_CH2: H-bridge IN2 */
+    alternate(MRS_GPIOB_BASE, 8u, 9u);         /* CAN1_RX */
+    alternate(MRS_GPIOB_BASE, 9u, 9u);         /* CAN1_TX */
     MRS_GPIO_MODER(MRS_GPIOA_BASE) |= 3u << 0; /* PA0 analog: ADC1_IN0 */
     MRS_ADC_CCR = 1u << 16;                    /* ADCPRE /4: 21 MHz from APB2 84 MHz (<= 36 MHz) */
-    alternate(MRS_GPIOA_BASE, 9u, 7u);  /* USART1_TX */
-    alternate(MRS_GPIOA_BASE, 10u, 7u); /* USART1_RX */
-    alternate(MRS_GPIOA_BASE, 2u, 7u);  /* USART2_TX */
-    alternate(MRS_GPIOA_BASE, 3u, 7u);  /* USART2_RX */
+    alternate(MRS_GPIOA_BASE, 9u, 7u);         /* USART1_TX */
+    alternate(MRS_GPIOA_BASE, 10u, 7u);        /* USART1_RX */
+    alternate(MRS_GPIOA_BASE, 2u, 7u);         /* USART2_TX */
+    alternate(MRS_GPIOA_BASE, 3u, 7u);         /* USART2_RX */
     MRS_GPIO_MODER(MRS_GPIOC_BASE) = (MRS_GPIO_MODER(MRS_GPIOC_BASE) & ~(3u << 26)) | (1u << 26); /* PC13 out */
 }
 
@@ -117,7 +117,7 @@ void mrs_board_watchdog_start(void)
 {
     MRS_IWDG_KR = MRS_IWDG_KEY_START;
     MRS_IWDG_KR = MRS_IWDG_KEY_ACCESS;
-    MRS_IWDG_PR = 1u;    /* LSI 32 kHz / 8 */
+    MRS_IWDG_PR = 1u;     /* LSI 32 kHz / 8 */
     MRS_IWDG_RLR = 1000u; /* 250 ms */
     MRS_IWDG_KR = MRS_IWDG_KEY_RELOAD;
 }

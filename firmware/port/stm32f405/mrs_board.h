@@ -6,11 +6,11 @@
 
 typedef struct {
     uint32_t sysclk_hz;
-    uint32_t apb1_hz; /* USART2 */
-    uint32_t apb2_hz; /* USART1, ADC1 */
+    uint32_t apb1_hz;       /* USART2 */
+    uint32_t apb2_hz;       /* USART1, ADC1 */
     uint32_t apb1_timer_hz; /* TIM2, TIM3: twice APB1 when APB1 is divided (RM0090 6.2) */
-    uint8_t pll_locked; /* 0: the HSE or the PLL did not come up: running on the HSI */
-    uint8_t emulated;   /* 1: no clock controller answered (QEMU): the emulator's fixed 168 MHz */
+    uint8_t pll_locked;     /* 0: the HSE or the PLL did not come up: running on the HSI */
+    uint8_t emulated;       /* 1: no clock controller answered (QEMU): the emulator's fixed 168 MHz */
 } mrs_clocks_t;
 
 /* 168 MHz from the 8 MHz HSE through the PLL when it locks within a bounded wait, else the 16 MHz HSI;

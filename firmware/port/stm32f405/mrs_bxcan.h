@@ -26,7 +26,7 @@ typedef struct {
     mrs_frame_t rx[MRS_BXCAN_RX_RING];
     volatile uint32_t rx_head; /* written by the interrupt */
     uint32_t rx_tail;
-    volatile uint32_t rx_dropped; /* ring full, or a frame the node cannot take (extended id, remote) */
+    volatile uint32_t rx_dropped;  /* ring full, or a frame the node cannot take (extended id, remote) */
     volatile uint32_t rx_overruns; /* FIFO 0 overrun flags seen */
     uint32_t tx_busy;              /* frames not sent: every mailbox pending */
     uint8_t up;                    /* 1 once initialised and on the bus */

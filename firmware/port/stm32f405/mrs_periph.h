@@ -42,18 +42,18 @@ typedef struct {
 
 typedef struct {
     volatile uint32_t MCR, MSR, TSR, RF0R, RF1R, IER, ESR, BTR; /* 0x000 */
-    uint32_t reserved0[88];                                    /* 0x020 */
-    mrs_bxcan_mailbox_t tx[3];                                 /* 0x180 */
-    mrs_bxcan_mailbox_t rx[2];                                 /* 0x1B0: FIFO 0 and 1 output mailboxes */
-    uint32_t reserved1[12];                                    /* 0x1D0 */
-    volatile uint32_t FMR, FM1R;                               /* 0x200 */
+    uint32_t reserved0[88];                                     /* 0x020 */
+    mrs_bxcan_mailbox_t tx[3];                                  /* 0x180 */
+    mrs_bxcan_mailbox_t rx[2];                                  /* 0x1B0: FIFO 0 and 1 output mailboxes */
+    uint32_t reserved1[12];                                     /* 0x1D0 */
+    volatile uint32_t FMR, FM1R;                                /* 0x200 */
     uint32_t reserved2;
     volatile uint32_t FS1R; /* 0x20C */
     uint32_t reserved3;
     volatile uint32_t FFA1R; /* 0x214 */
     uint32_t reserved4;
-    volatile uint32_t FA1R;  /* 0x21C */
-    uint32_t reserved5[8];   /* 0x220 */
+    volatile uint32_t FA1R;        /* 0x21C */
+    uint32_t reserved5[8];         /* 0x220 */
     mrs_bxcan_filter_t filter[28]; /* 0x240 */
 } mrs_bxcan_regs_t;
 

@@ -12,10 +12,10 @@
 typedef struct {
     uint32_t base;
     uint32_t irqn;
-    volatile uint32_t rx_head; /* written by the interrupt */
-    volatile uint32_t rx_tail; /* written by the main loop */
-    volatile uint32_t tx_head; /* written by the main loop */
-    volatile uint32_t tx_tail; /* written by whoever drains */
+    volatile uint32_t rx_head;      /* written by the interrupt */
+    volatile uint32_t rx_tail;      /* written by the main loop */
+    volatile uint32_t tx_head;      /* written by the main loop */
+    volatile uint32_t tx_tail;      /* written by whoever drains */
     volatile uint32_t rx_overflows; /* bytes lost: ring full or hardware overrun */
     volatile uint32_t tx_overflows; /* bytes refused: ring full */
     uint8_t rx[MRS_USART_RX_SIZE];

@@ -22,6 +22,9 @@ void Default_Handler(void);
 
 #define MRS_SCB_CPACR (*(volatile uint32_t *)0xE000ED88u)
 
+/* The X-macro lists and the tables below are laid out by hand (clang-format cannot lay out a macro of
+ * macro calls). */
+/* clang-format off */
 /* Cortex-M exceptions, then the 82 STM32F405 interrupts (RM0090 table 61; 79 is reserved on the F405). */
 #define MRS_EXCEPTIONS(X)                                                                          \
     X(NMI_Handler) X(HardFault_Handler) X(MemManage_Handler) X(BusFault_Handler) X(UsageFault_Handler) \
@@ -89,6 +92,7 @@ __attribute__((section(".isr_vector"), used)) const mrs_vector_t mrs_vector_tabl
 __attribute__((section(".mrs_image_header"), used)) const mrs_image_header_t mrs_image_header = {
     {'M', 'R', 'S', 'I'}, MRS_IMAGE_HEADER_VERSION, MRS_IMAGE_BOARD_ID, 0u, 0u, _mrs_build_id
 };
+/* clang-format on */
 
 void Default_Handler(void)
 {

@@ -19,11 +19,11 @@
 #include "mrs_core.h"
 #include "mrs_node.h"
 
-#define REQUIRE(cond)            \
-    do {                         \
-        if (!(cond)) {           \
-            __builtin_trap();    \
-        }                        \
+#define REQUIRE(cond)         \
+    do {                      \
+        if (!(cond)) {        \
+            __builtin_trap(); \
+        }                     \
     } while (0)
 
 #define RECORD_SIZE 11u
@@ -173,8 +173,7 @@ int LLVMFuzzerTestOneInput(const uint8_t *data, size_t size)
             e.accepted++;
         }
         REQUIRE(sync == (f.id == MRS_CAN_SYNC_FRAME_ID && f.len == 8u && mrs_can_crc_ok(f.data) != 0));
-        REQUIRE(node.stats.rx_bad_length + node.stats.rx_ignored + node.stats.rx_crc_errors + e.accepted ==
-                records);
+        REQUIRE(node.stats.rx_bad_length + node.stats.rx_ignored + node.stats.rx_crc_errors + e.accepted == records);
         REQUIRE(node.stats.rx_lost <= 15u * e.accepted);
         if (sync != 0) {
             step(MRS_NODE_MAX_OUT, &e);

@@ -16,11 +16,11 @@
 #include "mrs_node.h"
 #include "mrs_slcan.h"
 
-#define REQUIRE(cond)            \
-    do {                         \
-        if (!(cond)) {           \
-            __builtin_trap();    \
-        }                        \
+#define REQUIRE(cond)         \
+    do {                      \
+        if (!(cond)) {        \
+            __builtin_trap(); \
+        }                     \
     } while (0)
 
 #define CANARY '#'

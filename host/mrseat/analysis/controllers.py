@@ -57,7 +57,7 @@ def plan(controller: str, scenario: Scenario, settings: StepSettings, current_A:
     if controller == "passive":
         return Plan(controller, _constant(0.0), None, None)
     if controller == "fixed-current":
-        if not np.isfinite(current_A) or not 0.0 <= current_A <= law.max_current_A:
+        if current_A is None or not np.isfinite(current_A) or not 0.0 <= current_A <= law.max_current_A:
             raise InputError("--current", f"{current_A!r} is outside the allowed range [0, {law.max_current_A:g}] A")
         force = float(law.yield_force_N(current_A))
         return Plan(controller, _constant(force), None, None, {"current_A": current_A, "yield_N": force})
@@ -76,9 +76,9 @@ def plan(controller: str, scenario: Scenario, settings: StepSettings, current_A:
                      "design_stroke_m": solution.stroke_m, "feasible": solution.feasible, "note": solution.note})
     rigid_system = rigid_equivalent(scenario.system)
     start = solve_constant_yield(rigid_system, scenario.v0_m_s, scenario.stroke_m, settings)
-    solution = optimise_cubic(rigid_system, scenario.v0_m_s, scenario.stroke_m, settings,
-                              start_N=start.yield_N if start.feasible else None)
-    shape = solution.profile
+    cubic = optimise_cubic(rigid_system, scenario.v0_m_s, scenario.stroke_m, settings,
+                           start_N=start.yield_N if start.feasible else None)
+    shape = cubic.profile
     scale = 1.0
     if not scenario.system.occupant.rigid:
         # The shape is optimised on the rigid body; its scale is then solved on the compliant occupant
@@ -89,5 +89,5 @@ def plan(controller: str, scenario: Scenario, settings: StepSettings, current_A:
     return Plan(controller, lambda t, s, v: scale * shape.yield_N(s), None, None,
                 {"design_model": "rigid shape, scaled for the occupant", "cubic_coefficients_N":
                  [scale * c for c in shape.coefficients_N], "cubic_variable": "x = stroke / usable stroke",
-                 "scale_for_occupant": scale, "design_peak_load_N": solution.peak_load_N,
-                 "design_stroke_m": solution.stroke_m, "generations": solution.generations})
+                 "scale_for_occupant": scale, "design_peak_load_N": cubic.peak_load_N,
+                 "design_stroke_m": cubic.stroke_m, "generations": cubic.generations})

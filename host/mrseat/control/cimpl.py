@@ -81,7 +81,8 @@ class MrsOutputs(ctypes.Structure):
     ]
 
 
-_PARAM_CTYPES = {"f32": ctypes.c_float, "u16": ctypes.c_uint16, "u8": ctypes.c_uint8}
+_PARAM_CTYPES: dict[str, type[ctypes._SimpleCData[Any]]] = {"f32": ctypes.c_float, "u16": ctypes.c_uint16,
+                                                              "u8": ctypes.c_uint8}
 _PARAM_TYPE_CODES = {"f32": 0, "u16": 1, "u8": 2}  # mrs_param_type_t
 _PARAM_TYPES = dict(PARAM_FIELDS)
 
@@ -156,7 +157,7 @@ class MrsHostField(ctypes.Structure):
 _CHECKED = {"mrs_inputs_t": MrsInputs, "mrs_outputs_t": MrsOutputs, "mrs_lut_t": MrsLut,
             "mrs_param_meta_t": MrsParamMeta, "mrs_frame_t": MrsFrame, "mrs_node_stats_t": MrsNodeStats}
 
-_INPUT_NAMES = tuple(name for name, _ in MrsInputs._fields_)
+_INPUT_NAMES = tuple(field[0] for field in MrsInputs._fields_)  # (name, type) pairs
 
 
 # ---------------------------------------------------------------------------------------- build
@@ -297,7 +298,7 @@ def layout_mismatches(lib: ctypes.CDLL) -> list[str]:
         c_size = rows.get(None, (0, -1))[1]
         if ctypes.sizeof(struct) != c_size:
             problems.append(f"{cname}: sizeof C {c_size}, ctypes {ctypes.sizeof(struct)}")
-        py_fields = [name for name, _ in struct._fields_]
+        py_fields = [field[0] for field in struct._fields_]
         for name in py_fields:
             descriptor = getattr(struct, name)
             if name not in rows:
@@ -305,9 +306,9 @@ def layout_mismatches(lib: ctypes.CDLL) -> list[str]:
             elif rows[name] != (descriptor.offset, descriptor.size):
                 problems.append(f"{cname}.{name}: C (offset {rows[name][0]}, size {rows[name][1]}), "
                                 f"ctypes (offset {descriptor.offset}, size {descriptor.size})")
-        for name in rows:
-            if name is not None and name not in py_fields:
-                problems.append(f"{cname}.{name}: in C, not in ctypes")
+        for c_field in rows:  # None: the struct's own row (its size)
+            if c_field is not None and c_field not in py_fields:
+                problems.append(f"{cname}.{c_field}: in C, not in ctypes")
     for meta in param_meta(lib):
         name = meta.name.decode().lower()
         ctype = _PARAM_TYPES.get(name)

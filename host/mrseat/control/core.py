@@ -339,7 +339,7 @@ def latch_impact(s: State) -> None:
         s.v0_source = V0_ONSET
     s.integral_kN_s = _0
     s.mass_meas_kg = s.mass_kg
-    s.ttc_yield_N = yield_force_N(p, lut_current_A(s.lut, s.v0_m_s, s.mass_kg))
+    s.ttc_yield_N = yield_force_N(p, lut_current_A(_table(s), s.v0_m_s, s.mass_kg))
     s.settle_count = 0
     s.settle_ref_m = s.stroke_ok_m
 
@@ -416,9 +416,17 @@ def closed_loop_ttc_A(s: State, out: Outputs) -> np.float32:
     return current_for_yield_A(p, s.ttc_yield_N)
 
 
+def _table(s: State) -> Lut:
+    """The lookup table, there whenever it is read: a missing one latches FAULT_LUT at init, so the mode
+    never leaves FAULT (the C always has MRS_LUT)."""
+    if s.lut is None:
+        raise RuntimeError("the lookup table was read but none is loaded (FAULT_LUT should hold the mode)")
+    return s.lut
+
+
 def fallback_A(s: State) -> np.float32:
     if s.p.fs_mode == 1 and s.v0_source != V0_NONE and (s.faults & FAULT_LUT) == 0:
-        return lut_current_A(s.lut, s.v0_m_s, s.mass_kg)
+        return lut_current_A(_table(s), s.v0_m_s, s.mass_kg)
     return s.p.fs_fallback_a
 
 
@@ -439,7 +447,7 @@ def scheme_current_A(s: State, out: Outputs) -> np.float32:
         target = (_0_5 * m * s.v0_m_s * s.v0_m_s + m * G_MS2 * p.ctl_stroke_m) / p.ctl_stroke_m
         return force_feedback_A(s, target, out)
     if s.scheme == SCHEME_TTC:
-        current = lut_current_A(s.lut, s.v0_m_s, s.mass_kg)
+        current = lut_current_A(_table(s), s.v0_m_s, s.mass_kg)
         out.yield_cmd_N = yield_force_N(p, current)
         return current
     if s.scheme == SCHEME_TTC_CLOSED:

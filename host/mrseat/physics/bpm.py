@@ -307,8 +307,9 @@ class BpmForceLaw:
         g, fl = self.geometry, self.fluid
         v_d = valve_velocity_m_s(g, np.abs(speed_m_s))
         d_h = valve_hydraulic_diameter_m(g)
-        rough = self.modified and self.losses.rough_valve_gap
-        roughness = self.losses.rough_wall_roughness_m if rough else g.roughness_m
+        losses = self.losses
+        rough = losses is not None and losses.rough_valve_gap
+        roughness = losses.rough_wall_roughness_m if losses is not None and rough else g.roughness_m
         f = darcy_factor(reynolds_number(fl.density_kg_m3, v_d, d_h, fl.viscosity_Pa_s), roughness / d_h,
                          VALVE_LAMINAR_CONSTANT, fully_rough=rough)
         return self._dynamic_pressure_Pa(v_d) * f * g.active_length_m / d_h
@@ -318,8 +319,9 @@ class BpmForceLaw:
         g, fl = self.geometry, self.fluid
         v_c = coil_gap_velocity_m_s(g, np.abs(speed_m_s))
         d_eff = coil_effective_diameter_m(g)
-        rough = self.modified and self.losses.rough_coil_gap
-        roughness = self.losses.rough_wall_roughness_m if rough else g.roughness_m
+        losses = self.losses
+        rough = losses is not None and losses.rough_coil_gap
+        roughness = losses.rough_wall_roughness_m if losses is not None and rough else g.roughness_m
         f_c = darcy_factor(reynolds_number(fl.density_kg_m3, v_c, d_eff, fl.viscosity_Pa_s), roughness / d_eff,
                            ANNULUS_LAMINAR_CONSTANT, fully_rough=rough)
         return self._dynamic_pressure_Pa(v_c) * f_c * g.coil_length_m / (2.0 * g.coil_gap_m)
@@ -336,7 +338,7 @@ class BpmForceLaw:
         g = self.geometry
         ratio = valve_area_m2(g) / piston_area_m2(g)
         k = sudden_contraction_K(ratio) + sudden_expansion_K(ratio)
-        if self.modified:
+        if self.losses is not None:  # the modified BPM
             k += self.losses.device_K(ratio)
         return self._dynamic_pressure_Pa(valve_velocity_m_s(g, np.abs(speed_m_s))) * k
 
@@ -410,7 +412,7 @@ def fluid_from(section: Section) -> Fluid:
     if fields[0] != 0.0 or stresses[0] != 0.0:
         raise section.error("field_kA_per_m", "the tau(H) table must start at (0, 0)")
     for key, values in (("field_kA_per_m", fields), ("yield_stress_kPa", stresses)):
-        if any(b <= a for a, b in zip(values, values[1:])):
+        if any(b <= a for a, b in zip(values, values[1:], strict=False)):
             raise section.error(key, "must be strictly increasing (the curve is inverted for the controller)")
     return Fluid(
         name=section.string("name"),

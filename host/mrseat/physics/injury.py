@@ -104,7 +104,7 @@ def dri_modes(dt: float, omega: float = 52.9, zeta: float = 0.224) -> list[tuple
     poles = np.array([complex(-zeta * omega, damped), complex(-zeta * omega, -damped)])
     residues = 1.0 / (poles - poles[::-1])
     modes = []
-    for pole, residue in zip(poles, residues):
+    for pole, residue in zip(poles, residues, strict=True):
         x = pole * dt
         decay = np.exp(x)
         whole = np.expm1(x) / pole  # integral of exp(pole (dt - tau)) over one step
@@ -343,7 +343,7 @@ def _ais_rules(c: InjuryCriteria, m: dict[str, np.ndarray]) -> dict[str, list[tu
 def _ais(rules: dict[str, list[tuple[int, str, np.ndarray]]], n_runs: int):
     """Highest tripped AIS level per region and run, and the list of tripped criteria per run."""
     levels = {region: np.zeros(n_runs, dtype=int) for region in rules}
-    details = [{region: [] for region in rules} for _ in range(n_runs)]
+    details: list[dict[str, list[str]]] = [{region: [] for region in rules} for _ in range(n_runs)]
     for region, region_rules in rules.items():
         for level, text, tripped in region_rules:
             levels[region] = np.where(tripped, np.maximum(levels[region], level), levels[region])

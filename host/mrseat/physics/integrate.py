@@ -125,7 +125,8 @@ def run(system: SeatSystem, law: YieldLaw, v0_m_s, batch: int, settings: StepSet
         yield_N = law(t, stroke, v_rel)
         if max_yield_N is not None and np.any(yield_N > max_yield_N):
             # the substep was chosen for max_yield_N: a larger yield could make the step unstable
-            raise ValueError(f"the law commanded {float(np.max(yield_N)):.6g} N, above max_yield_N = {max_yield_N:.6g} N")
+            raise ValueError(f"the law commanded {float(np.max(yield_N)):.6g} N, "
+                             f"above max_yield_N = {max_yield_N:.6g} N")
         return kernel.rates(t, y, yield_N)
 
     y = system.initial_state(v0_m_s, batch)

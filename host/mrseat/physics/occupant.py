@@ -7,8 +7,10 @@ and every parameter may carry a leading batch axis (one occupant size per drop).
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -88,8 +90,8 @@ def _liu_spine_potential(delta, p):
 
 @dataclass(frozen=True)
 class LinkLaw:
-    forces: object
-    potential: object
+    forces: Callable[..., Any]  # (delta, rate, upper_mass, params) -> (elastic, damping)
+    potential: Callable[..., Any]  # (delta, params) -> elastic energy
     params: tuple[str, ...]
 
 
@@ -192,7 +194,7 @@ def _compliant_from(top: Section) -> Occupant:
         params = {name: link.number(name) for name in LAWS[law].params}
         by_law.setdefault(law, []).append((upper, lower, params, f"{bodies[upper]}-{bodies[lower]}"))
     groups = tuple(
-        LinkGroup(law, np.array([u for u, _, _, _ in rows]), np.array([l for _, l, _, _ in rows]),
+        LinkGroup(law, np.array([u for u, _, _, _ in rows]), np.array([lo for _, lo, _, _ in rows]),
                   {name: np.array([p[name] for _, _, p, _ in rows]) for name in LAWS[law].params},
                   tuple(n for _, _, _, n in rows))
         for law, rows in by_law.items())

@@ -85,7 +85,7 @@ class SeatSystem:
         """(nb, L) matrix: a link's force goes -1 to its upper body and +1 to its lower body."""
         columns = []
         for group in self.occupant.groups:
-            for upper, lower in zip(group.upper, group.lower):
+            for upper, lower in zip(group.upper, group.lower, strict=True):
                 column = np.zeros(self.n_bodies)
                 column[upper], column[lower] = -1.0, 1.0
                 columns.append(column)
@@ -168,8 +168,8 @@ class Kernel:
             link_force = forces[0] if len(forces) == 1 else np.concatenate(forces, axis=0)
             body_force += self.incidence @ link_force
             if self.lumbar_link is not None:
-                group, row = self.lumbar_link
-                lumbar = -forces[group][row]
+                lumbar_group, lumbar_row = self.lumbar_link
+                lumbar = -forces[lumbar_group][lumbar_row]
         accel = body_force * self.inverse_masses
         if self.lumbar_mass is not None:
             index = self.lumbar_mass

@@ -77,7 +77,8 @@ def check_inputs(name: str, overrides: dict[str, Any]) -> None:
             if not isinstance(value, (int, float)) or not math.isfinite(value) or not lo < value <= hi:
                 raise InputError(flag(key), f"{value!r} is outside the allowed range ({lo:g}, {hi:g}] {UNITS[key]}")
     if overrides.get("payload_mass") is not None and overrides.get("occupant") is not None:
-        raise InputError("--payload-mass", "conflicts with --occupant: a payload is a rigid body that includes the seat")
+        raise InputError("--payload-mass",
+                         "conflicts with --occupant: a payload is a rigid body that includes the seat")
     if overrides.get("payload_mass") is not None and overrides.get("seat_mass") is not None:
         raise InputError("--seat-mass", "conflicts with --payload-mass: a rigid payload includes the seat")
     if overrides.get("occupant") is not None and overrides["occupant"] not in OCCUPANTS:
@@ -155,7 +156,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, config: Path | Non
     gravity = G * top.number("gravity_factor", 0.0, 1.0)
     precharge = top.quantity("accumulator_precharge", "pressure", 0.0, 1e8)
 
-    pulse = None
+    pulse: HalfSine | Triangle | None = None
     drop_height = None
     honeycomb = None
     if name == "drop-tower":
@@ -172,7 +173,8 @@ def build(name: str, overrides: dict[str, Any] | None = None, config: Path | Non
             if shape == "half-sine":
                 pulse = HalfSine(axis * peak_g * G, axis * dv)
             else:
-                pulse = Triangle(axis * peak_g * G, axis * dv, top.quantity("pulse_rise", "time", 0.0, 1.0, lo_open=True))
+                pulse = Triangle(axis * peak_g * G, axis * dv,
+                                 top.quantity("pulse_rise", "time", 0.0, 1.0, lo_open=True))
         except ValueError as exc:
             raise InputError("--pulse-dv", str(exc)) from None
         if axis != 1.0:

@@ -97,7 +97,8 @@ def rigid_closed_form_yield_N(body_mass_kg, v0_m_s, occupant: str = "50th-male",
     energy = 0.5 * total * v0 ** 2 + total * system.gravity_ms2 * S
     nodes, weights = np.polynomial.legendre.leggauss(8)
     law = system.device.law
-    viscous = sum(0.5 * wt * law.viscous_force_N(v0 * wi) * 2.0 * wi for wi, wt in zip(0.5 * (nodes + 1.0), weights))
+    viscous = sum(0.5 * wt * law.viscous_force_N(v0 * wi) * 2.0 * wi
+                  for wi, wt in zip(0.5 * (nodes + 1.0), weights, strict=True))
     accumulator = (system.precharge_Pa * system.device.rod_area_m2 +
                    0.5 * system.device.accumulator_stiffness_N_per_m * S)
     yield_N = energy / S - viscous - system.device.seal_friction_N - accumulator
@@ -249,11 +250,11 @@ def sink_rate_sweep(body_mass_kg, v0_m_s, yield_N, occupant: str = "50th-male", 
     else:
         context = multiprocessing.get_context("spawn")
         with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-            results = list(pool.map(_job, *zip(*jobs)))
+            results = list(pool.map(_job, *zip(*jobs, strict=True)))
     out: dict[str, Any] = {}
     for name in METRICS:
         values = np.empty(mass.size, dtype=bool if name == "settled" else float)
-        for p, result in zip(shares, results):
+        for p, result in zip(shares, results, strict=True):
             values[p] = result[name]
         out[name] = values
     out.update(body_mass_kg=mass, v0_m_s=v0, yield_N=force)

@@ -71,7 +71,8 @@ def optimise_cubic(system: SeatSystem, v0_m_s: float, stroke_m: float, settings:
     x0 = None if start_N is None else [0.0, 0.0, 0.0, float(np.clip(start_N, 0.0, max_yield))]
     result = differential_evolution(objective, bounds, seed=seed, maxiter=max_generations, popsize=population,
                                     vectorized=True, polish=False, tol=1e-4, updating="deferred", x0=x0)
-    profile = CubicProfile(tuple(float(c) for c in result.x), stroke_m, max_yield)
+    p1, p2, p3, p4 = (float(c) for c in result.x)  # the four of bounds
+    profile = CubicProfile((p1, p2, p3, p4), stroke_m, max_yield)
     trace = run(system, lambda t, s, v: profile.yield_N(s), v0_m_s, 1, fast)
     load = trace.signals["damper_N"] + trace.signals["accumulator_N"] + trace.signals["end_stop_N"]
     return CubicSolution(profile, float(load.max()), float(trace.signals["stroke_m"].max()), int(result.nit))

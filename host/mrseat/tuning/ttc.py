@@ -65,7 +65,8 @@ def solve_constant_yield(system: SeatSystem, v0_m_s: float, target_stroke_m: flo
         strokes = evaluate(grid)
         if strokes[-1] > target_stroke_m:
             return TtcSolution(max_yield, float(strokes[-1]), False,
-                               f"even F_MR,max = {max_yield:.0f} N strokes {strokes[-1]:.4f} m > {target_stroke_m:.4f} m:"
+                               f"even F_MR,max = {max_yield:.0f} N strokes {strokes[-1]:.4f} m "
+                               f"> {target_stroke_m:.4f} m:"
                                " end-stop impact; TTC saturates at the maximum yield force")
         if strokes[0] <= target_stroke_m:
             return TtcSolution(0.0, float(strokes[0]), True,
