@@ -54,7 +54,7 @@ STM32_SRCS := $(wildcard $(STM32_PORT)/*.c)
 TEST_SRCS := $(wildcard $(TEST_DIR)/*.c)
 LDSCRIPT := $(STM32_PORT)/stm32f405.ld
 
-GEN_REQUIRED := $(GEN_DIR)/mrs_params_gen.c $(GEN_DIR)/mrs_lut_gen.c
+GEN_REQUIRED := $(GEN_DIR)/mrs_params_gen.h $(GEN_DIR)/mrs_params_gen.c $(GEN_DIR)/mrs_lut_gen.c
 ifeq ($(filter clean,$(MAKECMDGOALS)),)
   ifneq ($(words $(wildcard $(GEN_REQUIRED))),$(words $(GEN_REQUIRED)))
     $(error $(GEN_DIR) lacks $(notdir $(GEN_REQUIRED)): run `mrseat codegen` first)
@@ -194,7 +194,7 @@ $(ARM_OBJ)/port/%.o: $(STM32_PORT)/%.c
 # The controller state is owned by the caller (the port), not by core or gen: a probe object holding one
 # mrs_state_t gives its size on the target as its bss.
 STATE_PROBE := $(ARM_OBJ)/state_probe.o
-$(STATE_PROBE): $(CORE_DIR)/mrs_core.h $(CORE_DIR)/mrs_params.h $(CORE_DIR)/mrs_lut.h
+$(STATE_PROBE): $(CORE_DIR)/mrs_core.h $(CORE_DIR)/mrs_params.h $(GEN_DIR)/mrs_params_gen.h $(CORE_DIR)/mrs_lut.h
 	@mkdir -p $(@D)
 	@printf '#include "mrs_core.h"\nmrs_state_t mrs_probe_state;\n' | $(ARM_CC) $(ARM_CFLAGS) -x c -c - -o $@
 
@@ -213,7 +213,7 @@ size: $(ELF) $(STATE_PROBE)
 # version trips a style check, suppress that check for $(GEN_DIR)/mrs_can_gen.c only, here, with the reason.
 # The mavgen headers (gen/mavlink, included by port/common/mrs_mavlink.h) are read, so the files that include them are
 # analysed with the real MAVLink types, but nothing is reported inside them: upstream code that trips uninitvar,
-# invalidPointerCast and knownConditionTrueFalse. Reading them costs about 10 s per including file: -j4.
+# invalidPointerCast and knownConditionTrueFalse. -j4: the files that include them are read in parallel.
 CPPCHECK_FLAGS := --std=c99 --enable=warning,style,performance,portability --error-exitcode=1 --inline-suppr \
                   --quiet -I$(CORE_DIR) -I$(GEN_DIR) -I$(COMMON_PORT) -I$(GEN_DIR)/mavlink \
                   --suppress='*:$(GEN_DIR)/mavlink/*' -j4 -D__GNUC__ -D__ARM_ARCH_7EM__

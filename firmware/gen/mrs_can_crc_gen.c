@@ -7,9 +7,9 @@
  */
 #include "mrs_can_crc_gen.h"
 
-/* CRC of every byte value: a table lookup per byte instead of eight shifts (the step seals one or two
- * frames; the bitwise loop was a large share of its cost on the Cortex-M4). */
-static const uint8_t MRS_CRC8_TABLE[256] = {
+/* A table lookup per byte instead of eight shifts (the step seals one or two frames; the bitwise loop was a
+ * large share of its cost on the Cortex-M4). */
+const uint8_t MRS_CRC8_TABLE[256] = {
     0x00u, 0x1Du, 0x3Au, 0x27u, 0x74u, 0x69u, 0x4Eu, 0x53u, 0xE8u, 0xF5u, 0xD2u, 0xCFu,
     0x9Cu, 0x81u, 0xA6u, 0xBBu, 0xCDu, 0xD0u, 0xF7u, 0xEAu, 0xB9u, 0xA4u, 0x83u, 0x9Eu,
     0x25u, 0x38u, 0x1Fu, 0x02u, 0x51u, 0x4Cu, 0x6Bu, 0x76u, 0x87u, 0x9Au, 0xBDu, 0xA0u,
@@ -33,39 +33,3 @@ static const uint8_t MRS_CRC8_TABLE[256] = {
     0x7Fu, 0x62u, 0x45u, 0x58u, 0x0Bu, 0x16u, 0x31u, 0x2Cu, 0x97u, 0x8Au, 0xADu, 0xB0u,
     0xE3u, 0xFEu, 0xD9u, 0xC4u,
 };
-
-uint8_t mrs_crc8(const uint8_t *data, size_t length)
-{
-    uint8_t crc = 0xFFu;
-    size_t i;
-    if (data == NULL) {
-        return 0u;
-    }
-    for (i = 0u; i < length; i++) {
-        crc = MRS_CRC8_TABLE[(uint8_t)(crc ^ data[i])];
-    }
-    return (uint8_t)(crc ^ 0xFFu);
-}
-
-void mrs_can_seal(uint8_t *frame)
-{
-    if (frame != NULL) {
-        frame[MRS_CAN_CRC_BYTE] = mrs_crc8(frame, MRS_CAN_CRC_BYTE);
-    }
-}
-
-int mrs_can_crc_ok(const uint8_t *frame)
-{
-    if (frame == NULL) {
-        return 0;
-    }
-    return (frame[MRS_CAN_CRC_BYTE] == mrs_crc8(frame, MRS_CAN_CRC_BYTE)) ? 1 : 0;
-}
-
-uint8_t mrs_can_counter(const uint8_t *frame)
-{
-    if (frame == NULL) {
-        return 0u;
-    }
-    return (uint8_t)((frame[MRS_CAN_COUNTER_BYTE] & MRS_CAN_COUNTER_MASK) >> MRS_CAN_COUNTER_SHIFT);
-}

@@ -17,6 +17,10 @@
 #define MRS_CAN_COUNTER_SHIFT 4u
 #define MRS_CAN_COUNTER_MASK 0xF0u
 
+/* The CRC-8 of every byte value (polynomial 0x1D, mrs_can_crc_gen.c). */
+extern const uint8_t MRS_CRC8_TABLE[256];
+
+/* Defined in firmware/port/common/mrs_can_crc.c: */
 /* CRC-8 SAE J1850 of data[0..length-1] (0 for NULL). */
 uint8_t mrs_crc8(const uint8_t *data, size_t length);
 /* Write the CRC of bytes 0..MRS_CAN_CRC_BYTE-1 into byte MRS_CAN_CRC_BYTE of an 8-byte frame. */

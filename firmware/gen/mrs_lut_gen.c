@@ -2,7 +2,7 @@
  * from: config/controller/ttc_table.toml
  * The TTC lookup table (firmware/core/mrs_lut.h): coil current over (v0, total mass), row-major,
  * index iv * n_m + im. crc: mrs_crc32 over n_v, n_m (little-endian u16), v0_min, v0_step, mass_min,
- * mass_step, then the n_v * n_m currents (little-endian float32) (mrseat.codegen.lut.lut_crc).
+ * mass_step, then the n_v * n_m currents (little-endian float32) (mrseat.control.lut.lut_crc).
  *
  * provenance.device: built
  * provenance.end_stop_at_m: 0.254

@@ -21,11 +21,11 @@ from pathlib import Path
 from typing import Any
 
 import can
-import numpy as np
 
-from mrseat.control.cimpl import FIRMWARE_DIR, DEFAULT_BUILD_DIR, BuildError
+from mrseat.control.cimpl import DEFAULT_BUILD_DIR, FIRMWARE_DIR, BuildError
 from mrseat.control.lut import Lut
 from mrseat.control.params import Params
+from mrseat.link import store
 
 from .bus import parse_bus_url, with_free_ports
 
@@ -107,24 +107,10 @@ def node_executable(build_dir: Path | None = None) -> Path:
     return exe
 
 
-def write_params_file(path: Path, params: Params) -> Path:
-    """NAME VALUE lines (the executable's --params): float32 values in their shortest exact decimal."""
-    lines = ["# mrseat parameter set for mrseat-node (NAME VALUE)"]
-    for name, value in params.as_dict().items():
-        text = repr(float(np.float32(value))) if isinstance(value, (float, np.floating)) else str(int(value))
-        lines.append(f"{name.upper()} {text}")
-    path.write_text("\n".join(lines) + "\n")
-    return path
-
-
-def write_lut_file(path: Path, lut: Lut) -> Path:
-    """The executable's --lut: a header line, then the currents row by row (v0 rows, mass columns)."""
-    table = np.asarray(lut.current_A, dtype=np.float32).reshape(lut.n_v, lut.n_m)
-    lines = [f"{lut.n_v} {lut.n_m} {float(lut.v0_min_m_s)!r} {float(lut.v0_step_m_s)!r} {float(lut.mass_min_kg)!r} "
-             f"{float(lut.mass_step_kg)!r} {lut.crc:08x}"]
-    lines += [" ".join(repr(float(v)) for v in row) for row in table]
-    path.write_text("\n".join(lines) + "\n")
-    return path
+def write_store_file(path: Path, params: Params, lut: Lut) -> Path:
+    """The executable's --store: the store image of params and lut (mrseat.link.store, the format the board keeps
+    in flash and mrs_store_load reads)."""
+    return store.write_store_file(path, params, lut)
 
 
 def end_process(proc: subprocess.Popen, grace_s: float = 5.0) -> tuple[str, str]:
@@ -144,11 +130,10 @@ class ProcessNode:
     def __init__(self, bus_arg: str, params: Params, lut: Lut, workdir: Path, ready_timeout_s: float,
                  idle_timeout_s: float = 5.0):
         workdir.mkdir(parents=True, exist_ok=True)
-        self.params_file = write_params_file(workdir / "params.parm", params)
-        self.lut_file = write_lut_file(workdir / "lut.txt", lut)
+        self.store_file = write_store_file(workdir / "store.bin", params, lut)
         exe = node_executable()
-        self.command = [str(exe), "--bus", bus_arg, "--params", str(self.params_file), "--lut", str(self.lut_file),
-                        "--idle-timeout", f"{idle_timeout_s:g}"]
+        self.command = [str(exe), "--bus", bus_arg, "--store", str(self.store_file), "--idle-timeout",
+                        f"{idle_timeout_s:g}"]
         self.proc = subprocess.Popen(self.command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         self._wait_ready(ready_timeout_s)
         self.result: dict[str, Any] | None = None

@@ -6,7 +6,6 @@ values all come from Python: float32 defaults and ranges, the CRCs, and cantools
 """
 from __future__ import annotations
 
-import argparse
 import math
 import re
 import shutil
@@ -19,21 +18,38 @@ import cantools
 import numpy as np
 import pytest
 
-from mrseat.codegen import can_crc, cli, lut, lut_seed
-from mrseat.codegen.generate import BANNER, generate, load_dbc, render
-from mrseat.codegen.params import defaults, load_params, meta_crc, meta_text, params_crc
+from mrseat.cli import main as mrseat_main
+from mrseat.codegen import can_crc, lut, lut_seed
+from mrseat.codegen.generate import (
+    BANNER,
+    PARAMS_PY,
+    generate,
+    load_dbc,
+    python_module,
+    python_problems,
+    render,
+    render_python,
+)
+from mrseat.codegen.params import defaults, load_params, meta_crc, meta_text
 from mrseat.config import ConfigError
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "config"
 GEN = ROOT / "firmware" / "gen"
 CORE = ROOT / "firmware" / "core"
+# The hand-written C that goes with the generated units (no per-configuration part).
+FIXED_C = [ROOT / "firmware" / "core" / "mrs_params.c", ROOT / "firmware" / "port" / "common" / "mrs_can_crc.c"]
 CFLAGS = ["-std=c99", "-Wall", "-Wextra", "-Werror", "-Wconversion", "-Wdouble-promotion", "-pedantic"]
 ARM_FLAGS = ["-mcpu=cortex-m4", "-mthumb", "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-Os"]
 
 
 def f32_bits(x: float) -> int:
     return int(np.array(x, dtype=np.float32).view(np.uint32))
+
+
+def params_crc(values, params) -> int:
+    """mrs_params_crc written out here: zlib CRC-32 over each value as little-endian float32, table order."""
+    return zlib.crc32(b"".join(struct.pack("<f", float(np.float32(values[p.name]))) for p in params))
 
 
 # ---------------------------------------------------------------------------------------- staleness
@@ -43,17 +59,41 @@ def test_generated_files_are_current(tmp_path):
     fresh = generate(CONFIG, tmp_path)
     names = sorted(p.name for p in fresh if p.parent == tmp_path)
     assert names == ["mrs_can_crc_gen.c", "mrs_can_crc_gen.h", "mrs_can_gen.c", "mrs_can_gen.h",
-                     "mrs_lut_gen.c", "mrs_params_gen.c"]
+                     "mrs_lut_gen.c", "mrs_params_gen.c", "mrs_params_gen.h"]
     # the MAVLink C of config/mavlink/mrseat.xml (mavgen): header-only, in firmware/gen/mavlink/
     mavlink = {p.relative_to(tmp_path).as_posix() for p in fresh if p.parent != tmp_path}
     assert {"mavlink/protocol.h", "mavlink/mrseat/mavlink.h", "mavlink/mrseat/mavlink_msg_mrseat_status.h",
-            "mavlink/common/mavlink_msg_param_set.h"} <= mavlink
+            "mavlink/mrseat/mavlink_msg_param_set.h"} <= mavlink
     assert all(name.startswith("mavlink/") and name.endswith(".h") for name in mavlink)
     assert not any(name.endswith("testsuite.h") for name in mavlink)
     relative = [p.relative_to(tmp_path) for p in fresh]
     stale = [str(r) for r in relative
              if not (GEN / r).is_file() or (GEN / r).read_bytes() != (tmp_path / r).read_bytes()]
     assert not stale, f"firmware/gen is stale ({stale[:5]}...): run `mrseat codegen --out firmware/gen`"
+    # the Python side of the same rows, written with the repository's firmware/gen
+    assert python_module(GEN) == PARAMS_PY and python_module(tmp_path) is None
+    assert python_problems(CONFIG) == [], "host/mrseat/control/params_gen.py is stale: run `mrseat codegen`"
+
+
+def test_python_module_matches_the_rows():
+    """params_gen.py holds exactly the checked rows of params.toml (what the mirror's Params is built on)."""
+    from mrseat.control import params_gen
+
+    assert params_gen.META == load_params(CONFIG)
+    assert params_gen.FIELDS == tuple((p.field, p.type) for p in load_params(CONFIG))
+    text = render_python(CONFIG)
+    assert text.startswith(f"# {BANNER}\n# from: config/params.toml\n")
+    assert python_problems(CONFIG, PARAMS_PY) == []
+
+
+def test_python_module_is_written_and_checked_with_the_repository_gen(tmp_path):
+    from mrseat.codegen.generate import generate_python
+
+    path = generate_python(CONFIG, tmp_path / "params_gen.py")
+    assert python_problems(CONFIG, path) == []
+    path.write_text(path.read_text().replace('"CTL_RATE_HZ", "f32", 2000.0', '"CTL_RATE_HZ", "f32", 2001.0'))
+    assert python_problems(CONFIG, path) == [f"{path}: differs from a fresh generation"]
+    assert python_problems(CONFIG, tmp_path / "none.py") == [f"{tmp_path / 'none.py'}: missing"]
 
 
 def test_output_is_deterministic_and_bannered():
@@ -65,18 +105,17 @@ def test_output_is_deterministic_and_bannered():
 
 
 def test_check_flag(tmp_path, capsys):
-    parser = argparse.ArgumentParser()
-    cli.add_parser(parser.add_subparsers(dest="command"))
     out = tmp_path / "gen"
-    args = parser.parse_args(["codegen", "--config", str(CONFIG), "--out", str(out), "--check"])
-    assert cli.run(args) == 1 and "missing" in capsys.readouterr().out
-    assert cli.run(parser.parse_args(["codegen", "--config", str(CONFIG), "--out", str(out)])) == 0
-    assert cli.run(args) == 0
+    check = ["codegen", "--config", str(CONFIG), "--out", str(out), "--check"]
+    assert mrseat_main(check) == 1 and "missing" in capsys.readouterr().out
+    assert mrseat_main(["codegen", "--config", str(CONFIG), "--out", str(out)]) == 0
+    assert str(PARAMS_PY) not in capsys.readouterr().out  # another --out leaves the package's module alone
+    assert mrseat_main(check) == 0
     (out / "mrs_lut_gen.c").write_text((out / "mrs_lut_gen.c").read_text() + "\n")
     (out / "mrs_old_gen.c").write_text(f"/* {BANNER}\n */\n")
     (out / "notes.txt").write_text("not ours\n")
     capsys.readouterr()
-    assert cli.run(args) == 1
+    assert mrseat_main(check) == 1
     listed = capsys.readouterr().out
     assert "mrs_lut_gen.c: differs" in listed and "mrs_old_gen.c: generated file no longer produced" in listed
     assert "notes.txt" not in listed
@@ -84,21 +123,19 @@ def test_check_flag(tmp_path, capsys):
 
 def test_check_flag_covers_the_mavlink_headers(tmp_path, capsys):
     """A hand edit of a mavgen header, a deleted one, and a bannered header mavgen no longer writes are stale."""
-    parser = argparse.ArgumentParser()
-    cli.add_parser(parser.add_subparsers(dest="command"))
     out = tmp_path / "gen"
-    assert cli.run(parser.parse_args(["codegen", "--config", str(CONFIG), "--out", str(out)])) == 0
+    assert mrseat_main(["codegen", "--config", str(CONFIG), "--out", str(out)]) == 0
     printed = capsys.readouterr().out
-    assert f"{out / 'mavlink'}/ (" in printed  # one line for the directory, not 230
-    args = parser.parse_args(["codegen", "--config", str(CONFIG), "--out", str(out), "--check"])
-    assert cli.run(args) == 0
+    assert f"{out / 'mavlink'}/ (" in printed  # one line for the directory, not 24
+    check = ["codegen", "--config", str(CONFIG), "--out", str(out), "--check"]
+    assert mrseat_main(check) == 0
     status = out / "mavlink" / "mrseat" / "mavlink_msg_mrseat_status.h"
     status.write_text(status.read_text().replace("MRSEAT_STATUS_LEN 37", "MRSEAT_STATUS_LEN 38"))
-    (out / "mavlink" / "common" / "mavlink_msg_param_set.h").unlink()
-    (out / "mavlink" / "common" / "mavlink_msg_gone.h").write_text(f"/* {BANNER}\n */\n")
+    (out / "mavlink" / "mrseat" / "mavlink_msg_param_set.h").unlink()
+    (out / "mavlink" / "mrseat" / "mavlink_msg_gone.h").write_text(f"/* {BANNER}\n */\n")
     (out / "mavlink" / "README.txt").write_text("not ours\n")
     capsys.readouterr()
-    assert cli.run(args) == 1
+    assert mrseat_main(check) == 1
     listed = capsys.readouterr().out
     assert "mavlink_msg_mrseat_status.h: differs" in listed
     assert "mavlink_msg_param_set.h: missing" in listed
@@ -149,27 +186,27 @@ def test_good_params_load(tmp_path):
 
 
 @pytest.mark.parametrize("old, new, key, reason", [
-    ("[IMP_HOLD]", "[IMP_HOLD_TICKS_LONG]", "IMP_HOLD_TICKS_LONG", "19 characters"),
-    ("[IMP_HOLD]", "[Imp_Hold]", "Imp_Hold", "upper snake"),
-    ("[IMP_HOLD]", "[IMPHOLD]", "IMPHOLD", "group prefix"),
-    ("[IMP_HOLD]", "[IMP_]", "IMP_", "group prefix"),
-    ("[IMP_HOLD]", "[_IMP_HOLD]", "_IMP_HOLD", "upper snake"),
-    ("[IMP_HOLD]", "[IMPULSE_HOLD]", "IMPULSE_HOLD", "group prefix"),
-    ('doc = "hold"', 'doc = "hold"\nscale = 2', "IMP_HOLD.scale", "unknown key"),
-    ('doc = "hold"', "", "IMP_HOLD.doc", "missing"),
-    ('type = "u8"', 'type = "i32"', "IMP_HOLD.type", "not one of"),
-    ("default = 4", "default = 60", "IMP_HOLD.default", "outside the allowed range [1, 50]"),
-    ("default = 4", "default = 0", "IMP_HOLD.default", "outside the allowed range"),
-    ("default = 2000.0", "default = 20000.0", "CTL_RATE_HZ.default", "outside the allowed range"),
-    ("min = 500.0", "min = 20000.0", "CTL_RATE_HZ.min", "greater than max"),
-    ("default = 4", "default = 4.5", "IMP_HOLD.default", "not an integer"),
-    ("default = 4", "default = 4.0", "IMP_HOLD.default", "not an integer"),
-    ("max = 50", "max = 300", "IMP_HOLD.max", "outside the u8 range [0, 255]"),
-    ("min = 1", "min = -1", "IMP_HOLD.min", "outside the u8 range"),
-    ("default = 4", "default = true", "IMP_HOLD.default", "expected a number"),
-    ("max = 10000.0", "max = inf", "CTL_RATE_HZ.max", "finite float32"),
-    ("max = 10000.0", "max = 1e39", "CTL_RATE_HZ.max", "finite float32"),
-    ("default = 2000.0", "default = nan", "CTL_RATE_HZ.default", "finite float32"),
+    ("[IMP_HOLD]", "[IMP_HOLD_TICKS_LONG]", "[IMP_HOLD_TICKS_LONG]", "19 characters"),
+    ("[IMP_HOLD]", "[Imp_Hold]", "[Imp_Hold]", "upper snake"),
+    ("[IMP_HOLD]", "[IMPHOLD]", "[IMPHOLD]", "group prefix"),
+    ("[IMP_HOLD]", "[IMP_]", "[IMP_]", "group prefix"),
+    ("[IMP_HOLD]", "[_IMP_HOLD]", "[_IMP_HOLD]", "upper snake"),
+    ("[IMP_HOLD]", "[IMPULSE_HOLD]", "[IMPULSE_HOLD]", "group prefix"),
+    ('doc = "hold"', 'doc = "hold"\nscale = 2', "[IMP_HOLD] scale", "unknown key"),
+    ('doc = "hold"', "", "[IMP_HOLD] doc", "missing"),
+    ('type = "u8"', 'type = "i32"', "[IMP_HOLD] type", "not one of"),
+    ("default = 4", "default = 60", "[IMP_HOLD] default", "outside the allowed range [1, 50]"),
+    ("default = 4", "default = 0", "[IMP_HOLD] default", "outside the allowed range"),
+    ("default = 2000.0", "default = 20000.0", "[CTL_RATE_HZ] default", "outside the allowed range"),
+    ("min = 500.0", "min = 20000.0", "[CTL_RATE_HZ] min", "greater than max"),
+    ("default = 4", "default = 4.5", "[IMP_HOLD] default", "not an integer"),
+    ("default = 4", "default = 4.0", "[IMP_HOLD] default", "not an integer"),
+    ("max = 50", "max = 300", "[IMP_HOLD] max", "outside the u8 range [0, 255]"),
+    ("min = 1", "min = -1", "[IMP_HOLD] min", "outside the u8 range"),
+    ("default = 4", "default = true", "[IMP_HOLD] default", "expected a number"),
+    ("max = 10000.0", "max = inf", "[CTL_RATE_HZ] max", "finite float32"),
+    ("max = 10000.0", "max = 1e39", "[CTL_RATE_HZ] max", "finite float32"),
+    ("default = 2000.0", "default = nan", "[CTL_RATE_HZ] default", "finite float32"),
 ])
 def test_bad_params_are_refused(tmp_path, old, new, key, reason):
     assert old in GOOD
@@ -191,7 +228,7 @@ def test_u16_range(tmp_path):
 def test_struct_matches_params_toml():
     """mrs_params_t has exactly the params.toml fields, in order, with the matching C types
     (offsetof catches a missing field, this catches order and extra fields)."""
-    header = (CORE / "mrs_params.h").read_text()
+    header = (GEN / "mrs_params_gen.h").read_text()
     body = re.search(r"typedef struct \{(.*?)\} mrs_params_t;", header, re.S).group(1)
     fields = re.findall(r"^\s*(float|uint8_t|uint16_t)\s+(\w+);", body, re.M)
     ctype = {"f32": "float", "u8": "uint8_t", "u16": "uint16_t"}
@@ -332,7 +369,7 @@ def test_generated_c_compiles_for_cortex_m4(tmp_path):
     _, arm = _compilers()
     if arm is None:
         pytest.skip("arm-none-eabi-gcc not installed")
-    for source in sorted(GEN.glob("*.c")):
+    for source in [*sorted(GEN.glob("*.c")), *FIXED_C]:
         subprocess.run([arm, *CFLAGS, *ARM_FLAGS, f"-I{CORE}", f"-I{GEN}", "-c", str(source),
                         "-o", str(tmp_path / (source.stem + ".o"))], check=True, capture_output=True, text=True)
 
@@ -478,8 +515,8 @@ def test_generated_c_against_python(tmp_path):
     program = tmp_path / "codegen_check.c"
     program.write_text(_c_program(params, table.crc(), db, cases))
     exe = tmp_path / "codegen_check"
-    build = subprocess.run([gcc, *CFLAGS, f"-I{CORE}", f"-I{GEN}", *map(str, sorted(GEN.glob("*.c"))), str(program),
-                            "-o", str(exe), "-lm"], capture_output=True, text=True)
+    build = subprocess.run([gcc, *CFLAGS, f"-I{CORE}", f"-I{GEN}", *map(str, sorted(GEN.glob("*.c"))),
+                            *map(str, FIXED_C), str(program), "-o", str(exe), "-lm"], capture_output=True, text=True)
     assert build.returncode == 0, build.stderr
     run = subprocess.run([str(exe)], capture_output=True, text=True, timeout=30)
     assert "failures 0" in run.stdout and run.returncode == 0, run.stdout[-3000:]

@@ -1,8 +1,8 @@
 """The firmware's CAN side (firmware/port/common/mrs_node.c): the ctypes binding CNode against the core
-driven directly (CController), and the host firmware executable mrseat-node over UDP on 127.0.0.1 against
-CNode in-process, tick for tick. Frames are built here with cantools from config/can/mrseat.dbc and a CRC-8
-written out below, independently of the C. Everything builds into a temporary directory; skips only when
-make or gcc is missing.
+driven directly (CController), and the host firmware executable mrseat-node (its parameter set and table from a
+store image, --store) over UDP on 127.0.0.1 against CNode in-process, tick for tick. Frames are built here with
+cantools from config/can/mrseat.dbc and a CRC-8 written out below, independently of the C. Everything builds into
+a temporary directory; skips only when make or gcc is missing.
 """
 from __future__ import annotations
 
@@ -21,10 +21,13 @@ from pathlib import Path
 import cantools
 import numpy as np
 import pytest
+
 from mrseat.config import REPO_ROOT
 from mrseat.control import cimpl, core
 from mrseat.control.cnode import CNode
 from mrseat.control.lut import Lut
+from mrseat.control.params import load_defaults, load_metadata
+from mrseat.link import store
 
 F32 = np.float32
 FIRMWARE = REPO_ROOT / "firmware"
@@ -236,19 +239,22 @@ def test_binding_counts_bad_frames_and_faults_on_not_available(library):
 
 # ---------------------------------------------------------------------------------------- executable
 
-def write_params(path: Path, values: dict) -> None:
-    lines = ["# mrseat-node parameter file written by tests/control/test_cnode.py", ""]
-    for name, value in values.items():
-        text = str(int(value)) if isinstance(value, (int, np.integer)) else repr(float(value))
-        lines.append(f"{name} {text}   # {name.lower()}")
-    path.write_text("\n".join(lines) + "\n")
+def write_store(path: Path, values: dict, lut: Lut | None = None) -> Path:
+    """The store image (mrseat.link.store) of the defaults with values (upper-case names) and lut (None = the
+    generated table): what --store reads."""
+    params = load_defaults().replace(**{name.lower(): value for name, value in values.items()})
+    return store.write_store_file(path, params, lut if lut is not None else Lut.from_toml())
 
 
-def write_lut(path: Path, lut: Lut) -> None:
-    head = (f"{lut.n_v} {lut.n_m} {float(lut.v0_min_m_s)!r} {float(lut.v0_step_m_s)!r} {float(lut.mass_min_kg)!r} "
-            f"{float(lut.mass_step_kg)!r} {lut.crc:08X}")
-    rows = [" ".join(repr(float(c)) for c in row) for row in lut.grid()]
-    path.write_text(head + "\n" + "\n".join(rows) + "\n")
+N_PARAMS = len(load_metadata())
+OFF_PARAMS_CRC = store.HEADER_SIZE + 4 * N_PARAMS
+
+
+def resealed(image: bytes, offset: int, fmt: str, value) -> bytes:
+    """image with one little-endian field replaced and the image CRC recomputed: intact, but not as written."""
+    data = bytearray(image)
+    struct.pack_into("<" + fmt, data, offset, value)
+    return store.seal(bytes(data[:-4]))
 
 
 def scaled_lut(library) -> Lut:
@@ -319,13 +325,11 @@ def test_executable_over_udp_matches_cnode_tick_for_tick(node_exe, library, tmp_
     lib = cimpl.load_library(library)
     values = cimpl.c_defaults(library)  # every parameter goes through the file
     values.update(CTL_SCHEME=4, IMP_HOLD=2)
-    params_file, lut_file = tmp_path / "params.txt", tmp_path / "lut.txt"
-    write_params(params_file, values)
     lut = scaled_lut(library)
-    write_lut(lut_file, lut)
+    store_file = write_store(tmp_path / "store.bin", values, lut)
     ref = CNode(values, lut, library=library)
     assert int(lib.mrs_lut_valid(ref._lut_ptr)) == 1
-    node = NodeProcess(node_exe, "--params", str(params_file), "--lut", str(lut_file), "--idle-timeout", "1")
+    node = NodeProcess(node_exe, "--store", str(store_file), "--idle-timeout", "1")
     try:
         plant = Plant()
         current_raw = 0
@@ -360,15 +364,14 @@ def test_executable_over_udp_matches_cnode_tick_for_tick(node_exe, library, tmp_
         assert stats["steps"] == 200 and stats["rx_crc_errors"] == 2 and stats["rx_bad_length"] == 4
         assert stats["rx_ignored"] == 2 and stats["rx_lost"] == 0
         assert stats["rx_frames"] == 200 * 3 + extra - 100
-        assert "outside" not in err  # a valid set: no warning
+        assert "outside" not in err and "invalid" not in err  # a valid set and table: no warning
     finally:
         node.close()
 
 
 def test_max_ticks_signal_and_free_run(node_exe, tmp_path):
-    params_file = tmp_path / "params.txt"
-    write_params(params_file, {"CTL_SCHEME": 1})
-    node = NodeProcess(node_exe, "--params", str(params_file), "--max-ticks", "3")
+    store_file = write_store(tmp_path / "store.bin", {"CTL_SCHEME": 1})
+    node = NodeProcess(node_exe, "--store", str(store_file), "--max-ticks", "3")
     try:
         for k in range(3):
             node.send(SYNC, pack("SYNC", {"tick": k}, k))
@@ -379,7 +382,7 @@ def test_max_ticks_signal_and_free_run(node_exe, tmp_path):
     finally:
         node.close()
 
-    node = NodeProcess(node_exe, "--params", str(params_file))
+    node = NodeProcess(node_exe, "--store", str(store_file))
     try:
         node.proc.send_signal(signal.SIGTERM)
         stats, _ = node.finish()
@@ -388,7 +391,7 @@ def test_max_ticks_signal_and_free_run(node_exe, tmp_path):
         node.close()
 
     # free-running at CTL_RATE_HZ: steps without any SYNC (the core faults on stale sensors, as it must)
-    node = NodeProcess(node_exe, "--params", str(params_file), "--free-run", "--max-ticks", "100")
+    node = NodeProcess(node_exe, "--store", str(store_file), "--free-run", "--max-ticks", "100")
     try:
         start = time.monotonic()
         got = []
@@ -408,70 +411,76 @@ def run_node(exe: Path, *args: str) -> subprocess.CompletedProcess:
                           text=True, timeout=TIMEOUT_S, check=False)
 
 
-def test_bad_params_file_exits_2_naming_file_and_line(node_exe, tmp_path):
-    path = tmp_path / "bad.txt"
-    for body, line, reason in (("CTL_SCHEME 2\n\nNO_SUCH_PARAM 1\n", 3, "unknown parameter NO_SUCH_PARAM"),
-                               ("# comment\nCTL_SCHEME\n", 2, "missing value"),
-                               ("CTL_SCHEME 2 3\n", 1, "trailing text"),
-                               ("CTL_RATE_HZ 2000x\n", 1, "is not a float32 number"),
-                               ("CTL_SCHEME 256\n", 1, "does not fit a uint8_t"),
-                               ("FS_STALE_TICKS 1.5\n", 1, "is not an integer")):
-        path.write_text(body)
-        proc = run_node(node_exe, "--params", str(path))
-        assert proc.returncode == 2, (body, proc.stderr)
-        assert f"{path}:{line}: " in proc.stderr and reason in proc.stderr, (body, proc.stderr)
+def test_bad_store_file_exits_2_naming_file_and_status(node_exe, tmp_path):
+    """Whatever mrs_store_load refuses (the board's own decoder) is refused, naming the file and the status."""
+    image = store.store_image(load_defaults(), Lut.from_toml())
+    ctl_scheme = store.HEADER_SIZE + 4 * [row.name for row in load_metadata()].index("CTL_SCHEME")
+    big_table = bytearray(image)
+    struct.pack_into("<H", big_table, OFF_PARAMS_CRC + 4, 33)
+    path = tmp_path / "bad.bin"
+    for body, reason in ((b"", "BAD_SIZE"),
+                         (b"MRS2" + image[4:], "BAD_MAGIC"),
+                         (image[:-1], "BAD_SIZE"),
+                         (image[:40] + bytes([image[40] ^ 1]) + image[41:], "BAD_CRC"),
+                         (store.seal(bytes(big_table[:-4])), "BAD_SIZE"),  # n_v 33 > MRS_LUT_MAX_V
+                         (resealed(image, 8, "I", store.table_crc() ^ 1), "BAD_TABLE"),
+                         (resealed(image, ctl_scheme, "f", 1.5), "BAD_VALUE"),  # a u8 that is not an integer
+                         (resealed(image, ctl_scheme + 4, "I", 0x7FC00000), "BAD_VALUE"),  # NaN
+                         (image + b"\xff" * (store.SECTOR_SIZE + 1 - len(image)), "larger than the store sector")):
+        path.write_bytes(body)
+        proc = run_node(node_exe, "--store", str(path))
+        assert proc.returncode == 2, (reason, proc.stderr)
+        assert f"{path}: " in proc.stderr and reason in proc.stderr, (reason, proc.stderr)
         assert proc.stdout == ""
+    proc = run_node(node_exe, "--store", str(tmp_path / "missing.bin"))
+    assert proc.returncode == 2 and f"{tmp_path / 'missing.bin'}: cannot open" in proc.stderr
+    # the text formats are gone: --params and --lut are unknown options now
+    for flag in ("--params", "--lut", "--params-crc"):
+        proc = run_node(node_exe, flag, "x")
+        assert proc.returncode == 2 and f"unknown option {flag}" in proc.stderr, proc.stderr
+    proc = run_node(node_exe)
+    assert proc.returncode == 2 and "--bus and --store are required" in proc.stderr
 
 
-def test_out_of_range_param_warns_and_the_core_faults(node_exe, tmp_path):
-    path = tmp_path / "range.txt"
-    path.write_text("CTL_SCHEME 2\nCTL_SCHEME 9\n")
-    node = NodeProcess(node_exe, "--params", str(path), "--max-ticks", "1")
+def first_status(node_exe: Path, path: Path) -> tuple[dict, str]:
+    """STATUS of the first step of mrseat-node on the store image at path, and its stderr."""
+    node = NodeProcess(node_exe, "--store", str(path), "--max-ticks", "1")
     try:
         node.send(SYNC, pack("SYNC", {}, 0))
         frames = [node.recv(), node.recv()]
         stats, err = node.finish()
     finally:
         node.close()
-    assert f"{path}:2: CTL_SCHEME=9 outside [0, 5]: the core will fault" in err
     assert [fid for fid, _ in frames] == [STATUS, COMMAND]
-    assert unpack("STATUS", frames[0][1])["faults"] == core.FAULT_PARAM
     assert stats["exit"] == "max-ticks"
+    return unpack("STATUS", frames[0][1]), err
 
 
-def test_params_crc_and_bad_lut(node_exe, library, tmp_path):
-    params_file = tmp_path / "params.txt"
-    write_params(params_file, {"CTL_SCHEME": 4})
-    lut_file = tmp_path / "lut.txt"
+def test_out_of_range_param_warns_and_the_core_faults(node_exe, tmp_path):
+    path = write_store(tmp_path / "range.bin", {"CTL_SCHEME": 9})  # the writer keeps ranges to mrs_init
+    status, err = first_status(node_exe, path)
+    assert f"{path}: CTL_SCHEME=9 outside [0, 5]: the core will fault" in err
+    assert status["faults"] == core.FAULT_PARAM
+
+
+def test_stored_crcs_and_an_erased_store(node_exe, library, tmp_path):
     lut = scaled_lut(library)
-    for extra, faults in ((["--params-crc", "DEADBEEF"], core.FAULT_PARAM), ([], 0)):
-        write_lut(lut_file, lut)
-        node = NodeProcess(node_exe, "--params", str(params_file), "--lut", str(lut_file), "--max-ticks", "1", *extra)
-        try:
-            node.send(SYNC, pack("SYNC", {}, 0))
-            frames = [node.recv(), node.recv()]
-            node.finish()
-        finally:
-            node.close()
-        assert unpack("STATUS", frames[0][1])["faults"] & (core.FAULT_PARAM | core.FAULT_LUT) == faults
-    # a wrong CRC in the file is taken as written: the core refuses the table
+    image = write_store(tmp_path / "store.bin", {"CTL_SCHEME": 4}, lut).read_bytes()
+    path = tmp_path / "case.bin"
+    # the stored params_crc is what the set is checked against: a wrong one faults, as on the board
+    stored_crc = struct.unpack_from("<I", image, OFF_PARAMS_CRC)[0]
+    for body, faults in ((image, 0), (resealed(image, OFF_PARAMS_CRC, "I", stored_crc ^ 0xDEADBEEF), core.FAULT_PARAM)):
+        path.write_bytes(body)
+        status, _ = first_status(node_exe, path)
+        assert status["faults"] & (core.FAULT_PARAM | core.FAULT_LUT) == faults
+    # a wrong table CRC in an intact image is taken as stored: the core refuses the table
     wrong = Lut.build(lut.v0_min_m_s, lut.v0_step_m_s, lut.mass_min_kg, lut.mass_step_kg, lut.grid(), crc=lut.crc ^ 1)
-    write_lut(lut_file, wrong)
-    node = NodeProcess(node_exe, "--params", str(params_file), "--lut", str(lut_file), "--max-ticks", "1")
-    try:
-        node.send(SYNC, pack("SYNC", {}, 0))
-        frames = [node.recv(), node.recv()]
-        node.finish()
-    finally:
-        node.close()
-    assert unpack("STATUS", frames[0][1])["faults"] == core.FAULT_LUT
-    # sizes above MRS_LUT_MAX_V x MRS_LUT_MAX_M, a short table and a bad number are refused (exit 2)
-    for body, reason in (("33 2 1 1 1 1 0\n" + "0 " * 66 + "\n", "larger than the table's 32 x 32"),
-                         ("2 2 1 1 1 1 0\n0 0 0\n", "4 values expected"),
-                         ("2 2 1 1 1 1 0\n0 0 0 x\n", "value 3: 'x' is not a float32 number"),
-                         ("2 2 1 1 1 1 0\n0 0 0 0 0\n", "more than the 4 values"),
-                         ("2 2 1 1 1 1\n0 0 0 0\n", "missing crc_hex")):
-        lut_file.write_text(body)
-        proc = run_node(node_exe, "--params", str(params_file), "--lut", str(lut_file))
-        assert proc.returncode == 2, (body, proc.stderr)
-        assert str(lut_file) in proc.stderr and reason in proc.stderr, (body, proc.stderr)
+    path = write_store(tmp_path / "lut.bin", {"CTL_SCHEME": 4}, wrong)
+    status, err = first_status(node_exe, path)
+    assert status["faults"] == core.FAULT_LUT
+    assert f"{path}: the lookup table is invalid" in err
+    # an erased sector: the generated defaults and table, as a fresh board
+    path.write_bytes(b"\xff" * 64)
+    status, err = first_status(node_exe, path)
+    assert f"{path}: erased store image" in err
+    assert status["faults"] & (core.FAULT_PARAM | core.FAULT_LUT) == 0

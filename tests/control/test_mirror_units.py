@@ -129,7 +129,7 @@ def assert_float32_state(state: core.State, outs=()):
 
 def test_fields_follow_params_toml_and_the_c_struct(meta):
     assert [(m.name.lower(), m.type) for m in meta] == list(FIELDS)
-    header = (REPO_ROOT / "firmware/core/mrs_params.h").read_text()
+    header = (REPO_ROOT / "firmware/gen/mrs_params_gen.h").read_text()  # the struct, generated
     body = header[header.index("typedef struct {"):header.index("} mrs_params_t;")]
     c_types = {"float": "f32", "uint8_t": "u8", "uint16_t": "u16"}
     struct_fields = [(name, c_types[ctype]) for ctype, name in re.findall(r"^\s*(\w+)\s+(\w+);", body, re.M)]

@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from hypothesis import HealthCheck, given, settings, strategies as st
+
 from mrseat.config import REPO_ROOT
 from mrseat.control import cimpl, core
 from mrseat.control.lut import Lut, lut_crc
@@ -313,7 +313,10 @@ def test_any_single_bit_flip_is_refused(library, images, data):
 finite_f32 = st.floats(width=32, allow_nan=False, allow_infinity=False)
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+# a 32 x 32 table is 1024 floats: Hypothesis discards some of those large draws (filter_too_much), by chance
+@settings(max_examples=60, deadline=None,
+          suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow, HealthCheck.filter_too_much,
+                                 HealthCheck.data_too_large])
 @given(n_v=st.integers(2, 32), n_m=st.integers(2, 32), data=st.data())
 def test_any_table_round_trips(library, n_v, n_m, data):
     axes = [data.draw(finite_f32) for _ in range(4)]

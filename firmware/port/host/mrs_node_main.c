@@ -2,12 +2,18 @@
  * bus: UDP datagrams on 127.0.0.1 (one Linux struct can_frame each, little-endian; the SIL bench) or a
  * SocketCAN interface. Lockstep by default (one step per SYNC), or free-running at CTL_RATE_HZ.
  *
- *   mrseat-node --bus udp:LOCAL_PORT:PEER_PORT | --bus socketcan:IFNAME --params FILE [--lut FILE]
- *               [--free-run] [--idle-timeout S] [--max-ticks N] [--params-crc HEX]
+ *   mrseat-node --bus udp:LOCAL_PORT:PEER_PORT | --bus socketcan:IFNAME --store FILE
+ *               [--free-run] [--idle-timeout S] [--max-ticks N]
+ *
+ * --store FILE: the parameter set and TTC table as the board keeps them in flash, the store image of
+ * port/common/mrs_store.h (written by host/mrseat/link/store.py), read by the board's own mrs_store_load. An
+ * erased image (0xFF) runs on the generated defaults and MRS_LUT, as a fresh board does; any other image
+ * mrs_store_load refuses is refused here. Values out of range are kept with a warning: mrs_init then starts in
+ * FAULT, the defined safe state.
  *
  * Exits 0 with one JSON line of counters on stdout after --idle-timeout seconds without a frame, after
- * --max-ticks steps, or on SIGTERM/SIGINT; 2 on a bad command line, parameter or table file; 1 when the
- * bus cannot be opened or fails. No heap of its own: every buffer is fixed. */
+ * --max-ticks steps, or on SIGTERM/SIGINT; 2 on a bad command line or store file; 1 when the bus cannot be
+ * opened or fails. No heap of its own: every buffer is fixed. */
 #define _POSIX_C_SOURCE 200809L
 
 #include <ctype.h>
@@ -37,15 +43,14 @@
 #include "mrs_lut.h"
 #include "mrs_node.h"
 #include "mrs_params.h"
+#include "mrs_store.h"
 
 #define EXIT_USAGE 2
 #define EXIT_BUS 1
 
-#define WIRE_FRAME_SIZE 16u   /* struct can_frame */
+#define WIRE_FRAME_SIZE 16u    /* struct can_frame */
 #define RECV_BUFFER_SIZE 2048u /* larger than any frame: an oversize datagram is seen whole, and refused */
-#define LINE_MAX_CHARS 1024u
-#define TOKEN_MAX_CHARS 64u
-#define POLL_SLICE_MS 100     /* a signal between the flag check and poll() is seen this late at most */
+#define POLL_SLICE_MS 100      /* a signal between the flag check and poll() is seen this late at most */
 #define NS_PER_S 1000000000LL
 
 typedef enum { BUS_NONE = 0, BUS_UDP, BUS_SOCKETCAN } bus_kind_t;
@@ -55,13 +60,10 @@ typedef struct {
     uint32_t local_port;
     uint32_t peer_port;
     const char *ifname;
-    const char *params_file;
-    const char *lut_file;
+    const char *store_file;
     int free_run;
     int64_t idle_timeout_ns;
     uint32_t max_ticks; /* 0 = no limit */
-    int have_params_crc;
-    uint32_t params_crc;
 } options_t;
 
 typedef struct {
@@ -73,8 +75,9 @@ typedef struct {
 
 /* Everything large is static: the state, the table and the receive buffer never sit on the stack. */
 static mrs_node_t node;
-static mrs_lut_t lut_file_table;
+static mrs_lut_t lut;
 static mrs_params_t params;
+static uint8_t store_image[MRS_STORE_SECTOR_SIZE]; /* the file, at most one flash sector */
 static uint8_t rx_buffer[RECV_BUFFER_SIZE];
 static volatile sig_atomic_t stop_requested;
 
@@ -86,9 +89,8 @@ static void on_signal(int signo)
 
 static void usage(void)
 {
-    fprintf(stderr,
-            "usage: mrseat-node --bus udp:LOCAL_PORT:PEER_PORT | --bus socketcan:IFNAME --params FILE [--lut FILE]\n"
-            "                   [--free-run] [--idle-timeout S] [--max-ticks N] [--params-crc HEX]\n");
+    fprintf(stderr, "usage: mrseat-node --bus udp:LOCAL_PORT:PEER_PORT | --bus socketcan:IFNAME --store FILE\n"
+                    "                   [--free-run] [--idle-timeout S] [--max-ticks N]\n");
 }
 
 static int64_t now_ns(void)
@@ -117,47 +119,6 @@ static int parse_u32(const char *text, int base, uint32_t max, uint32_t *out)
     return 0;
 }
 
-/* A float32 that is all of text: 0, -1 when it does not parse, 1 when it overflows float32. "nan" and "inf"
- * written as such parse (the core refuses them: the loader only reads). */
-static int parse_f32(const char *text, float *out)
-{
-    char *end = NULL;
-    float value;
-    if (text == NULL || text[0] == '\0') {
-        return -1;
-    }
-    errno = 0;
-    value = strtof(text, &end);
-    if (end == text || *end != '\0') {
-        return -1;
-    }
-    if (errno == ERANGE && (value > 1.0f || value < -1.0f)) {
-        return 1;
-    }
-    *out = value;
-    return 0;
-}
-
-/* A signed integer in base 10 that is all of text, in [lo, hi]. 1 = parses but outside [lo, hi]. */
-static int parse_long(const char *text, long lo, long hi, long *out)
-{
-    char *end = NULL;
-    long value;
-    if (text == NULL || text[0] == '\0') {
-        return -1;
-    }
-    errno = 0;
-    value = strtol(text, &end, 10);
-    if (end == text || *end != '\0') {
-        return -1;
-    }
-    if (errno == ERANGE || value < lo || value > hi) {
-        return 1;
-    }
-    *out = value;
-    return 0;
-}
-
 /* Seconds as a positive number up to a million (so the nanoseconds fit an int64). */
 static int parse_seconds(const char *text, int64_t *out_ns)
 {
@@ -175,308 +136,53 @@ static int parse_seconds(const char *text, int64_t *out_ns)
     return (*out_ns > 0) ? 0 : -1;
 }
 
-/* ------------------------------------------------------------------ tokens */
+/* ------------------------------------------------------------------ --store FILE */
 
-/* The next whitespace-separated token of a line, terminated in place; NULL at the end of the line. */
-static char *next_token(char **cursor)
+/* The file into store_image, then mrs_store_load into params, *params_crc and lut. 0, or -1 after the message. */
+static int load_store(const char *path, uint32_t *params_crc)
 {
-    char *p = *cursor;
-    char *start;
-    while (*p != '\0' && isspace((unsigned char)*p)) {
-        p++;
-    }
-    if (*p == '\0') {
-        *cursor = p;
-        return NULL;
-    }
-    start = p;
-    while (*p != '\0' && !isspace((unsigned char)*p)) {
-        p++;
-    }
-    if (*p != '\0') {
-        *p = '\0';
-        p++;
-    }
-    *cursor = p;
-    return start;
-}
-
-/* One line into buf; 1 = a line, 0 = end of file, -1 = longer than the buffer. */
-static int read_line(FILE *f, char *buf, size_t size)
-{
-    size_t len;
-    if (fgets(buf, (int)size, f) == NULL) {
-        return 0;
-    }
-    len = strlen(buf);
-    if (len + 1u == size && buf[len - 1u] != '\n' && !feof(f)) {
-        return -1;
-    }
-    return 1;
-}
-
-/* ------------------------------------------------------------------ --params FILE */
-
-/* Start from the defaults; every `NAME VALUE` line sets one field as written. A value outside the
- * parameter's [min, max] is kept (mrs_init then starts in FAULT with MRS_FAULT_PARAM: the defined safe
- * state) with a warning; what cannot be read at all is refused. 0, or -1 after the message. */
-static int load_params(const char *path, mrs_params_t *p)
-{
-    char line[LINE_MAX_CHARS];
-    char upper[TOKEN_MAX_CHARS];
-    unsigned int lineno = 0u;
-    int status = 0;
-    int got;
-    FILE *f = fopen(path, "r");
+    size_t size;
+    int extra;
+    mrs_store_status_t status;
+    uint16_t bad;
+    FILE *f = fopen(path, "rb");
     if (f == NULL) {
         fprintf(stderr, "%s: cannot open: %s\n", path, strerror(errno));
         return -1;
     }
-    mrs_params_defaults(p);
-    while (status == 0 && (got = read_line(f, line, sizeof line)) != 0) {
-        char *cursor = line;
-        char *hash;
-        const char *name;
-        const char *value;
-        const mrs_param_meta_t *meta;
-        float as_float = 0.0f;
-        int index;
-        lineno++;
-        if (got < 0) {
-            fprintf(stderr, "%s:%u: line longer than %u characters\n", path, lineno, LINE_MAX_CHARS - 2u);
-            status = -1;
-            break;
-        }
-        hash = strchr(line, '#');
-        if (hash != NULL) {
-            *hash = '\0';
-        }
-        name = next_token(&cursor);
-        if (name == NULL) {
-            continue; /* blank or comment */
-        }
-        value = next_token(&cursor);
-        if (value == NULL) {
-            fprintf(stderr, "%s:%u: %s: missing value\n", path, lineno, name);
-            status = -1;
-            break;
-        }
-        if (next_token(&cursor) != NULL) {
-            fprintf(stderr, "%s:%u: %s: trailing text after the value\n", path, lineno, name);
-            status = -1;
-            break;
-        }
-        /* the table's names are upper snake case; either case is accepted */
-        index = -1;
-        if (strlen(name) < sizeof upper) {
-            size_t k;
-            for (k = 0u; name[k] != '\0'; k++) {
-                upper[k] = (char)toupper((unsigned char)name[k]);
-            }
-            upper[k] = '\0';
-            index = mrs_param_find(upper);
-        }
-        if (index < 0 || index >= (int)MRS_PARAM_COUNT) {
-            fprintf(stderr, "%s:%u: unknown parameter %s\n", path, lineno, name);
-            status = -1;
-            break;
-        }
-        meta = &MRS_PARAM_META[index];
-        if (meta->type == (uint8_t)MRS_PARAM_F32 && (size_t)meta->offset + sizeof(float) <= sizeof *p) {
-            const int parsed = parse_f32(value, &as_float);
-            if (parsed != 0) {
-                fprintf(stderr, "%s:%u: %s: '%s' %s\n", path, lineno, meta->name, value,
-                        parsed > 0 ? "does not fit a float32" : "is not a float32 number");
-                status = -1;
-                break;
-            }
-            memcpy((unsigned char *)p + meta->offset, &as_float, sizeof as_float);
-        } else if ((meta->type == (uint8_t)MRS_PARAM_U16 && (size_t)meta->offset + sizeof(uint16_t) <= sizeof *p) ||
-                   (meta->type == (uint8_t)MRS_PARAM_U8 && (size_t)meta->offset + sizeof(uint8_t) <= sizeof *p)) {
-            const int is_u8 = meta->type == (uint8_t)MRS_PARAM_U8;
-            long number = 0;
-            const int parsed = parse_long(value, 0L, is_u8 ? 0xFFL : 0xFFFFL, &number);
-            if (parsed < 0) {
-                fprintf(stderr, "%s:%u: %s: '%s' is not an integer\n", path, lineno, meta->name, value);
-                status = -1;
-                break;
-            }
-            if (parsed > 0) {
-                fprintf(stderr, "%s:%u: %s: %s does not fit a %s\n", path, lineno, meta->name, value,
-                        is_u8 ? "uint8_t" : "uint16_t");
-                status = -1;
-                break;
-            }
-            if (is_u8) {
-                const uint8_t v8 = (uint8_t)number;
-                memcpy((unsigned char *)p + meta->offset, &v8, sizeof v8);
-            } else {
-                const uint16_t v16 = (uint16_t)number;
-                memcpy((unsigned char *)p + meta->offset, &v16, sizeof v16);
-            }
-            as_float = (float)number;
-        } else {
-            fprintf(stderr, "%s:%u: %s: parameter table entry of unknown type %u\n", path, lineno, meta->name,
-                    (unsigned int)meta->type);
-            status = -1;
-            break;
-        }
-        if (!(as_float >= meta->min && as_float <= meta->max)) {
-            fprintf(stderr, "%s:%u: %s=%s outside [%g, %g]: the core will fault\n", path, lineno, meta->name, value,
-                    (double)meta->min, (double)meta->max);
-        }
-    }
-    if (status == 0 && ferror(f)) {
+    size = fread(store_image, 1u, sizeof store_image, f);
+    extra = fgetc(f);
+    if (ferror(f)) {
         fprintf(stderr, "%s: read error\n", path);
-        status = -1;
+        (void)fclose(f);
+        return -1;
     }
     (void)fclose(f);
-    return status;
-}
-
-/* ------------------------------------------------------------------ --lut FILE */
-
-/* Whitespace-separated tokens over lines, with the line number of the last one read. */
-typedef struct {
-    FILE *f;
-    unsigned int line;
-} token_reader_t;
-
-/* 1 = a token in buf, 0 = end of file, -1 = a token longer than the buffer. */
-static int read_token(token_reader_t *r, char *buf, size_t size)
-{
-    size_t len = 0u;
-    int c = fgetc(r->f);
-    while (c != EOF && isspace(c)) {
-        if (c == '\n') {
-            r->line++;
-        }
-        c = fgetc(r->f);
-    }
-    if (c == EOF) {
-        return 0;
-    }
-    while (c != EOF && !isspace(c)) {
-        if (len + 1u >= size) {
-            buf[len] = '\0';
-            return -1;
-        }
-        buf[len] = (char)c;
-        len++;
-        c = fgetc(r->f);
-    }
-    buf[len] = '\0';
-    if (c != EOF) {
-        (void)ungetc(c, r->f); /* the newline is counted with the next token */
-    }
-    return 1;
-}
-
-/* First line `n_v n_m v0_min_m_s v0_step_m_s mass_min_kg mass_step_kg crc_hex`, then n_v * n_m currents
- * in the order of mrs_lut_t.current_A (row-major, index iv * n_m + im). The CRC is kept as written: the core
- * checks the table (a wrong one starts in FAULT with MRS_FAULT_LUT). 0, or -1 after the message. */
-static int load_lut(const char *path, mrs_lut_t *lut)
-{
-    static const char *const header_names[7] = {"n_v", "n_m", "v0_min_m_s", "v0_step_m_s", "mass_min_kg",
-                                                 "mass_step_kg", "crc_hex"};
-    char line[LINE_MAX_CHARS];
-    char token[TOKEN_MAX_CHARS];
-    char *fields[7];
-    char *cursor = line;
-    token_reader_t reader;
-    uint32_t n_v = 0u;
-    uint32_t n_m = 0u;
-    uint32_t count;
-    uint32_t k;
-    uint32_t crc = 0u;
-    float axes[4];
-    int got;
-    int status = 0;
-    FILE *f = fopen(path, "r");
-    if (f == NULL) {
-        fprintf(stderr, "%s: cannot open: %s\n", path, strerror(errno));
+    if (extra != EOF) {
+        fprintf(stderr, "%s: larger than the store sector (%u bytes): not a store image\n", path,
+                (unsigned int)MRS_STORE_SECTOR_SIZE);
         return -1;
     }
-    memset(lut, 0, sizeof *lut);
-    got = read_line(f, line, sizeof line);
-    if (got <= 0) {
-        fprintf(stderr, "%s:1: %s\n", path, got == 0 ? "empty file: expected the header line" : "header line too long");
-        (void)fclose(f);
+    status = mrs_store_load(store_image, (uint32_t)size, &params, params_crc, &lut);
+    if (status == MRS_STORE_EMPTY) {
+        fprintf(stderr, "%s: erased store image: running on the generated defaults and table\n", path);
+    } else if (status != MRS_STORE_OK) {
+        fprintf(stderr, "%s: store image refused by mrs_store_load: %s (write it with mrseat.link.store)\n", path,
+                mrs_store_status_name(status));
         return -1;
     }
-    for (k = 0u; k < 7u; k++) {
-        fields[k] = next_token(&cursor);
-        if (fields[k] == NULL) {
-            fprintf(stderr, "%s:1: header: missing %s (expected n_v n_m v0_min_m_s v0_step_m_s mass_min_kg "
-                            "mass_step_kg crc_hex)\n", path, header_names[k]);
-            (void)fclose(f);
-            return -1;
-        }
+    bad = mrs_params_check(&params);
+    if (bad != 0u) {
+        const mrs_param_meta_t *meta = &MRS_PARAM_META[bad - 1u];
+        float value = 0.0f;
+        (void)mrs_param_get(&params, (uint16_t)(bad - 1u), &value);
+        fprintf(stderr, "%s: %s=%g outside [%g, %g]: the core will fault\n", path, meta->name, (double)value,
+                (double)meta->min, (double)meta->max);
     }
-    if (next_token(&cursor) != NULL) {
-        fprintf(stderr, "%s:1: header: trailing text after crc_hex\n", path);
-        (void)fclose(f);
-        return -1;
+    if (mrs_lut_valid(&lut) == 0) {
+        fprintf(stderr, "%s: the lookup table is invalid (size, value or CRC): the core will fault\n", path);
     }
-    if (parse_u32(fields[0], 10, 0xFFFFu, &n_v) != 0 || parse_u32(fields[1], 10, 0xFFFFu, &n_m) != 0) {
-        fprintf(stderr, "%s:1: header: n_v and n_m must be unsigned integers, got '%s' '%s'\n", path, fields[0],
-                fields[1]);
-        (void)fclose(f);
-        return -1;
-    }
-    if (n_v > MRS_LUT_MAX_V || n_m > MRS_LUT_MAX_M) {
-        fprintf(stderr, "%s:1: header: %" PRIu32 " x %" PRIu32 " is larger than the table's %u x %u "
-                        "(MRS_LUT_MAX_V x MRS_LUT_MAX_M)\n", path, n_v, n_m, (unsigned int)MRS_LUT_MAX_V,
-                (unsigned int)MRS_LUT_MAX_M);
-        (void)fclose(f);
-        return -1;
-    }
-    for (k = 0u; k < 4u; k++) {
-        if (parse_f32(fields[2u + k], &axes[k]) != 0) {
-            fprintf(stderr, "%s:1: header: %s '%s' is not a float32 number\n", path, header_names[2u + k],
-                    fields[2u + k]);
-            (void)fclose(f);
-            return -1;
-        }
-    }
-    if (parse_u32(fields[6], 16, 0xFFFFFFFFu, &crc) != 0) {
-        fprintf(stderr, "%s:1: header: crc_hex '%s' is not a 32-bit hexadecimal number\n", path, fields[6]);
-        (void)fclose(f);
-        return -1;
-    }
-    lut->n_v = (uint16_t)n_v;
-    lut->n_m = (uint16_t)n_m;
-    lut->v0_min_m_s = axes[0];
-    lut->v0_step_m_s = axes[1];
-    lut->mass_min_kg = axes[2];
-    lut->mass_step_kg = axes[3];
-    lut->crc = crc;
-    count = n_v * n_m;
-    reader.f = f;
-    reader.line = 2u; /* the header's newline was read with it */
-    for (k = 0u; k < count && status == 0; k++) {
-        got = read_token(&reader, token, sizeof token);
-        if (got == 0) {
-            fprintf(stderr, "%s:%u: %" PRIu32 " values expected (n_v x n_m), found %" PRIu32 "\n", path,
-                    reader.line, count, k);
-            status = -1;
-        } else if (got < 0 || parse_f32(token, &lut->current_A[k]) != 0) {
-            fprintf(stderr, "%s:%u: value %" PRIu32 ": '%s%s' is not a float32 number\n", path, reader.line, k,
-                    token, got < 0 ? "..." : "");
-            status = -1;
-        }
-    }
-    if (status == 0 && read_token(&reader, token, sizeof token) != 0) {
-        fprintf(stderr, "%s:%u: more than the %" PRIu32 " values of a %" PRIu32 " x %" PRIu32 " table\n", path,
-                reader.line, count, n_v, n_m);
-        status = -1;
-    }
-    if (status == 0 && ferror(f)) {
-        fprintf(stderr, "%s: read error\n", path);
-        status = -1;
-    }
-    (void)fclose(f);
-    return status;
+    return 0;
 }
 
 /* ------------------------------------------------------------------ command line */
@@ -527,9 +233,8 @@ static int parse_args(int argc, char **argv, options_t *opt)
             usage();
             exit(0);
         }
-        if (strcmp(arg, "--bus") != 0 && strcmp(arg, "--params") != 0 && strcmp(arg, "--lut") != 0 &&
-            strcmp(arg, "--idle-timeout") != 0 && strcmp(arg, "--max-ticks") != 0 &&
-            strcmp(arg, "--params-crc") != 0) {
+        if (strcmp(arg, "--bus") != 0 && strcmp(arg, "--store") != 0 && strcmp(arg, "--idle-timeout") != 0 &&
+            strcmp(arg, "--max-ticks") != 0) {
             fprintf(stderr, "mrseat-node: unknown option %s\n", arg);
             return -1;
         }
@@ -540,34 +245,28 @@ static int parse_args(int argc, char **argv, options_t *opt)
         i++;
         if (strcmp(arg, "--bus") == 0) {
             if (parse_bus(value, opt) != 0) {
-                fprintf(stderr, "mrseat-node: --bus %s: expected udp:LOCAL_PORT:PEER_PORT (ports 0..65535, peer "
-                                "1..65535) or socketcan:IFNAME\n", value);
+                fprintf(stderr,
+                        "mrseat-node: --bus %s: expected udp:LOCAL_PORT:PEER_PORT (ports 0..65535, peer "
+                        "1..65535) or socketcan:IFNAME\n",
+                        value);
                 return -1;
             }
-        } else if (strcmp(arg, "--params") == 0) {
-            opt->params_file = value;
-        } else if (strcmp(arg, "--lut") == 0) {
-            opt->lut_file = value;
+        } else if (strcmp(arg, "--store") == 0) {
+            opt->store_file = value;
         } else if (strcmp(arg, "--idle-timeout") == 0) {
             if (parse_seconds(value, &opt->idle_timeout_ns) != 0) {
                 fprintf(stderr, "mrseat-node: --idle-timeout %s: expected seconds in (0, 1e6]\n", value);
                 return -1;
             }
-        } else if (strcmp(arg, "--max-ticks") == 0) {
+        } else {
             if (parse_u32(value, 10, 0xFFFFFFFFu, &opt->max_ticks) != 0 || opt->max_ticks == 0u) {
                 fprintf(stderr, "mrseat-node: --max-ticks %s: expected an integer 1..4294967295\n", value);
                 return -1;
             }
-        } else {
-            if (parse_u32(value, 16, 0xFFFFFFFFu, &opt->params_crc) != 0) {
-                fprintf(stderr, "mrseat-node: --params-crc %s: expected a 32-bit hexadecimal number\n", value);
-                return -1;
-            }
-            opt->have_params_crc = 1;
         }
     }
-    if (opt->bus == BUS_NONE || opt->params_file == NULL) {
-        fprintf(stderr, "mrseat-node: --bus and --params are required\n");
+    if (opt->bus == BUS_NONE || opt->store_file == NULL) {
+        fprintf(stderr, "mrseat-node: --bus and --store are required\n");
         return -1;
     }
     return 0;
@@ -593,8 +292,7 @@ static int open_udp(bus_t *bus, const options_t *opt)
     local.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
     local.sin_port = htons((uint16_t)opt->local_port);
     if (bind(bus->fd, (const struct sockaddr *)&local, (socklen_t)sizeof local) != 0) {
-        fprintf(stderr, "mrseat-node: udp: cannot bind 127.0.0.1:%" PRIu32 ": %s\n", opt->local_port,
-                strerror(errno));
+        fprintf(stderr, "mrseat-node: udp: cannot bind 127.0.0.1:%" PRIu32 ": %s\n", opt->local_port, strerror(errno));
         (void)close(bus->fd);
         return -1;
     }
@@ -626,9 +324,10 @@ static int open_socketcan(bus_t *bus, const char *ifname)
     }
     index = if_nametoindex(ifname);
     if (index == 0u) {
-        fprintf(stderr, "mrseat-node: socketcan: no network interface '%s' (%s); a virtual one: "
-                        "ip link add dev %s type vcan && ip link set up %s\n", ifname, strerror(errno), ifname,
-                ifname);
+        fprintf(stderr,
+                "mrseat-node: socketcan: no network interface '%s' (%s); a virtual one: "
+                "ip link add dev %s type vcan && ip link set up %s\n",
+                ifname, strerror(errno), ifname, ifname);
         return -1;
     }
     bus->fd = socket(PF_CAN, SOCK_RAW, CAN_RAW);
@@ -712,8 +411,8 @@ static void bus_send(bus_t *bus, const mrs_frame_t *f)
     frame_to_wire(f, bus->kind, wire);
     for (attempt = 0; attempt < 3; attempt++) {
         if (bus->kind == BUS_UDP) {
-            sent = sendto(bus->fd, wire, sizeof wire, 0, (const struct sockaddr *)&bus->peer,
-                          (socklen_t)sizeof bus->peer);
+            sent =
+                sendto(bus->fd, wire, sizeof wire, 0, (const struct sockaddr *)&bus->peer, (socklen_t)sizeof bus->peer);
         } else {
             sent = write(bus->fd, wire, sizeof wire);
         }
@@ -767,7 +466,7 @@ static exit_reason_t run_lockstep(bus_t *bus, const options_t *opt, uint32_t *ba
             return EXIT_IDLE;
         }
         timeout_ms = (idle_left >= (int64_t)POLL_SLICE_MS * 1000000LL) ? POLL_SLICE_MS
-                                                                        : (int)((idle_left + 999999LL) / 1000000LL);
+                                                                       : (int)((idle_left + 999999LL) / 1000000LL);
         pfd.revents = 0;
         ready = poll(&pfd, 1u, timeout_ms);
         if (ready < 0) {
@@ -856,8 +555,7 @@ int main(int argc, char **argv)
     options_t opt;
     bus_t bus;
     struct sigaction action;
-    const mrs_lut_t *lut = &MRS_LUT;
-    uint32_t params_crc;
+    uint32_t params_crc = 0u;
     uint32_t bad_datagrams = 0u;
     exit_reason_t reason;
     mrs_node_stats_t st;
@@ -866,17 +564,10 @@ int main(int argc, char **argv)
         usage();
         return EXIT_USAGE;
     }
-    if (load_params(opt.params_file, &params) != 0) {
+    if (load_store(opt.store_file, &params_crc) != 0) {
         return EXIT_USAGE;
     }
-    if (opt.lut_file != NULL) {
-        if (load_lut(opt.lut_file, &lut_file_table) != 0) {
-            return EXIT_USAGE;
-        }
-        lut = &lut_file_table;
-    }
-    params_crc = opt.have_params_crc ? opt.params_crc : mrs_params_crc(&params);
-    mrs_node_init(&node, &params, params_crc, lut);
+    mrs_node_init(&node, &params, params_crc, &lut);
 
     memset(&bus, 0, sizeof bus);
     bus.fd = -1;

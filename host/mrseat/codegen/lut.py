@@ -21,15 +21,13 @@ into the generated C as a comment):
     generator = "mrseat.codegen.lut_seed"
 
 The firmware holds the table as mrs_lut_t (firmware/core/mrs_lut.h), row-major, index iv * n_m + im.
-Its crc field is `lut_crc`: CRC-32 (IEEE, mrs_crc32 / zlib.crc32) over n_v and n_m as little-endian
-u16, then v0_min, v0_step, mass_min, mass_step, then the n_v * n_m currents in row-major order, each
-as little-endian float32.
+Its crc field is mrseat.control.lut.lut_crc (the one definition, shared with the mirror): CRC-32 (mrs_crc32)
+over n_v and n_m as little-endian u16, then v0_min, v0_step, mass_min, mass_step, then the n_v * n_m currents
+in row-major order, each as little-endian float32.
 """
 from __future__ import annotations
 
 import math
-import struct
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -37,6 +35,7 @@ import numpy as np
 
 from .. import config as _config
 from ..config import load
+from ..control.lut import Lut
 
 TABLE_FILE = "controller/ttc_table.toml"
 MAX_V = 32  # MRS_LUT_MAX_V in firmware/core/mrs_lut.h
@@ -67,20 +66,17 @@ class TtcTable:
     def flat(self) -> list[float]:
         return [x for row in self.current_A for x in row]
 
+    def as_lut(self) -> Lut:
+        """The table as the firmware holds it (mrs_lut_t), with its CRC computed."""
+        return Lut.build(self.v0_min_m_s, self.v0_step_m_s, self.mass_min_kg, self.mass_step_kg, self.current_A)
+
     def crc(self) -> int:
-        return lut_crc(self)
+        """The mrs_lut_t crc field (mrseat.control.lut.lut_crc)."""
+        return self.as_lut().crc
 
 
 def _f32(x: float) -> float:
     return float(np.float32(x))
-
-
-def lut_crc(table: TtcTable) -> int:
-    """The mrs_lut_t crc field (see the module docstring for exactly what is hashed)."""
-    head = struct.pack("<HH", table.n_v, table.n_m)
-    grid = struct.pack("<4f", table.v0_min_m_s, table.v0_step_m_s, table.mass_min_kg, table.mass_step_kg)
-    flat = table.flat()
-    return zlib.crc32(head + grid + struct.pack(f"<{len(flat)}f", *flat))
 
 
 def parse_table(data: dict, file: str) -> TtcTable:

@@ -9,7 +9,6 @@ from __future__ import annotations
 import math
 import struct
 import tomllib
-import zlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -17,6 +16,7 @@ from typing import Any
 import numpy as np
 
 from ..config import config_dir as _default_config_dir
+from ..paramschema import crc32
 
 F32 = np.float32
 MAX_V = 32  # MRS_LUT_MAX_V
@@ -57,7 +57,10 @@ class Lut:
         if grid.ndim != 2:
             raise ValueError("current_A must be a 2-D array (n_v, n_m)")
         n_v, n_m = grid.shape
-        lut = cls(n_v, n_m, v0_min_m_s, v0_step_m_s, mass_min_kg, mass_step_kg, grid.reshape(-1), 0)
+        with np.errstate(all="ignore"):  # as __post_init__: an overflow to inf is the caller's to find (lut_valid)
+            v0_min, v0_step = F32(v0_min_m_s), F32(v0_step_m_s)
+            mass_min, mass_step = F32(mass_min_kg), F32(mass_step_kg)
+        lut = cls(n_v, n_m, v0_min, v0_step, mass_min, mass_step, grid.reshape(-1), 0)
         if crc is None:
             crc = lut_crc(lut)
         object.__setattr__(lut, "crc", int(crc) & 0xFFFFFFFF)
@@ -96,16 +99,13 @@ def _is_finite(x: np.float32) -> bool:
 
 
 def lut_crc(lut: Lut) -> int:
-    """The CRC mrs_lut_valid computes: zlib CRC-32 over n_v, n_m (u16 LE), the four axis floats and
-    the n_v * n_m currents (f32 LE), in that order."""
+    """The CRC mrs_lut_valid computes, and codegen writes into MRS_LUT (the one definition): mrs_crc32 over
+    n_v, n_m (u16 LE), the four axis floats and the n_v * n_m currents (f32 LE), in that order."""
     n = lut.n_v * lut.n_m
     head = struct.pack("<HH", lut.n_v, lut.n_m)
     axes = np.array([lut.v0_min_m_s, lut.v0_step_m_s, lut.mass_min_kg, lut.mass_step_kg], dtype="<f4")
     body = np.asarray(lut.current_A[:n], dtype="<f4")
-    crc = zlib.crc32(head)
-    crc = zlib.crc32(axes.tobytes(), crc)
-    crc = zlib.crc32(body.tobytes(), crc)
-    return crc & 0xFFFFFFFF
+    return crc32(head + axes.tobytes() + body.tobytes())
 
 
 def lut_valid(lut: Lut | None) -> bool:

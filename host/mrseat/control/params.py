@@ -1,75 +1,31 @@
 """Controller parameters: mirror of firmware/core/mrs_params.h (mrs_params_t, mrs_params_check,
-mrs_params_crc); keep the two in step.
+mrs_params_crc, mrs_crc32); keep the two in step.
 
-The fields are those of config/params.toml in lower case. f32 parameters are numpy.float32, u8/u16
-parameters Python ints. The table order (that of config/params.toml, and of the C struct) is the
-order of FIELDS. Only the defaults and ranges are read here; validating the file itself (names,
-types, defaults inside [min, max]) belongs to mrseat.codegen, which this module must not import.
+The fields are those of config/params.toml in lower case, in its order (the table order): FIELDS and the
+fields of Params come from mrseat.control.params_gen, which `mrseat codegen` writes from the same rows as
+the C struct. f32 parameters are numpy.float32, u8/u16 parameters Python ints. The rows of a config
+directory (defaults, ranges) are read by the one loader, mrseat.paramschema.load_params, which checks every
+row when the file is read.
 """
 from __future__ import annotations
 
-import tomllib
-import zlib
 from dataclasses import dataclass, fields
 from pathlib import Path
 from typing import Any, Iterable, Mapping, Sequence
 
 import numpy as np
 
-from ..config import config_dir as _default_config_dir
+from ..config import ConfigError
+from ..paramschema import Param, crc32, load_params, params_path
+from .params_gen import FIELDS, ParamsFields
+
+__all__ = ["FIELDS", "FIELD_TYPES", "ParamMeta", "Params", "check", "crc32", "defaults_from", "field_names",
+           "load_defaults", "load_metadata", "params_crc"]
 
 F32 = np.float32
-
-# (field, C type) in the order of mrs_params_t, which is also the order of config/params.toml.
-FIELDS: tuple[tuple[str, str], ...] = (
-    ("ctl_rate_hz", "f32"),
-    ("ctl_scheme", "u8"),
-    ("ctl_stroke_m", "f32"),
-    ("ctl_seat_mass_kg", "f32"),
-    ("ctl_fixed_a", "f32"),
-    ("ctl_armed_a", "f32"),
-    ("ff_g1", "f32"),
-    ("ff_g2", "f32"),
-    ("ff_limit_n", "f32"),
-    ("mr_fv_quad", "f32"),
-    ("mr_fv_lin", "f32"),
-    ("mr_fmr_quad", "f32"),
-    ("mr_fmr_lin", "f32"),
-    ("mr_preload_n", "f32"),
-    ("imp_accel_ms2", "f32"),
-    ("imp_rate_ms", "f32"),
-    ("imp_hold", "u8"),
-    ("est_ff_ms2", "f32"),
-    ("est_ff_min_s", "f32"),
-    ("est_ff_gain", "f32"),
-    ("est_ff_hc_j", "f32"),
-    ("est_rate_alpha", "f32"),
-    ("est_mass_kg", "f32"),
-    ("est_onset_gain", "f32"),
-    ("ttc_rate_n_s", "f32"),
-    ("ttc_mass_meas", "u8"),
-    ("ttc_min_left_m", "f32"),
-    ("cur_kp", "f32"),
-    ("cur_ki", "f32"),
-    ("cur_max_a", "f32"),
-    ("cur_slew_a_s", "f32"),
-    ("cur_r_ohm", "f32"),
-    ("cur_vbus_v", "f32"),
-    ("set_rate_ms", "f32"),
-    ("set_ticks", "u16"),
-    ("fs_mode", "u8"),
-    ("fs_fallback_a", "f32"),
-    ("fs_stale_ticks", "u16"),
-    ("fs_frozen_ticks", "u16"),
-    ("fs_moving_n", "f32"),
-    ("sns_load_max_n", "f32"),
-    ("sns_stroke_max_m", "f32"),
-    ("sns_acc_max_ms2", "f32"),
-    ("sns_cur_max_a", "f32"),
-    ("veh_sink_max_ms", "f32"),
-    ("veh_timeout", "u16"),
-)
 FIELD_TYPES: dict[str, str] = dict(FIELDS)
+# A row of the table: name, type, default, min, max (and unit, doc), as checked by mrseat.paramschema.
+ParamMeta = Param
 _INT_LIMITS = {"u8": 0xFF, "u16": 0xFFFF}
 
 
@@ -88,55 +44,8 @@ def _field_value(name: str, ctype: str, value: Any):
 
 
 @dataclass(frozen=True)
-class Params:
-    """mrs_params_t: one field per parameter, float32 for f32 and int for u8/u16."""
-
-    ctl_rate_hz: np.float32
-    ctl_scheme: int
-    ctl_stroke_m: np.float32
-    ctl_seat_mass_kg: np.float32
-    ctl_fixed_a: np.float32
-    ctl_armed_a: np.float32
-    ff_g1: np.float32
-    ff_g2: np.float32
-    ff_limit_n: np.float32
-    mr_fv_quad: np.float32
-    mr_fv_lin: np.float32
-    mr_fmr_quad: np.float32
-    mr_fmr_lin: np.float32
-    mr_preload_n: np.float32
-    imp_accel_ms2: np.float32
-    imp_rate_ms: np.float32
-    imp_hold: int
-    est_ff_ms2: np.float32
-    est_ff_min_s: np.float32
-    est_ff_gain: np.float32
-    est_ff_hc_j: np.float32
-    est_rate_alpha: np.float32
-    est_mass_kg: np.float32
-    est_onset_gain: np.float32
-    ttc_rate_n_s: np.float32
-    ttc_mass_meas: int
-    ttc_min_left_m: np.float32
-    cur_kp: np.float32
-    cur_ki: np.float32
-    cur_max_a: np.float32
-    cur_slew_a_s: np.float32
-    cur_r_ohm: np.float32
-    cur_vbus_v: np.float32
-    set_rate_ms: np.float32
-    set_ticks: int
-    fs_mode: int
-    fs_fallback_a: np.float32
-    fs_stale_ticks: int
-    fs_frozen_ticks: int
-    fs_moving_n: np.float32
-    sns_load_max_n: np.float32
-    sns_stroke_max_m: np.float32
-    sns_acc_max_ms2: np.float32
-    sns_cur_max_a: np.float32
-    veh_sink_max_ms: np.float32
-    veh_timeout: int
+class Params(ParamsFields):
+    """mrs_params_t: one field per parameter (params_gen.ParamsFields), float32 for f32 and int for u8/u16."""
 
     def __post_init__(self):
         for name, ctype in FIELDS:
@@ -176,29 +85,21 @@ class Params:
         return F32(getattr(self, name.lower()))
 
 
-@dataclass(frozen=True)
-class ParamMeta:
-    """One row of MRS_PARAM_META: upper-case name, type, default, min, max (as in params.toml)."""
-
-    name: str
-    type: str
-    default: float
-    min: float
-    max: float
-
-
-def _params_file(config_dir: str | Path | None) -> Path:
-    base = Path(config_dir) if config_dir is not None else _default_config_dir()
-    return base / "params.toml"
-
-
-def load_metadata(config_dir: str | Path | None = None) -> list[ParamMeta]:
-    """The rows of config/params.toml in table order (no validation beyond what is read)."""
-    path = _params_file(config_dir)
-    with open(path, "rb") as handle:
-        table = tomllib.load(handle)
-    return [ParamMeta(name, str(row["type"]), row["default"], row["min"], row["max"])
-            for name, row in table.items()]
+def load_metadata(config_dir: str | Path | None = None) -> list[Param]:
+    """The rows of <config>/params.toml in table order, checked (mrseat.paramschema.load_params). ConfigError
+    when the file is bad, or when its parameters are not the fields this mirror was generated for
+    (params_gen.py is stale: run `mrseat codegen`)."""
+    rows = list(load_params(config_dir))
+    found = tuple((row.field, row.type) for row in rows)
+    if found != FIELDS:
+        k = next(i for i in range(max(len(found), len(FIELDS)))
+                 if i >= len(found) or i >= len(FIELDS) or found[i] != FIELDS[i])
+        got = f"{found[k][0].upper()} ({found[k][1]})" if k < len(found) else "the end of the file"
+        want = f"{FIELDS[k][0].upper()} ({FIELDS[k][1]})" if k < len(FIELDS) else "no more parameters"
+        raise ConfigError(params_path(config_dir), f"[{found[k][0].upper()}]" if k < len(found) else "<file>",
+                          f"parameter {k} is {got} but the mirror (host/mrseat/control/params_gen.py) has {want}: "
+                          "run `mrseat codegen` after changing the parameter list")
+    return rows
 
 
 def load_defaults(config_dir: str | Path | None = None) -> Params:
@@ -239,13 +140,13 @@ def check(params: Params, metadata: Sequence[Any]) -> int:
 
 
 def params_crc(params: Params, order: Sequence[Any] | None = None) -> int:
-    """mrs_params_crc: CRC-32 (zlib) over each value as little-endian float32 bytes, in table order.
+    """mrs_params_crc: CRC-32 (mrs_crc32) over each value as little-endian float32 bytes, in table order.
 
     order: the table order as names (either case) or metadata entries; None = FIELDS order, which
     is that of config/params.toml."""
     names = [name for name, _ in FIELDS] if order is None else [_name(entry) for entry in order]
     data = np.array([params.value_f32(name) for name in names], dtype="<f4").tobytes()
-    return zlib.crc32(data) & 0xFFFFFFFF
+    return crc32(data)
 
 
 def field_names() -> list[str]:

@@ -19,15 +19,18 @@ SECTOR_ADDR, SECTOR_SIZE bytes). The host writes the image of that sector: under
     ..      4          image CRC: CRC-32 over every byte before it
 
 The CRC-32 is that of mrs_crc32: IEEE 802.3, reflected, init and xorout 0xFFFFFFFF, in zlib's convention
-(mrs_crc32(crc, data, n) == zlib.crc32(data, crc)), so zlib.crc32 is used throughout.
+(mrs_crc32(crc, data, n) == zlib.crc32(data, crc)): the host's one implementation, mrseat.paramschema.crc32.
 
-The table order and names are those of config/params.toml (load_metadata), from which the firmware's
-MRS_PARAM_META is generated; ``config`` everywhere is a config directory (None = mrseat.config.config_dir()).
+This image is the one persisted form of a parameter set and table: the board's flash sector, QEMU's loader
+file and the host executable's ``mrseat-node --store FILE`` (write_store_file) all read it with mrs_store_load.
+
+The table order and names are those of config/params.toml (load_metadata, the one checked loader), from which
+the firmware's MRS_PARAM_META is generated; ``config`` everywhere is a config directory (None =
+mrseat.config.config_dir()).
 """
 from __future__ import annotations
 
 import struct
-import zlib
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -36,7 +39,7 @@ from typing import Any
 import numpy as np
 
 from ..control.lut import MAX_M, MAX_V, Lut
-from ..control.params import ParamMeta, Params, defaults_from, load_metadata, params_crc
+from ..control.params import ParamMeta, Params, crc32, defaults_from, load_metadata, params_crc
 
 SECTOR_ADDR = 0x080E0000  # MRS_STORE_SECTOR_ADDR: STM32F405 flash sector 11
 SECTOR_SIZE = 0x20000  # MRS_STORE_SECTOR_SIZE: 128 KB
@@ -81,11 +84,6 @@ class StoreLoad:
 
 # ---------------------------------------------------------------------------------------- helpers
 
-def crc32(data: bytes, crc: int = 0) -> int:
-    """mrs_crc32(crc, data, len(data))."""
-    return zlib.crc32(data, crc) & 0xFFFFFFFF
-
-
 def _metadata(config: str | Path | None) -> list[ParamMeta]:
     return load_metadata(config)
 
@@ -111,6 +109,13 @@ def store_size(n_v: int, n_m: int, n_params: int | None = None, config: str | Pa
 def seal(body: bytes) -> bytes:
     """body followed by its image CRC (little-endian): re-seal an image edited on purpose (fault injection)."""
     return bytes(body) + struct.pack("<I", crc32(body))
+
+
+def write_store_file(path: str | Path, params: Params, lut: Lut, config: str | Path | None = None) -> Path:
+    """Write the store image of params and lut to path (content only, as mrseat-node --store reads it)."""
+    path = Path(path)
+    path.write_bytes(store_image(params, lut, config))
+    return path
 
 
 def pad(image: bytes, size: int = SECTOR_SIZE) -> bytes:
