@@ -4,7 +4,6 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from ..physics.absorber import DEVICES
 from .common import PLOT_SUFFIXES, emit_json, output_file
 
 
@@ -12,7 +11,8 @@ def register(verbs) -> None:
     verbs.group("absorber", help="absorber models")
     c = verbs.add_to("absorber", "curves", cmd_curves,
                      help="force against velocity, 0-5.5 A, for each absorber model")
-    c.add_argument("--device", default="built", choices=DEVICES)
+    c.add_argument("--device", default="built", metavar="NAME",
+                   help="a device file of config/absorbers/ (default built)")
     c.add_argument("--out", required=True, metavar="FILE", help=f"the plot ({', '.join(PLOT_SUFFIXES)})")
     c.add_argument("--config", metavar="DIR", type=Path)
 

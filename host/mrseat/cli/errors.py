@@ -2,9 +2,10 @@
 a resource the run needs is not there (an emulator, a bus) -> exit 3. Never a traceback unless asked for.
 
 Every exception a verb may raise on bad input or a failed environment is mapped here, by class, to its exit status
-and a label (`mrseat VERB: LABEL: message`). Layers below the CLI raise their own classes (ConfigError, InputError,
-...) and know nothing of exit codes; a plugin (the SIL bench of hil/) adds its classes with `register`. An exception that is not
-mapped is a bug: it exits 1 as an internal error and says how to get the traceback (--debug or MRSEAT_DEBUG=1).
+and a label (`mrseat VERB: LABEL: message`). Layers below the CLI raise their own classes (ConfigError,
+InputError, ...) and know nothing of exit codes; a plugin (the SIL bench of hil/) adds its classes with `register`.
+An exception that is not mapped is a bug: it exits 1 as an internal error and says how to get the traceback
+(--debug or MRSEAT_DEBUG=1).
 """
 from __future__ import annotations
 

@@ -20,7 +20,7 @@ import argparse
 from pathlib import Path
 
 from ..link.mavlink import DEFAULT_TIMEOUT_S, NAME_MAX, ParamLink
-from ..link.param_files import ParamsInputError, parse_number, diff_values, read_values, short
+from ..link.param_files import ParamsInputError, diff_values, parse_number, read_values, short
 from .common import emit_json, number
 
 VERBS = {"list": "every parameter on the device", "get": "one parameter",

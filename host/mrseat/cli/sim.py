@@ -8,8 +8,7 @@ from pathlib import Path
 from ..analysis.controllers import CONTROLLERS
 from ..analysis.firmware import SCHEMES
 from ..control.impl import IMPLS
-from ..physics.absorber import ABSORBER_MODELS, DEVICES
-from ..physics.occupant import OCCUPANTS
+from ..physics.absorber import ABSORBER_MODELS
 from ..physics.scenarios import SCENARIOS
 from ..units import INCH
 from .common import PLOT_SUFFIXES, json_text, output_file
@@ -28,14 +27,15 @@ def register(verbs) -> None:
     p.add_argument("--drop-height", type=float, metavar="M", help="drop-tower release height, m")
     p.add_argument("--pulse-g", type=float, metavar="G", help="floor pulse peak, g")
     p.add_argument("--pulse-dv", type=float, metavar="M_S", help="floor pulse velocity change, m/s")
-    p.add_argument("--occupant", choices=OCCUPANTS)
+    p.add_argument("--occupant", metavar="NAME", help="a file of config/occupants/ (shipped: 50th-male, "
+                   "50th-male-rigid, liu-50th, patil-50th, 5th-female, 95th-male)")
     p.add_argument("--controller", default="cslc", choices=(*CONTROLLERS, *FIRMWARE_ONLY),
                    help=f"ideal mode: {', '.join(CONTROLLERS)}; firmware mode: "
                         f"{', '.join(n for n in SCHEMES if n not in ('ttc-rc', 'ttc-cc'))} (ttc-rc/ttc-cc are taken "
                         "as ttc, the lookup)")
     p.add_argument("--current", type=float, metavar="A", help="coil current for --controller fixed-current")
     p.add_argument("--limit-load", type=float, metavar="N", help="override the limit load F_DL, N")
-    p.add_argument("--device", choices=DEVICES)
+    p.add_argument("--device", metavar="NAME", help="a device file of config/absorbers/ (shipped: built, study)")
     p.add_argument("--absorber-model", choices=ABSORBER_MODELS)
     p.add_argument("--mode", default="ideal", choices=("ideal", "firmware"))
     p.add_argument("--impl", choices=IMPLS, help="firmware mode: the controller implementation (default c)")

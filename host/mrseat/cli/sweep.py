@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..physics.absorber import ABSORBER_MODELS, DEVICES
-from ..physics.occupant import OCCUPANTS, load_occupant, scaled
+from ..physics.absorber import ABSORBER_MODELS, device_names
+from ..physics.occupant import load_occupant, occupant_names, scaled
 from ..units import INCH
 from .common import PLOT_SUFFIXES, json_text, output_file
 from .errors import UsageError
@@ -64,12 +64,13 @@ def register(verbs) -> None:
                         "form on --target-fraction of the stroke (default)")
     p.add_argument("--target-fraction", type=float, default=None, metavar="F",
                    help="with --yield closed-form: the stroke fraction to design for, (0, 1] (default 0.9)")
-    p.add_argument("--occupant", default="50th-male", choices=[o for o in OCCUPANTS if "rigid" not in o],
+    p.add_argument("--occupant", default="50th-male", metavar="NAME",
                    help="the compliant occupant scaled to each mass: only occupants of proposed or linear links "
                         "scale (of those shipped: 50th-male, 5th-female, 95th-male); others exit 2 (default 50th-male)")
     p.add_argument("--seat-mass", type=float, default=13.5, metavar="KG", help="seat pan mass, kg, (0, 100]")
     p.add_argument("--stroke", type=float, default=16 * INCH, metavar="M", help="usable stroke, m, (0, 2]")
-    p.add_argument("--device", default="study", choices=DEVICES)
+    p.add_argument("--device", default="study", metavar="NAME",
+                   help="a device file of config/absorbers/ (default study)")
     p.add_argument("--absorber-model", choices=ABSORBER_MODELS)
     p.add_argument("--workers", type=int, default=1, help="worker processes (default 1)")
     p.add_argument("--chunk", type=int, default=1000, help="drops whose energy terms are computed together")
@@ -103,6 +104,10 @@ def _inputs(args) -> dict:
     for flag, value, high in (("--seat-mass", args.seat_mass, 100.0), ("--stroke", args.stroke, 2.0)):
         if not (math.isfinite(value) and 0.0 < value <= high):
             raise SweepUsageError(f"{flag} {value!r}: must lie in (0, {high:g}]")
+    for flag, name, known in (("--occupant", args.occupant, occupant_names(args.config)),
+                              ("--device", args.device, device_names(args.config))):
+        if name not in known:
+            raise SweepUsageError(f"{flag} {name!r}: not one of {list(known)}")
     try:  # the sweep scales the occupant to each mass: only laws with a scaling rule (SPEC §2.4) can be swept
         scaled(load_occupant(args.occupant, args.config), np.array([MASS_RANGE_KG[1] / 2]))
     except ValueError as exc:
@@ -155,7 +160,7 @@ def write_csv(path: str | Path, per_drop: dict[str, np.ndarray]) -> Path:
     with path.open("w", newline="") as handle:
         writer = csv.writer(handle)
         writer.writerow(names)
-        for row in zip(*(per_drop[name] for name in names)):
+        for row in zip(*(per_drop[name] for name in names), strict=True):
             writer.writerow([str(bool(v)).lower() if isinstance(v, (bool, np.bool_)) else f"{v:.9g}" for v in row])
     return path
 
@@ -174,7 +179,7 @@ def plot_sweep(path: str | Path, record: dict) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     v0, mass = np.asarray(record["inputs"]["v0_m_s"]), np.asarray(record["inputs"]["body_mass_kg"])
     figure = Figure(figsize=(11, 8), layout="constrained")
-    for ax, (name, scale, label, level) in zip(figure.subplots(2, 2).ravel(), _MAPS):
+    for ax, (name, scale, label, level) in zip(figure.subplots(2, 2).ravel(), _MAPS, strict=True):
         values = np.asarray(record["per_drop"][name], dtype=float).reshape(v0.size, mass.size).T
         values = values / record["inputs"]["stroke_m"] if scale is None else values * scale
         mesh = ax.pcolormesh(v0, mass, values, shading="nearest")

@@ -2,8 +2,7 @@
 from __future__ import annotations
 
 import argparse
-from dataclasses import asdict
-from dataclasses import replace as dc_replace
+from dataclasses import asdict, replace as dc_replace
 from pathlib import Path
 
 from ..physics.scenarios import SCENARIOS

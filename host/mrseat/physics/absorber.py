@@ -15,10 +15,24 @@ from typing import Protocol
 
 import numpy as np
 
-from ..config import ConfigError, Section, load_named
+from ..config import ConfigError, Section, config_dir, load, load_named
 
 ABSORBER_MODELS = ("empirical", "bpm", "bpm-modified")
-DEVICES = ("built", "study")
+DEVICES = ("built", "study")  # the devices shipped in config/absorbers/; any device file there is accepted
+
+
+def device_names(config: Path | None = None) -> tuple[str, ...]:
+    """Every device of config/absorbers/: the files that describe a device (they name a default_model), so a device
+    written by `mrseat design pareto --write-device` or `mrseat identify absorber --write-device` is one too."""
+    folder = (config or config_dir()) / "absorbers"
+    names = []
+    for path in sorted(folder.glob("*.toml")):
+        try:
+            if load(path).has("default_model"):
+                names.append(path.stem)
+        except ConfigError:
+            names.append(path.stem)  # a broken device file is still a device: loading it says what is wrong
+    return tuple(names)
 
 
 class ForceLaw(Protocol):
@@ -228,8 +242,10 @@ def _empirical_from(section: Section) -> EmpiricalFit:
 
 def load_device(name: str = "built", model: str | None = None, config: Path | None = None) -> Device:
     """Load config/absorbers/<name>.toml and build the requested force law (default: the file's default_model)."""
-    if name not in DEVICES:
-        raise ConfigError("config/absorbers", "device", f"{name!r} is not one of {list(DEVICES)}")
+    known = device_names(config)
+    if name not in known:
+        raise ConfigError(f"{(config or config_dir()) / 'absorbers'}", "device",
+                          f"{name!r} is not a device file there; devices: {list(known)}")
     top = load_named(f"absorbers/{name}.toml", config)
     top.check_keys(["name", "description", "default_model", "tanh_sharpness_s_per_m", "empirical", "bpm", "coil",
                     "end_stop", "accumulator", "seal_friction"])

@@ -14,7 +14,7 @@ from typing import Any
 
 import numpy as np
 
-from ..config import ConfigError, Section, load_named
+from ..config import ConfigError, Section, config_dir, load_named
 from ..units import LB
 
 OCCUPANTS = ("50th-male", "50th-male-rigid", "liu-50th", "patil-50th", "5th-female", "95th-male")
@@ -162,9 +162,17 @@ class Occupant:
         return self.rigid_mass_kg if self.rigid else np.sum(self.masses_kg, axis=-1)
 
 
-def _occupant_path(name: str) -> str:
-    if name not in OCCUPANTS:
-        raise ConfigError("config/occupants", "occupant", f"{name!r} is not one of {list(OCCUPANTS)}")
+def occupant_names(config: Path | None = None) -> tuple[str, ...]:
+    """Every occupant of config/occupants/ (the shipped OCCUPANTS and any written there, e.g. by `mrseat identify
+    occupant --out`)."""
+    return tuple(sorted(p.stem for p in ((config or config_dir()) / "occupants").glob("*.toml")))
+
+
+def _occupant_path(name: str, config: Path | None = None) -> str:
+    known = occupant_names(config)
+    if name not in known:
+        raise ConfigError(f"{(config or config_dir()) / 'occupants'}", "occupant",
+                          f"{name!r} is not an occupant file there; occupants: {list(known)}")
     return f"occupants/{name}.toml"
 
 
@@ -266,14 +274,15 @@ def rigid_payload(mass_kg, name: str = "rigid-payload") -> Occupant:
 
 def load_occupant(name: str, config: Path | None = None) -> Occupant:
     """Load config/occupants/<name>.toml (compliant, rigid_from or scale_from)."""
-    top = load_named(_occupant_path(name), config)
+    top = load_named(_occupant_path(name, config), config)
     if top.has("rigid_from"):
         top.check_keys(["name", "description", "rigid_from"])
-        return replace(rigid(load_occupant(top.string("rigid_from", OCCUPANTS), config), top.string("name")),
+        base = load_occupant(top.string("rigid_from", occupant_names(config)), config)
+        return replace(rigid(base, top.string("name")),
                        description=top.string("description"), provenance=top.file)
     if top.has("scale_from"):
         top.check_keys(["name", "description", "scale_from", "body_mass"])
-        base = load_occupant(top.string("scale_from", OCCUPANTS), config)
+        base = load_occupant(top.string("scale_from", occupant_names(config)), config)
         result = scaled(base, top.quantity("body_mass", "mass", 10.0, 300.0), top.string("name"))
         return replace(result, description=top.string("description"), provenance=top.file,
                        body_mass_kg=float(result.body_mass_kg))

@@ -14,8 +14,8 @@ import numpy as np
 
 from ..config import Section, load_named
 from ..units import G
-from .absorber import ABSORBER_MODELS, DEVICES, load_device
-from .occupant import OCCUPANTS, Occupant, load_occupant, rigid_payload
+from .absorber import ABSORBER_MODELS, device_names, load_device
+from .occupant import Occupant, load_occupant, occupant_names, rigid_payload
 from .plant import SeatSystem
 from .pulse import HalfSine, Triangle
 
@@ -81,10 +81,6 @@ def check_inputs(name: str, overrides: dict[str, Any]) -> None:
                          "conflicts with --occupant: a payload is a rigid body that includes the seat")
     if overrides.get("payload_mass") is not None and overrides.get("seat_mass") is not None:
         raise InputError("--seat-mass", "conflicts with --payload-mass: a rigid payload includes the seat")
-    if overrides.get("occupant") is not None and overrides["occupant"] not in OCCUPANTS:
-        raise InputError("--occupant", f"{overrides['occupant']!r} is not one of {list(OCCUPANTS)}")
-    if overrides.get("device") is not None and overrides["device"] not in DEVICES:
-        raise InputError("--device", f"{overrides['device']!r} is not one of {list(DEVICES)}")
     if overrides.get("absorber_model") is not None and overrides["absorber_model"] not in ABSORBER_MODELS:
         raise InputError("--absorber-model", f"{overrides['absorber_model']!r} is not one of {list(ABSORBER_MODELS)}")
 
@@ -124,13 +120,16 @@ def build(name: str, overrides: dict[str, Any] | None = None, config: Path | Non
     """The scenario with its defaults from config, overridden by the caller's inputs."""
     overrides = {k: v for k, v in (overrides or {}).items() if v is not None}
     check_inputs(name, overrides)
+    for key, known in (("occupant", occupant_names(config)), ("device", device_names(config))):
+        if overrides.get(key) is not None and overrides[key] not in known:
+            raise InputError(f"--{key}", f"{overrides[key]!r} is not one of {list(known)}")
     top = load_named(f"scenarios/base/{name}.toml", config)
     top.check_keys(["name", "description", "axis", "gravity_factor", "v0", "stroke", "end_stop_at", "seat_mass",
                     "occupant", "payload_mass", "device", "accumulator_precharge", "limit_load", "drop_height",
                     "entry_speed_factor", "honeycomb", "pulse_shape", "pulse_g", "pulse_dv", "pulse_rise",
                     "axis_factor"])
     notes: list[str] = []
-    device_name = overrides.get("device", top.string("device", DEVICES))
+    device_name = overrides.get("device", top.string("device", device_names(config)))
     model = overrides.get("absorber_model")
     device = load_device(device_name, model, config)
 
@@ -143,7 +142,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, config: Path | Non
         seat_kg = 0.0
         occupant_name = "rigid-payload"
     else:
-        occupant_name = overrides.get("occupant", top.string("occupant", OCCUPANTS, default="50th-male"))
+        occupant_name = overrides.get("occupant", top.string("occupant", occupant_names(config), default="50th-male"))
         occupant = load_occupant(occupant_name, config)
         seat_kg = overrides.get("seat_mass", top.quantity("seat_mass", "mass", 0.0, 500.0))
         if occupant.scaling not in ("none", ""):
