@@ -25,15 +25,11 @@ SENSOR_KINDS = ("stuck-sensor", "nan-burst", "vehicle-out-of-range")
 KINDS = WIRE_KINDS + SENSOR_KINDS
 MESSAGES = {"SENSORS": SENSORS, "SENSORS_AUX": SENSORS_AUX, "VEHICLE": VEHICLE, "SYNC": SYNC}
 SIGNALS = ("load_N", "stroke_m", "seat_accel_ms2", "coil_current_A")
-FAULT_BITS = {"PARAM": core.FAULT_PARAM, "LUT": core.FAULT_LUT, "LOAD": core.FAULT_LOAD,
-              "STROKE": core.FAULT_STROKE, "ACCEL": core.FAULT_ACCEL, "CURRENT": core.FAULT_CURRENT,
-              "STALE": core.FAULT_STALE, "STALE_AUX": core.FAULT_STALE_AUX, "FROZEN": core.FAULT_FROZEN,
-              "VEHICLE": core.FAULT_VEHICLE}
+FAULT_BITS = core.FAULT_BITS
 MODES = ("BOOT", "ARMED", "STROKING", "SETTLED", "FAULT")
 
 
-def fault_names(bits: int) -> list[str]:
-    return [name for name, bit in FAULT_BITS.items() if bits & bit]
+fault_names = core.fault_names
 
 
 @dataclass(frozen=True)

@@ -393,6 +393,14 @@ def lut_for(fw: FirmwareSetup, settings: StepSettings, config: Path | None = Non
     return Lut.build(g.v0_min_m_s, g.v0_step_m_s, g.mass_min_kg, g.mass_step_kg, table.current_A)
 
 
+# the flags (or scenario keys) a firmware parameter of `setup` is derived from, for the error that names them
+DERIVED_FROM = {"CTL_STROKE_M": "--stroke", "SNS_STROKE_MAX_M": "--stroke", "FF_LIMIT_N": "--limit-load",
+                "EST_MASS_KG": "--payload-mass / --occupant / --seat-mass", "CTL_FIXED_A": "--current",
+                "CUR_MAX_A": "--device", "CUR_R_OHM": "--device", "CUR_VBUS_V": "--device", "MR_FV_QUAD": "--device",
+                "MR_FV_LIN": "--device", "MR_FMR_QUAD": "--device", "MR_FMR_LIN": "--device",
+                "MR_PRELOAD_N": "--device", "CTL_ARMED_A": "--device / --occupant", "EST_FF_HC_J": "the honeycomb"}
+
+
 def prepare(scenario: Scenario, controller: str, settings: StepSettings, current_A: float | None = None,
             overrides: dict[str, float] | None = None, config: Path | None = None,
             vehicle: tuple[float, float] | None = None):
@@ -409,6 +417,12 @@ def prepare(scenario: Scenario, controller: str, settings: StepSettings, current
         if not lo <= value <= hi:
             raise InputError("--set", f"{name}={value!r} is outside its range [{lo:g}, {hi:g}] (config/params.toml)")
     fw = setup(scenario, controller, current_A, overrides or {}, config, vehicle)
+    for name, value in fw.params.items():  # what the scenario sets: refused here, not by the firmware's FAULT later
+        lo, hi = ranges[name.upper()]
+        if name.upper() not in {k.upper() for k in overrides or {}} and not lo <= value <= hi:
+            raise InputError(DERIVED_FROM.get(name.upper(), "the scenario"),
+                             f"sets the firmware's {name.upper()} to {value:g}, outside its range [{lo:g}, {hi:g}] "
+                             "(config/params.toml): the firmware would refuse the set and fault")
     try:
         params = resolve_params(fw.params, config)
     except KeyError as exc:

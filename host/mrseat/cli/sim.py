@@ -7,6 +7,7 @@ from pathlib import Path
 
 from ..analysis.controllers import CONTROLLERS
 from ..analysis.firmware import SCHEMES
+from ..control.core import fault_names
 from ..control.impl import IMPLS
 from ..physics.absorber import ABSORBER_MODELS
 from ..physics.scenarios import SCENARIOS
@@ -15,10 +16,18 @@ from .common import PLOT_SUFFIXES, json_text, output_file
 from .errors import UsageError
 
 FIRMWARE_ONLY = tuple(name for name in SCHEMES if name not in CONTROLLERS)  # ttc, ttc-closed
+# schemes whose purpose is to use the stroke without striking the end stop (TTC-rc is the rigid solution, which a
+# compliant occupant overshoots by design, SPEC §4; passive, fixed current and CSLC are load limiters)
+STROKE_TARGETING = ("ttc-cc", "oc", "oc-cubic", "ttc", "ttc-closed")
+OUTCOME_NOT_MET = 4
+OUTCOME_RULE = ("exit status 4 (the run completed, its outcome is what the scheme exists to prevent): a firmware-mode "
+                "run that ends in FAULT, or a stroke-targeting scheme (" + ", ".join(STROKE_TARGETING) + ") that "
+                "strikes the end stop; the summary says so on its first line")
 
 
 def register(verbs) -> None:
-    p = verbs.add("sim", cmd_sim, help="simulate one drop or sled test and report the SPEC §5 metrics")
+    p = verbs.add("sim", cmd_sim, help="simulate one drop or sled test and report the SPEC §5 metrics",
+                  epilog=f"Exit status: 0 done; 2 bad input; 1 a part that cannot be built or run; {OUTCOME_RULE}.")
     p.add_argument("--scenario", required=True, choices=SCENARIOS)
     p.add_argument("--v0", type=float, metavar="M_S", help="impact speed (sink-rate), m/s, (0, 30]")
     p.add_argument("--stroke", type=float, metavar="M", help="usable stroke, m, (0, 2]")
@@ -100,12 +109,27 @@ def cmd_sim(args: argparse.Namespace) -> int:
         plot_run(plot_path, t_s[shown], {k: v[shown] for k, v in signals.items()}, record,
                  f"{args.scenario}, {args.controller}, {args.mode}")
     print(text if args.json else summary(record))
-    return 0
+    return OUTCOME_NOT_MET if outcome_warnings(record, args.controller) else 0
+
+
+def outcome_warnings(record: dict, controller: str) -> list[str]:
+    """What a user must not miss: the firmware ended in FAULT, or a stroke-targeting scheme struck the end stop."""
+    warnings = []
+    if record.get("final_mode") == "FAULT":
+        names = ", ".join(fault_names(int(record.get("fault_codes", 0)))) or "none latched"
+        warnings.append(f"FAULT: the firmware ended in its safe state (fault bits 0x{int(record['fault_codes']):04x}: "
+                        f"{names}); the stroke below is the fallback's, not the scheme's")
+    if record.get("end_stop_impact") and controller in STROKE_TARGETING:
+        warnings.append(f"END-STOP IMPACT: {controller} is meant to stop within the stroke; it struck the end stop "
+                        f"at {record.get('end_stop_contact_speed_m_s', 0.0):.2f} m/s "
+                        f"(peak {record.get('end_stop_peak_N', 0.0) / 1e3:.1f} kN)")
+    return warnings
 
 
 def summary(record: dict) -> str:
     lumbar = record.get("lumbar_peak_N")
-    lines = [
+    controller = str(record.get("scheme") or record.get("inputs", {}).get("controller", ""))
+    lines = [*outcome_warnings(record, controller),
         f"stroke {record['stroke_m'] / INCH:.2f} in ({record['stroke_fraction'] * 100:.0f}% of usable), "
         f"stop at {record['t_stop_s'] * 1e3:.1f} ms, end-stop impact: {'yes' if record['end_stop_impact'] else 'no'}",
         f"peak stroking load {record['peak_stroking_load_N'] / 1e3:.2f} kN, mean "
@@ -117,4 +141,9 @@ def summary(record: dict) -> str:
     ]
     if record.get("yield_force_N") is not None:
         lines.append(f"TTC yield force {record['yield_force_N'] / 1e3:.3f} kN")
+    if record.get("mode") == "firmware":
+        faults = fault_names(int(record.get("fault_codes", 0)))
+        lines.append(f"firmware ({record.get('impl')}): final mode {record.get('final_mode')}, faults "
+                     f"{', '.join(faults) or 'none'}, v0 estimate {record.get('v0_estimate_m_s', float('nan')):.2f} "
+                     f"m/s ({record.get('v0_source')})")
     return "\n".join(lines)

@@ -54,6 +54,14 @@ FAULT_STALE_AUX = 0x0080
 FAULT_FROZEN = 0x0100
 FAULT_VEHICLE = 0x0200
 FAULTS_CRITICAL = 0xFFFF & ~FAULT_VEHICLE
+FAULT_BITS = {"PARAM": FAULT_PARAM, "LUT": FAULT_LUT, "LOAD": FAULT_LOAD, "STROKE": FAULT_STROKE,
+              "ACCEL": FAULT_ACCEL, "CURRENT": FAULT_CURRENT, "STALE": FAULT_STALE, "STALE_AUX": FAULT_STALE_AUX,
+              "FROZEN": FAULT_FROZEN, "VEHICLE": FAULT_VEHICLE}
+
+
+def fault_names(bits: int) -> list[str]:
+    """The names of the fault bits set in `bits` (MRS_FAULT_* without the prefix)."""
+    return [name for name, bit in FAULT_BITS.items() if bits & bit]
 
 # Input freshness bits
 FRESH_SENSORS = 0x01
