@@ -42,10 +42,18 @@ OUR_COMPONENT = 190  # MAV_COMP_ID_MISSIONPLANNER
 NAME_MAX = 16
 DEFAULT_TIMEOUT_S = 5.0
 LIST_RETRIES = 3  # rounds of PARAM_REQUEST_READ for values the list stream lost
+MAX_PARAMS = 1024  # more than any mrseat image has: a larger param_count is a device that breaks the protocol
+LIST_S_PER_PARAM = 0.02  # a list's overall deadline: 3 x timeout_s plus this per parameter received (a PARAM_VALUE
+#                          is ~37 bytes: 3.2 ms at 115 200 baud)
 
 
 class LinkError(RuntimeError):
     """The link cannot be opened, or the device did not answer in time: the message names the link."""
+
+
+class DeviceError(LinkError):
+    """The device answered but broke the protocol (a NaN or infinite value, a name that is not a parameter name,
+    a count or index that contradicts itself, a value outside its declared range): the message says which."""
 
 
 @dataclass(frozen=True)
@@ -97,6 +105,8 @@ class ParamLink:
         os.environ["MAVLINK20"] = "1"  # mavutil's switch to the MAVLink 2 dialects (process-wide)
         self.texts: list[tuple[float, int, str]] = []  # every STATUSTEXT seen: (time, severity, text)
         self.last_status: Any = None
+        self._config = config
+        self._declared: dict[str, tuple[float, float]] | None = None
         try:
             self.conn = mavutil.mavlink_connection(url, baud=baud, dialect=DIALECT, source_system=OUR_SYSTEM,
                                                    source_component=OUR_COMPONENT, retries=1,
@@ -152,11 +162,43 @@ class ParamLink:
         return [text for _, _, text in self.texts[start:]]
 
     def _value(self, msg) -> float | int:
-        if msg.param_type in (self.mav.MAV_PARAM_TYPE_UINT8, self.mav.MAV_PARAM_TYPE_UINT16,
-                              self.mav.MAV_PARAM_TYPE_UINT32, self.mav.MAV_PARAM_TYPE_INT8,
-                              self.mav.MAV_PARAM_TYPE_INT16, self.mav.MAV_PARAM_TYPE_INT32):
-            return round(msg.param_value)  # C cast: the integer as a float
-        return float(msg.param_value)
+        """A PARAM_VALUE's value, checked: finite, an integer for integer types, inside the range params.toml
+        declares for a parameter the host knows (DeviceError otherwise)."""
+        name = self._param_name(msg)
+        value = float(msg.param_value)
+        if not math.isfinite(value):
+            raise DeviceError(f"{self.url}: the device sent {name} = {value!r}: a parameter value must be finite")
+        integer = msg.param_type in (self.mav.MAV_PARAM_TYPE_UINT8, self.mav.MAV_PARAM_TYPE_UINT16,
+                                     self.mav.MAV_PARAM_TYPE_UINT32, self.mav.MAV_PARAM_TYPE_INT8,
+                                     self.mav.MAV_PARAM_TYPE_INT16, self.mav.MAV_PARAM_TYPE_INT32)
+        if integer and not value.is_integer():
+            raise DeviceError(f"{self.url}: the device sent {name} = {value!r} for an integer parameter "
+                              "(C cast: the integer as a float)")
+        declared = self._ranges().get(name)
+        if declared is not None and not declared[0] <= value <= declared[1]:
+            raise DeviceError(f"{self.url}: the device sent {name} = {value:g}, outside its declared range "
+                              f"[{declared[0]:g}, {declared[1]:g}] (config/params.toml)")
+        return int(value) if integer else value
+
+    def _param_name(self, msg) -> str:
+        """PARAM_VALUE.param_id as a parameter name: 1..16 printable ASCII characters (DeviceError otherwise)."""
+        raw = msg.param_id
+        name = raw.decode("ascii", "replace") if isinstance(raw, bytes) else str(raw)
+        if not 1 <= len(name) <= NAME_MAX or not all(33 <= ord(c) < 127 for c in name):
+            raise DeviceError(f"{self.url}: the device sent a parameter name {name!r} that is not 1..{NAME_MAX} "
+                              "printable ASCII characters")
+        return name
+
+    def _ranges(self) -> dict[str, tuple[float, float]]:
+        """[min, max] of every parameter of config/params.toml (the declared ranges a device must respect)."""
+        if self._declared is None:
+            from ..paramschema import load_params
+
+            try:
+                self._declared = {p.name: (float(p.min), float(p.max)) for p in load_params(self._config)}
+            except (OSError, ValueError):  # no readable params.toml here: values are checked for finiteness only
+                self._declared = {}
+        return self._declared
 
     @staticmethod
     def _check_name(name: str) -> bytes:
@@ -172,31 +214,55 @@ class ParamLink:
 
     def list(self) -> dict[str, float | int]:
         """Every parameter, name -> value, in the device's index order (PARAM_REQUEST_LIST; values the stream
-        lost are read again by index, LIST_RETRIES rounds)."""
+        lost are read again by index, LIST_RETRIES rounds). The whole exchange has a deadline, 3 x timeout_s plus
+        LIST_S_PER_PARAM for each parameter received, so a device that announces more parameters than it sends, or
+        drips them, cannot hold it."""
         self._drain()
         self.conn.mav.param_request_list_send(DEVICE_SYSTEM, DEVICE_COMPONENT)
         values: dict[int, tuple[str, float | int]] = {}
         count: int | None = None
+        deadline = time.monotonic() + 3.0 * self.timeout_s
+
+        def left() -> float:
+            return min(self.timeout_s, deadline - time.monotonic())
+
         while count is None or len(values) < count:
-            msg = self._wait(lambda m: m.get_type() == "PARAM_VALUE")
+            msg = self._wait(lambda m: m.get_type() == "PARAM_VALUE", left()) if left() > 0 else None
             if msg is None:
                 break
-            count = int(msg.param_count)
-            values[int(msg.param_index)] = (str(msg.param_id), self._value(msg))
+            announced, index = int(msg.param_count), int(msg.param_index)
+            if count is None:
+                if not 1 <= announced <= MAX_PARAMS:
+                    raise DeviceError(f"{self.url}: the device announces {announced} parameters; expected "
+                                      f"1..{MAX_PARAMS}")
+                count = announced
+            if announced != count or not 0 <= index < count:
+                raise DeviceError(f"{self.url}: PARAM_VALUE index {index} of {announced} contradicts the "
+                                  f"{count} parameters announced first")
+            if index not in values:
+                deadline += LIST_S_PER_PARAM
+            values[index] = (self._param_name(msg), self._value(msg))
         if count is None:
             raise LinkError(f"no PARAM_VALUE from {self.url} within {self.timeout_s:g} s of PARAM_REQUEST_LIST")
         for _ in range(LIST_RETRIES):
             missing = [i for i in range(count) if i not in values]
-            if not missing:
+            if not missing or left() <= 0:
                 break
             for index in missing:
+                if left() <= 0:
+                    break
                 self.conn.mav.param_request_read_send(DEVICE_SYSTEM, DEVICE_COMPONENT, b"", index)
-                msg = self._wait(lambda m, i=index: m.get_type() == "PARAM_VALUE" and m.param_index == i)
+                msg = self._wait(lambda m, i=index: m.get_type() == "PARAM_VALUE" and m.param_index == i, left())
                 if msg is not None:
-                    values[index] = (str(msg.param_id), self._value(msg))
+                    values[index] = (self._param_name(msg), self._value(msg))
         missing = [i for i in range(count) if i not in values]
         if missing:
-            raise LinkError(f"{self.url}: no value for parameter indices {missing} of {count}")
+            shown = ", ".join(map(str, missing[:10])) + (f", ... ({len(missing)} in all)" if len(missing) > 10 else "")
+            raise LinkError(f"{self.url}: no value for parameter indices {shown} of {count} before the list's "
+                            f"deadline (3 x --timeout + {LIST_S_PER_PARAM:g} s a parameter received)")
+        names = [values[i][0] for i in range(count)]
+        if len(set(names)) != count:
+            raise DeviceError(f"{self.url}: the device sent the same parameter name at two indices")
         return {values[i][0]: values[i][1] for i in range(count)}
 
     def get(self, name: str) -> float | int:
