@@ -30,8 +30,11 @@ import numpy as np
 from mrseat.analysis.firmware import SCHEMES, impact_tick, prepare, record as firmware_record, run_loop
 from mrseat.canmsg import check_bus_load, load_schedule
 from mrseat.config import Section, load
+from mrseat.paramschema import load_params
+from mrseat.physics.absorber import ABSORBER_MODELS, device_names
 from mrseat.physics.integrate import load_step_settings
-from mrseat.physics.scenarios import ACCEPTS, COMMON, InputError, build
+from mrseat.physics.occupant import occupant_names
+from mrseat.physics.scenarios import ACCEPTS, COMMON, LIMITS, InputError, build
 from mrseat.results import plain, plot_run, to_json, write_csv
 
 from .bus import open_bus, parse_bus_url, with_free_ports
@@ -80,24 +83,32 @@ def _label(value: Any) -> str:
     return str(value).replace(" ", "").replace("/", "_")
 
 
-def _run_spec(table: Section, scenario: str, campaign_expect: Expectation | None, name: str | None) -> RunSpec:
+def _run_spec(table: Section, scenario: str, campaign_expect: Expectation | None, name: str | None,
+              config: Path | None = None) -> RunSpec:
+    """One run of a campaign file, every value checked here against the range `mrseat sim` and the firmware's
+    params.toml allow, so a bad value is refused at load naming the file and key, not half-way through a campaign."""
     allowed = set(ACCEPTS[scenario]) | COMMON | set(RUN_KEYS)
     table.check_keys(sorted(allowed))
     inputs: dict[str, Any] = {}
     shown: dict[str, Any] = {}
+    names = {"occupant": occupant_names(config), "device": device_names(config), "absorber_model": ABSORBER_MODELS}
     for key in table.keys():
         if key in DIMENSIONS:
-            inputs[key] = table.quantity(key, DIMENSIONS[key], 0.0, 1e6, lo_open=True)
+            inputs[key] = table.quantity(key, DIMENSIONS[key], *LIMITS[key], lo_open=True)
             shown[key] = table.raw(key)
         elif key in STRINGS:
-            inputs[key] = shown[key] = table.string(key)
+            inputs[key] = shown[key] = table.string(key, names[key])
     controller = table.string("controller", sorted(SCHEMES))
     shown["controller"] = controller
     current = table.quantity("current", "current", 0.0, 20.0) if table.has("current") else None
-    overrides = {}
+    overrides: dict[str, float] = {}
     if table.has("set"):
         sets = table.sub("set")
-        overrides = {key.upper(): sets.number(key) for key in sets.keys()}
+        ranges = {p.name: (float(p.min), float(p.max)) for p in load_params(config)}
+        for key in sets.keys():
+            if key.upper() not in ranges:
+                raise sets.error(key, f"not a parameter of config/params.toml; parameters: {sorted(ranges)}")
+            overrides[key.upper()] = sets.number(key, *ranges[key.upper()])
     max_after = table.quantity("max_after_impact", "time", 0.01, 5.0) if table.has("max_after_impact") else None
     fault = Fault.from_section(table.sub("fault")) if table.has("fault") else None
     expect = Expectation.from_section(table.sub("expect")) if table.has("expect") else campaign_expect
@@ -107,7 +118,7 @@ def _run_spec(table: Section, scenario: str, campaign_expect: Expectation | None
                    vehicle)
 
 
-def load_campaign(path: str | Path) -> Campaign:
+def load_campaign(path: str | Path, config: Path | None = None) -> Campaign:
     top = load(path)
     top.check_keys(["campaign", "defaults", "matrix", "runs", "expect", "checks"])
     head = top.sub("campaign")
@@ -128,11 +139,11 @@ def load_campaign(path: str | Path) -> Campaign:
         for combo in itertools.product(*(matrix.raw(k) for k in keys)):
             data = {**defaults, **dict(zip(keys, combo, strict=True))}
             name = "-".join(_label(v) for v in combo)
-            runs.append(_run_spec(Section(data, top.file, f"matrix[{name}]"), scenario, expect, name))
+            runs.append(_run_spec(Section(data, top.file, f"matrix[{name}]"), scenario, expect, name, config))
     if top.has("runs"):
         for i, table in enumerate(top.subs("runs")):
             data = {**defaults, **table.data}
-            runs.append(_run_spec(Section(data, top.file, table.prefix), scenario, expect, f"run{i}"))
+            runs.append(_run_spec(Section(data, top.file, table.prefix), scenario, expect, f"run{i}", config))
     if not runs:
         raise top.error("matrix", "a campaign needs a [matrix] or [[runs]]")
     names = [r.name for r in runs]
@@ -298,7 +309,7 @@ class Progress:
 
 def run_campaign(path: str | Path, impl: str = "c", bus: str = "virtual", out: Path | None = None,
                  workers: int = 1, config: Path | None = None, progress: bool = True) -> dict[str, Any]:
-    campaign = load_campaign(path)
+    campaign = load_campaign(path, config)
     parse_bus_url(bus)
     if impl not in IMPLS:
         raise InputError("--impl", f"{impl!r} is not one of {list(IMPLS)}")

@@ -93,16 +93,26 @@ class LinkLaw:
     forces: Callable[..., Any]  # (delta, rate, upper_mass, params) -> (elastic, damping)
     potential: Callable[..., Any]  # (delta, params) -> elastic energy
     params: tuple[str, ...]
+    ranges: dict[str, tuple[float, float]]  # each parameter's allowed [lo, hi], checked when a file is read
 
 
+# Allowed parameter ranges. Stiffness and damping coefficients are non-negative (a negative one feeds energy in);
+# exponents lie in [0.1, 10] (|delta|^gamma with gamma <= 0 is infinite at delta = 0: the run would grind into NaN;
+# the published table spans 0.489 .. 5.592); damping ratios in [0, 10]. Liu's spine polynomial coefficients k1, k2
+# may be negative (k2 = -2.69e7 is published).
+_STIFF, _DAMP, _EXP, _ZETA = (0.0, 1e12), (0.0, 1e9), (0.1, 10.0), (0.0, 10.0)
 LAWS = {
-    "proposed": LinkLaw(_proposed, _proposed_potential, ("alpha", "beta", "gamma", "phi", "chi", "psi")),
-    "linear": LinkLaw(_linear, _linear_potential, ("k", "c")),
-    "cubic": LinkLaw(_cubic, _cubic_potential, ("k", "c")),
-    "linear-zeta": LinkLaw(_linear_zeta, _linear_potential, ("k", "zeta")),
-    "liu-seat": LinkLaw(_liu_seat, _liu_seat_potential, ("coefficient", "zeta")),
+    "proposed": LinkLaw(_proposed, _proposed_potential, ("alpha", "beta", "gamma", "phi", "chi", "psi"),
+                        {"alpha": _STIFF, "beta": _STIFF, "gamma": _EXP, "phi": _DAMP, "chi": _DAMP, "psi": _EXP}),
+    "linear": LinkLaw(_linear, _linear_potential, ("k", "c"), {"k": _STIFF, "c": _DAMP}),
+    "cubic": LinkLaw(_cubic, _cubic_potential, ("k", "c"), {"k": _STIFF, "c": _DAMP}),
+    "linear-zeta": LinkLaw(_linear_zeta, _linear_potential, ("k", "zeta"), {"k": _STIFF, "zeta": _ZETA}),
+    "liu-seat": LinkLaw(_liu_seat, _liu_seat_potential, ("coefficient", "zeta"),
+                        {"coefficient": (0.0, 1e15), "zeta": _ZETA}),
     "liu-spine": LinkLaw(_liu_spine, _liu_spine_potential,
-                         ("k_extension", "k0", "k1", "k2", "delta_break", "k_beyond", "zeta")),
+                         ("k_extension", "k0", "k1", "k2", "delta_break", "k_beyond", "zeta"),
+                         {"k_extension": _STIFF, "k0": _STIFF, "k1": (-1e12, 1e12), "k2": (-1e12, 1e12),
+                          "delta_break": (1e-6, 1.0), "k_beyond": _STIFF, "zeta": _ZETA}),
 }
 
 
@@ -199,7 +209,7 @@ def _compliant_from(top: Section) -> Occupant:
         upper, lower = body(link._key("upper"), link.raw("upper")), body(link._key("lower"), link.raw("lower"))
         if upper == lower:
             raise link.error("lower", "a link joins two different bodies")
-        params = {name: link.number(name) for name in LAWS[law].params}
+        params = {name: link.number(name, *LAWS[law].ranges[name]) for name in LAWS[law].params}
         by_law.setdefault(law, []).append((upper, lower, params, f"{bodies[upper]}-{bodies[lower]}"))
     groups = tuple(
         LinkGroup(law, np.array([u for u, _, _, _ in rows]), np.array([lo for _, lo, _, _ in rows]),
