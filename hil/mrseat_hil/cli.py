@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from mrseat.cli.common import emit_json, input_file, number, output_dir
+from mrseat.cli.common import config_dir, emit_json, input_file, number, output_dir
 from mrseat.cli.errors import UNAVAILABLE, USER_ERROR, register as register_error
 
 from .nodes import IMPLS
@@ -39,7 +39,7 @@ def register(verbs) -> None:
     r.add_argument("--workers", type=number(1, 64, integer=True), default=1,
                    help="runs in parallel (processes), [1, 64] (default 1)")
     r.add_argument("--json", action="store_true", help="print results.json to stdout")
-    r.add_argument("--config", metavar="DIR", type=Path)
+    r.add_argument("--config", metavar="DIR", type=config_dir)
     y = verbs.add_to("campaign", "replay", cmd_replay,
                      help="feed a run's logged plant frames to a controller; compare its commands")
     y.add_argument("log", type=Path, metavar="LOG.blf")

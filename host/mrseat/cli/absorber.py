@@ -2,9 +2,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from .common import PLOT_SUFFIXES, emit_json, output_file
+from .common import PLOT_SUFFIXES, config_dir, emit_json, output_file
 
 
 def register(verbs) -> None:
@@ -14,7 +13,7 @@ def register(verbs) -> None:
     c.add_argument("--device", default="built", metavar="NAME",
                    help="a device file of config/absorbers/ (default built)")
     c.add_argument("--out", required=True, metavar="FILE", help=f"the plot ({', '.join(PLOT_SUFFIXES)})")
-    c.add_argument("--config", metavar="DIR", type=Path)
+    c.add_argument("--config", metavar="DIR", type=config_dir)
 
 
 def cmd_curves(args: argparse.Namespace) -> int:

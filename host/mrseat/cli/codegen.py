@@ -13,7 +13,7 @@ import tempfile
 from pathlib import Path
 
 from ..config import REPO_ROOT
-from .common import output_dir
+from .common import config_dir, output_dir
 
 DEFAULT_OUT = REPO_ROOT / "firmware" / "gen"
 
@@ -21,7 +21,7 @@ DEFAULT_OUT = REPO_ROOT / "firmware" / "gen"
 def register(verbs) -> None:
     p = verbs.add("codegen", run, help="generate firmware/gen from config/ (parameters, TTC table, CAN codec, "
                                               "MAVLink dialect)")
-    p.add_argument("--config", metavar="DIR", type=Path, help="config directory (default: config/)")
+    p.add_argument("--config", metavar="DIR", type=config_dir, help="config directory (default: config/)")
     p.add_argument("--out", metavar="DIR", type=Path, default=DEFAULT_OUT,
                    help="output directory (default: firmware/gen)")
     p.add_argument("--check", action="store_true",

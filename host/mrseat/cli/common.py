@@ -29,6 +29,16 @@ def number(lo: float = -math.inf, hi: float = math.inf, lo_open: bool = False,
     return parse
 
 
+def config_dir(text: str) -> Path:
+    """An argparse type for --config DIR: a directory laid out like config/ (it holds params.toml)."""
+    path = Path(text)
+    if not path.is_dir():
+        raise argparse.ArgumentTypeError(f"{text!r} is not a directory (a config tree like config/)")
+    if not (path / "params.toml").is_file():
+        raise argparse.ArgumentTypeError(f"{text!r} is not a config tree: it has no params.toml (copy config/)")
+    return path
+
+
 def emit_json(record: Any, indent: int | None = 2) -> None:
     """The one JSON writer of the CLI: refuses NaN/inf (results.plain) before anything is printed."""
     print(to_json(record, indent=indent))

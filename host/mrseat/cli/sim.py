@@ -3,7 +3,6 @@ sampled controller in the loop), with every SPEC §5 metric."""
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
 from ..analysis.controllers import CONTROLLERS
 from ..analysis.firmware import SCHEMES
@@ -12,7 +11,7 @@ from ..control.impl import IMPLS
 from ..physics.absorber import ABSORBER_MODELS
 from ..physics.scenarios import SCENARIOS
 from ..units import INCH
-from .common import PLOT_SUFFIXES, json_text, output_file
+from .common import PLOT_SUFFIXES, config_dir, json_text, output_file
 from .errors import UsageError
 
 FIRMWARE_ONLY = tuple(name for name in SCHEMES if name not in CONTROLLERS)  # ttc, ttc-closed
@@ -53,7 +52,7 @@ def register(verbs) -> None:
     p.add_argument("--json", action="store_true", help="print the result record as JSON")
     p.add_argument("--plot", metavar="FILE", help=f"write a plot of the run ({', '.join(PLOT_SUFFIXES)})")
     p.add_argument("--csv", metavar="FILE", help="write the trace as CSV")
-    p.add_argument("--config", metavar="DIR", type=Path, help="config directory (default: config/)")
+    p.add_argument("--config", metavar="DIR", type=config_dir, help="config directory (default: config/)")
 
 
 def parameter_overrides(items: list[str]) -> dict[str, float]:

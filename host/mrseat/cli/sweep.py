@@ -18,7 +18,7 @@ import numpy as np
 from ..physics.absorber import ABSORBER_MODELS, device_names
 from ..physics.occupant import load_occupant, occupant_names, scaled
 from ..units import INCH
-from .common import PLOT_SUFFIXES, json_text, output_file
+from .common import PLOT_SUFFIXES, config_dir, json_text, output_file
 from .errors import UsageError
 
 MAX_DROPS = 1_000_000
@@ -77,7 +77,7 @@ def register(verbs) -> None:
     p.add_argument("--json", action="store_true", help="print inputs, timing, ranges and every drop as JSON")
     p.add_argument("--csv", metavar="FILE", help="write one row per drop")
     p.add_argument("--plot", metavar="FILE", help="write a PNG: stroke fraction, pelvis, lumbar and DRI over the grid")
-    p.add_argument("--config", metavar="DIR", type=Path, help="config directory (default: config/)")
+    p.add_argument("--config", metavar="DIR", type=config_dir, help="config directory (default: config/)")
 
 
 def _inputs(args) -> dict:

@@ -3,10 +3,9 @@ from __future__ import annotations
 
 import argparse
 from dataclasses import asdict, replace as dc_replace
-from pathlib import Path
 
 from ..physics.scenarios import SCENARIOS
-from .common import emit_json, json_text, number
+from .common import config_dir, emit_json, json_text, number
 from .errors import UsageError
 
 # what a Bingham input may be: SI, positive, and far enough from float's edges that m v0^2, c v0, k S stay finite
@@ -29,10 +28,13 @@ def register(verbs) -> None:
     t.add_argument("--scenario", default="drop-tower", choices=SCENARIOS,
                    help="device, stroke, gravity and accumulator of this scenario (default drop-tower)")
     t.add_argument("--variant", default="rigid", choices=("rigid", "compliant"))
+    t.add_argument("--device", metavar="NAME", help="a device file of config/absorbers/ (default: the scenario's)")
+    t.add_argument("--occupant", metavar="NAME",
+                   help="an occupant file of config/occupants/ (scenarios that carry an occupant)")
     t.add_argument("--write", action="store_true",
                    help="store it as config/controller/ttc/<scenario>.toml (drop-tower: also the firmware's "
                         "config/controller/ttc_table.toml, then run `mrseat codegen`)")
-    t.add_argument("--config", metavar="DIR", type=Path)
+    t.add_argument("--config", metavar="DIR", type=config_dir)
     t.add_argument("--json", action="store_true")
     g = verbs.add_to("tune", "gains", cmd_gains,
                      help="choose the force-feedback gains G1/G2 on simulated firmware-mode drops")
@@ -41,11 +43,11 @@ def register(verbs) -> None:
     g.add_argument("--g1", type=number(0.0, 1000.0), nargs="+", metavar="A_PER_KN", help="G1 values to try, [0, 1000]")
     g.add_argument("--g2", type=number(0.0, 1000.0), nargs="+", metavar="A_PER_KN_S",
                    help="G2 values to try, [0, 1000]")
-    g.add_argument("--config", metavar="DIR", type=Path)
+    g.add_argument("--config", metavar="DIR", type=config_dir)
     g.add_argument("--json", action="store_true")
     h = verbs.add_to("tune", "honeycomb", cmd_honeycomb, help="calibrate the drop-tower honeycomb energy (SPEC §3)")
     h.add_argument("--write", action="store_true", help="write the result into config/scenarios/base/honeycomb.toml")
-    h.add_argument("--config", metavar="DIR", type=Path)
+    h.add_argument("--config", metavar="DIR", type=config_dir)
     h.add_argument("--json", action="store_true")
 
 
@@ -75,7 +77,7 @@ def cmd_ttc_table(args: argparse.Namespace) -> int:
     from ..physics.scenarios import build
     from ..tuning.ttc_table import load_grid, solve_table, stored_table_path, table_key, to_toml
 
-    scenario = build(args.scenario, {}, args.config)
+    scenario = build(args.scenario, {"device": args.device, "occupant": args.occupant}, args.config)
     settings = load_step_settings(args.config)
     seat = scenario.inputs["seat_mass_kg"] if args.variant == "compliant" else 0.0
     grid = load_grid(args.config)

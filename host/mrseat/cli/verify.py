@@ -2,9 +2,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from .common import emit_json, number
+from .common import config_dir, emit_json, number
 
 
 def register(verbs) -> None:
@@ -16,7 +15,7 @@ def register(verbs) -> None:
     b.add_argument("--seed", type=number(0, 2**32 - 1, integer=True), default=1)
     b.add_argument("--no-closed-loop", action="store_true", help="skip the closed-loop drops")
     b.add_argument("--json", action="store_true")
-    b.add_argument("--config", metavar="DIR", type=Path)
+    b.add_argument("--config", metavar="DIR", type=config_dir)
 
 
 def cmd_b2b(args: argparse.Namespace) -> int:
