@@ -4,7 +4,9 @@ this package never imports them. Each leaf parser sets `handler`; errors are ans
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
+import os
 import sys
 from importlib.metadata import entry_points
 from typing import Any, Callable
@@ -13,7 +15,8 @@ from .errors import UsageError, debug_requested, report
 
 __all__ = ["main", "build_parser", "Verbs", "UsageError"]
 
-VERB_MODULES = ("sim", "sweep", "tune", "absorber", "codegen", "verify", "fw", "flash", "params", "can")
+VERB_MODULES = ("sim", "sweep", "tune", "absorber", "codegen", "verify", "fw", "flash", "params", "can",
+                "identify", "design")
 PLUGIN_GROUP = "mrseat.cli"
 
 
@@ -58,6 +61,10 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return int(args.handler(args))
+    except BrokenPipeError:  # the reader went away (`mrseat ... | head`): nothing left to say to it
+        with contextlib.suppress(OSError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 1
     except KeyboardInterrupt:
         print(f"mrseat {verb_of(args)}: interrupted", file=sys.stderr)
         return 130

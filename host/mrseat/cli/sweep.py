@@ -23,7 +23,7 @@ from .errors import UsageError
 
 MAX_DROPS = 1_000_000
 V0_RANGE_M_S = (0.0, 30.0)  # open below
-MASS_RANGE_KG = (0.0, 500.0)
+MASS_RANGE_KG = (10.0, 300.0)  # the body masses an occupant file may be scaled to (occupant.py: scale_from)
 
 
 class SweepUsageError(UsageError):
