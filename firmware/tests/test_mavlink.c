@@ -466,8 +466,7 @@ static void test_set_accepted_and_echoed(void)
         char id[16];
         name16(id, "FF_G1");
         rx_reset(&rx);
-        (void)mavlink_msg_param_set_pack(GCS_SYS, GCS_COMP, &msg, MRS_MAV_SYSID, 100u, id, 3.0f,
-                                         MAV_PARAM_TYPE_REAL32);
+        (void)mavlink_msg_param_set_pack(GCS_SYS, GCS_COMP, &msg, MRS_MAV_SYSID, 100u, id, 3.0f, MAV_PARAM_TYPE_REAL32);
         feed_msg(&msg);
         (void)drain(1u);
         CHECK_EQ_U(count_of(MAVLINK_MSG_ID_PARAM_VALUE), 0u);
@@ -884,11 +883,25 @@ static void test_format_f32(void)
         float value;
         const char *text;
     } cases[] = {
-        {9.0f, "9"},          {0.75f, "0.75"},        {20.0f, "20"},          {0.0f, "0"},
-        {-0.0f, "-0"},        {1e7f, "1e+07"},        {123456.0f, "123456"},  {1234567.0f, "1.23457e+06"},
-        {0.0001f, "0.0001"},  {0.00001f, "1e-05"},    {-129.9f, "-129.9"},    {2856.1f, "2856.1"},
-        {0.1f, "0.1"},        {200000.0f, "200000"},  {999999.5f, "1e+06"},   {0.1778f, "0.1778"},
-        {3.4028235e38f, "3.40282e+38"}, {1.17549435e-38f, "1.17549e-38"}, {1.4e-45f, "1.4013e-45"},
+        {9.0f, "9"},
+        {0.75f, "0.75"},
+        {20.0f, "20"},
+        {0.0f, "0"},
+        {-0.0f, "-0"},
+        {1e7f, "1e+07"},
+        {123456.0f, "123456"},
+        {1234567.0f, "1.23457e+06"},
+        {0.0001f, "0.0001"},
+        {0.00001f, "1e-05"},
+        {-129.9f, "-129.9"},
+        {2856.1f, "2856.1"},
+        {0.1f, "0.1"},
+        {200000.0f, "200000"},
+        {999999.5f, "1e+06"},
+        {0.1778f, "0.1778"},
+        {3.4028235e38f, "3.40282e+38"},
+        {1.17549435e-38f, "1.17549e-38"},
+        {1.4e-45f, "1.4013e-45"},
     };
     char buf[32];
     char ref[32];

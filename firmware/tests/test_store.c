@@ -118,8 +118,8 @@ static void reseal(uint8_t *p, uint32_t size)
 
 /* Write the image of values (MRS_PARAM_COUNT floats), params_crc and lut into p with the given header fields;
  * the size written. */
-static uint32_t build_raw(uint8_t *p, const float *values, uint32_t params_crc, const mrs_lut_t *lut,
-                          uint16_t version, uint16_t n_params, uint32_t table_crc)
+static uint32_t build_raw(uint8_t *p, const float *values, uint32_t params_crc, const mrs_lut_t *lut, uint16_t version,
+                          uint16_t n_params, uint32_t table_crc)
 {
     uint32_t off = 0u;
     uint32_t k;
@@ -440,8 +440,8 @@ static void test_bad_n_params(void)
 
 static void test_bad_lut_size(void)
 {
-    const uint16_t bad[][2] = {{1u, 4u}, {0u, 4u}, {MRS_LUT_MAX_V + 1u, 4u}, {3u, 1u}, {3u, 0u},
-                               {3u, MRS_LUT_MAX_M + 1u}, {0xFFFFu, 0xFFFFu}};
+    const uint16_t bad[][2] = {
+        {1u, 4u}, {0u, 4u}, {MRS_LUT_MAX_V + 1u, 4u}, {3u, 1u}, {3u, 0u}, {3u, MRS_LUT_MAX_M + 1u}, {0xFFFFu, 0xFFFFu}};
     uint32_t size;
     size_t k;
     for (k = 0u; k < sizeof bad / sizeof bad[0]; k++) {

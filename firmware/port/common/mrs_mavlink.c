@@ -20,10 +20,10 @@
 #define MSG_ID_MAX 16777215.0f
 
 /* 10^0 .. 10^38 as float32 (each literal correctly rounded by the compiler) */
-static const float POW10[EXP_MAX + 1] = {
-    1e0f,  1e1f,  1e2f,  1e3f,  1e4f,  1e5f,  1e6f,  1e7f,  1e8f,  1e9f,  1e10f, 1e11f, 1e12f,
-    1e13f, 1e14f, 1e15f, 1e16f, 1e17f, 1e18f, 1e19f, 1e20f, 1e21f, 1e22f, 1e23f, 1e24f, 1e25f,
-    1e26f, 1e27f, 1e28f, 1e29f, 1e30f, 1e31f, 1e32f, 1e33f, 1e34f, 1e35f, 1e36f, 1e37f, 1e38f};
+static const float POW10[EXP_MAX + 1] = {1e0f,  1e1f,  1e2f,  1e3f,  1e4f,  1e5f,  1e6f,  1e7f,  1e8f,  1e9f,
+                                         1e10f, 1e11f, 1e12f, 1e13f, 1e14f, 1e15f, 1e16f, 1e17f, 1e18f, 1e19f,
+                                         1e20f, 1e21f, 1e22f, 1e23f, 1e24f, 1e25f, 1e26f, 1e27f, 1e28f, 1e29f,
+                                         1e30f, 1e31f, 1e32f, 1e33f, 1e34f, 1e35f, 1e36f, 1e37f, 1e38f};
 
 /* ------------------------------------------------------------------ text */
 
@@ -94,8 +94,8 @@ static float scale10(float a, int k)
  * 1e-7 <= a < 1e18 for the 6 digits asked), else 0. */
 static int exact_scaled(uint32_t bits, int n, uint32_t *out)
 {
-    static const uint64_t TEN[13] = {1u,         10u,         100u,         1000u,         10000u,
-                                     100000u,    1000000u,    10000000u,    100000000u,    1000000000u,
+    static const uint64_t TEN[13] = {1u,           10u,           100u,          1000u,      10000u,
+                                     100000u,      1000000u,      10000000u,     100000000u, 1000000000u,
                                      10000000000u, 100000000000u, 1000000000000u};
     const uint32_t field = (bits >> 23) & 0xFFu;
     const uint64_t mant = (uint64_t)(bits & 0x007FFFFFu) | (field != 0u ? 0x00800000u : 0u);
@@ -694,8 +694,8 @@ static void send_status(mrs_mav_t *m, sink_t *s, uint32_t now_ms, const mrs_node
     const mrs_state_t *c = &node->core;
     (void)mavlink_msg_mrseat_status_pack_status(MRS_MAV_SYSID, MRS_MAV_COMPID, &m->tx_status, msg, now_ms, c->mode,
                                                 c->scheme, c->faults, c->v0_source, c->v0_m_s, c->mass_kg,
-                                                c->current_cmd_A, m->duty, node->stats.steps,
-                                                node->stats.rx_crc_errors, node->stats.rx_lost);
+                                                c->current_cmd_A, m->duty, node->stats.steps, node->stats.rx_crc_errors,
+                                                node->stats.rx_lost);
     emit(m, s, msg);
 }
 
@@ -740,8 +740,8 @@ static void send_reply(mrs_mav_t *m, sink_t *s, const mrs_mav_reply_t *r, uint32
     case Q_TEXT: {
         char text[MRS_MAV_TEXT_MAX];
         (void)memcpy(text, r->text, sizeof text); /* 50 characters, terminated only when shorter */
-        (void)mavlink_msg_statustext_pack_status(MRS_MAV_SYSID, MRS_MAV_COMPID, &m->tx_status, msg, r->severity,
-                                                 text, 0u, 0u);
+        (void)mavlink_msg_statustext_pack_status(MRS_MAV_SYSID, MRS_MAV_COMPID, &m->tx_status, msg, r->severity, text,
+                                                 0u, 0u);
         emit(m, s, msg);
         break;
     }

@@ -78,10 +78,10 @@
 #define MRS_MAV_SYSID 1u
 #define MRS_MAV_COMPID 1u /* MAV_COMP_ID_AUTOPILOT1 */
 #define MRS_MAV_HEARTBEAT_MS 1000u
-#define MRS_MAV_STATUS_MS 50u /* 20 Hz */
-#define MRS_MAV_QUEUE 8u      /* replies waiting for room in the output */
+#define MRS_MAV_STATUS_MS 50u      /* 20 Hz */
+#define MRS_MAV_QUEUE 8u           /* replies waiting for room in the output */
 #define MRS_MAV_STREAM_PER_POLL 2u /* PARAM_VALUE of a PARAM_REQUEST_LIST per mrs_mav_poll at most */
-#define MRS_MAV_TEXT_MAX 50u  /* STATUSTEXT characters */
+#define MRS_MAV_TEXT_MAX 50u       /* STATUSTEXT characters */
 #define MRS_MAV_BUILD_ID_LEN 8u
 /* 0.1.0, FIRMWARE_VERSION_TYPE_DEV: (major << 24) | (minor << 16) | (patch << 8) | type */
 #define MRS_MAV_SW_VERSION 0x00010000u
@@ -107,7 +107,7 @@ typedef struct {
     uint32_t param_refused;   /* PARAM_SET refused (unknown name included) */
     uint32_t commands;        /* COMMAND_LONG handled */
     uint32_t tx_messages;
-    uint32_t tx_dropped;      /* replies dropped: the queue was full */
+    uint32_t tx_dropped; /* replies dropped: the queue was full */
 } mrs_mav_stats_t;
 
 typedef struct {
@@ -116,35 +116,35 @@ typedef struct {
     uint8_t result;   /* COMMAND_ACK */
     uint8_t target_system;
     uint8_t target_component;
-    uint16_t index;   /* parameter index, or command id */
+    uint16_t index; /* parameter index, or command id */
     char text[MRS_MAV_TEXT_MAX + 1u];
 } mrs_mav_reply_t;
 
 typedef struct {
-    mrs_params_t *params;          /* the live set (not owned) */
-    mavlink_message_t rx_msg;      /* the frame being parsed */
+    mrs_params_t *params;     /* the live set (not owned) */
+    mavlink_message_t rx_msg; /* the frame being parsed */
     mavlink_status_t rx_status;
-    mavlink_message_t rx_done;     /* the last frame parsed */
-    mavlink_status_t tx_status;    /* sequence numbers of what is sent */
+    mavlink_message_t rx_done;  /* the last frame parsed */
+    mavlink_status_t tx_status; /* sequence numbers of what is sent */
     mrs_mav_reply_t queue[MRS_MAV_QUEUE];
     mrs_mav_stats_t stats;
-    uint32_t heartbeat_ms;         /* now_ms of the last HEARTBEAT */
-    uint32_t status_ms;            /* now_ms of the last MRSEAT_STATUS */
-    float duty;                    /* of the last COMMAND frame (mrs_mav_note_frames) */
-    uint16_t stream_next;          /* next index of the PARAM_REQUEST_LIST stream */
+    uint32_t heartbeat_ms; /* now_ms of the last HEARTBEAT */
+    uint32_t status_ms;    /* now_ms of the last MRSEAT_STATUS */
+    float duty;            /* of the last COMMAND frame (mrs_mav_note_frames) */
+    uint16_t stream_next;  /* next index of the PARAM_REQUEST_LIST stream */
     uint8_t stream_active;
     uint8_t queue_head;
     uint8_t queue_count;
-    uint8_t heartbeat_sent;        /* 0 until the first HEARTBEAT */
-    uint8_t status_sent;           /* 0 until the first MRSEAT_STATUS */
-    uint8_t mode;                  /* controller mode at the last poll (mrs_mode_t) */
+    uint8_t heartbeat_sent; /* 0 until the first HEARTBEAT */
+    uint8_t status_sent;    /* 0 until the first MRSEAT_STATUS */
+    uint8_t mode;           /* controller mode at the last poll (mrs_mode_t) */
     uint8_t build_id[MRS_MAV_BUILD_ID_LEN];
-    uint8_t store_target_system;   /* the sender of the pending PREFLIGHT_STORAGE */
+    uint8_t store_target_system; /* the sender of the pending PREFLIGHT_STORAGE */
     uint8_t store_target_component;
     /* flags for the port: it clears them when it has acted */
-    uint8_t params_changed;        /* the live set changed: re-initialise the node when not STROKING */
-    uint8_t save_requested;        /* write the store sector, then mrs_mav_store_done */
-    uint8_t load_requested;        /* reload the live set from the store, then mrs_mav_load_done */
+    uint8_t params_changed; /* the live set changed: re-initialise the node when not STROKING */
+    uint8_t save_requested; /* write the store sector, then mrs_mav_store_done */
+    uint8_t load_requested; /* reload the live set from the store, then mrs_mav_load_done */
 } mrs_mav_t;
 
 /* A fresh endpoint on the live set params. build_id: the image's GNU build id (at least

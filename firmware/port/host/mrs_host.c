@@ -27,8 +27,14 @@ const mrs_lut_t *mrs_host_lut(void)
     return &MRS_LUT;
 }
 
-#define MRS_STRUCT(T) {#T, NULL, 0u, (uint32_t)sizeof(T)}
-#define MRS_FIELD(T, f) {#T, #f, (uint32_t)offsetof(T, f), (uint32_t)sizeof(((T *)NULL)->f)}
+#define MRS_STRUCT(T)                     \
+    {                                     \
+#T, NULL, 0u, (uint32_t)sizeof(T) \
+    }
+#define MRS_FIELD(T, f)                                                    \
+    {                                                                      \
+#T, #f, (uint32_t)offsetof(T, f), (uint32_t)sizeof(((T *)NULL)->f) \
+    }
 
 static const mrs_host_field_t LAYOUT[] = {
     MRS_STRUCT(mrs_state_t),

@@ -25,11 +25,11 @@
 #include "mrs_mavlink.h"
 #include "mrs_node.h"
 
-#define REQUIRE(cond)            \
-    do {                         \
-        if (!(cond)) {           \
-            __builtin_trap();    \
-        }                        \
+#define REQUIRE(cond)         \
+    do {                      \
+        if (!(cond)) {        \
+            __builtin_trap(); \
+        }                     \
     } while (0)
 
 #define GUARD 16u
