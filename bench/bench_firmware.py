@@ -14,11 +14,12 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-from machine import machine  # bench/machine.py
 from mrseat.analysis.firmware import simulate_firmware
 from mrseat.physics.integrate import load_step_settings
 from mrseat.physics.scenarios import build
 from mrseat.units import INCH, LB
+
+from machine import machine  # bench/machine.py
 
 CASES = [(240, 35), (240, 60), (340, 35), (340, 60)]  # payload lb, drop height in (SPEC §3)
 

@@ -14,7 +14,6 @@ import time
 from datetime import datetime, timezone
 from pathlib import Path
 
-from machine import machine  # bench/machine.py
 from mrseat import canmsg
 from mrseat.analysis.firmware import prepare, run_loop
 from mrseat.control import core
@@ -26,6 +25,8 @@ from mrseat_hil.bus import open_bus, with_free_ports
 from mrseat_hil.campaign import run_campaign
 from mrseat_hil.link import PlantLink
 from mrseat_hil.nodes import InProcessNode, ProcessNode, bus_arg_for_process, make_node
+
+from machine import machine  # bench/machine.py
 
 ROOT = Path(__file__).resolve().parents[1]
 TRANSPORTS = [("in-process, no bus", "c", None), ("virtual", "python", "virtual:bench"), ("virtual", "c", "virtual:bench"),

@@ -29,11 +29,12 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from machine import machine  # bench/machine.py
 from mrseat.physics.integrate import load_step_settings, run, substep_for
 from mrseat.physics.occupant import load_occupant
 from mrseat.physics.scenarios import build
 from mrseat.physics.sweep import rigid_closed_form_yield_N, sink_rate_sweep, sweep_system
+
+from machine import machine  # bench/machine.py
 
 RESULTS = Path(__file__).resolve().parent / "results" / "physics.json"
 V0_RANGE = (5.0, 10.0)
@@ -170,7 +171,7 @@ def main(argv=None) -> int:
         "runs": [timing_one, timing_many],
         "identical_results_1_vs_many_workers": bool(identical),
         "mean_simulated_s_per_drop": float(many["duration_s"].mean()),
-        "drops_per_substep_us": {f"{u:g}": int(c) for u, c in zip(*np.unique(substeps_us, return_counts=True))},
+        "drops_per_substep_us": {f"{u:g}": int(c) for u, c in zip(*np.unique(substeps_us, return_counts=True), strict=True)},
         "stroke_m_range": [float(many["stroke_m"].min()), float(many["stroke_m"].max())],
         "max_abs_energy_balance_error": float(np.max(np.abs(many["energy_balance_error"]))),
         "all_settled": bool(np.all(many["settled"])),

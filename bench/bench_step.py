@@ -72,7 +72,7 @@ def measure(exe: Path, scheme: int, ticks: int, fault_tick: int | None, work: Pa
     counts = [parts[k] for k in range(1, ticks + 1)]
     if len(modes) != ticks:
         raise RuntimeError(f"driver printed {len(modes)} modes for {ticks} ticks")
-    return list(zip(modes, counts))
+    return list(zip(modes, counts, strict=True))
 
 
 def stats(values: list[int]) -> dict:

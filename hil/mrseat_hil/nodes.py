@@ -141,12 +141,14 @@ class ProcessNode:
     def _wait_ready(self, timeout_s: float) -> None:
         deadline = time.monotonic() + timeout_s
         seen = ""
+        stderr = self.proc.stderr
+        assert stderr is not None  # started with stderr=PIPE
         while time.monotonic() < deadline:
             if self.proc.poll() is not None:
-                raise RuntimeError(f"{NODE_NAME} exited with {self.proc.returncode}: {self.proc.stderr.read()}")
-            ready, _, _ = select.select([self.proc.stderr], [], [], max(0.0, deadline - time.monotonic()))
+                raise RuntimeError(f"{NODE_NAME} exited with {self.proc.returncode}: {stderr.read()}")
+            ready, _, _ = select.select([stderr], [], [], max(0.0, deadline - time.monotonic()))
             if ready:
-                line = self.proc.stderr.readline()
+                line = stderr.readline()
                 seen += line
                 if "ready" in line:
                     return

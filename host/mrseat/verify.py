@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, replace
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -21,6 +22,9 @@ from .control import core
 from .control.impl import make_controller, resolve_params
 from .control.lut import Lut
 from .control.params import load_metadata
+
+if TYPE_CHECKING:
+    from .analysis.firmware import Controller
 
 CURRENT_TOLERANCE_A = 1e-4
 DUTY_TOLERANCE = 1e-5
@@ -157,9 +161,11 @@ def generated_sequence(rng: np.random.Generator, ticks: int, dt: float = 5e-4, m
             inputs = replace(inputs, sink_rate_m_s=v0, vehicle_mass_kg=float(rng.uniform(40.0, 150.0)),
                              fresh=inputs.fresh | core.FRESH_VEHICLE,
                              vehicle_flags=core.VEH_SINK_VALID | core.VEH_MASS_VALID)
-        kind = events.get(k)
+        kind = events.get(k, "")
         if kind == "nan":
-            inputs = replace(inputs, **{str(rng.choice(["load_N", "stroke_m", "seat_accel_ms2"])): float("nan")})
+            field = str(rng.choice(["load_N", "stroke_m", "seat_accel_ms2"]))
+            changes: dict[str, Any] = {field: float("nan")}  # one of the float32 inputs
+            inputs = replace(inputs, **changes)
         elif kind == "inf":
             inputs = replace(inputs, load_N=float("inf"))
         elif kind == "range":
@@ -200,14 +206,16 @@ def compare_sequence(comparison: Comparison, params: dict, lut: Lut, inputs_seq,
 class ShadowController:
     """Drives the loop with the C controller while the mirror steps on the same inputs."""
 
-    c_ctl: object
-    py_ctl: object
+    c_ctl: Controller
+    py_ctl: Controller
     comparison: Comparison
     k: int = 0
 
     def step(self, inputs):
         c_out = self.c_ctl.step(inputs)
-        self.comparison.add(self.k, inputs, c_out, self.py_ctl.step(inputs))
+        py_out = self.py_ctl.step(inputs)
+        assert isinstance(c_out, core.Outputs) and isinstance(py_out, core.Outputs)  # in-process, not over CAN
+        self.comparison.add(self.k, inputs, c_out, py_out)
         self.k += 1
         return c_out
 
@@ -238,12 +246,13 @@ def b2b(ticks: int = 20000, seed: int = 1, closed_loop_cases=CLOSED_LOOP_CASES, 
     comparison = Comparison()
     rng = np.random.default_rng(seed)
     while comparison.ticks < ticks:
-        length = int(min(max(ticks - comparison.ticks, 50), rng.integers(400, 3000)))
+        length = min(max(ticks - comparison.ticks, 50), int(rng.integers(400, 3000)))
         params, lut = random_params(rng, config), random_lut(rng)
         if comparison.sequences % 7 == 5:  # a parameter outside its range: both start in FAULT (PARAM)
             params["FF_G1"] = 1e3
         elif comparison.sequences % 7 == 6:  # a table whose CRC does not match: MRS_FAULT_LUT
-            lut = Lut.build(lut.v0_min_m_s, lut.v0_step_m_s, lut.mass_min_kg, lut.mass_step_kg,
+            lut = Lut.build(float(lut.v0_min_m_s), float(lut.v0_step_m_s), float(lut.mass_min_kg),
+                            float(lut.mass_step_kg),
                             lut.current_A.reshape(lut.n_v, lut.n_m), crc=lut.crc ^ 1)
         must = FAULT_KINDS[comparison.sequences % len(FAULT_KINDS)]
         compare_sequence(comparison, params, lut, generated_sequence(rng, length, must=must), config)

@@ -26,7 +26,7 @@ from ..physics import injury, native
 from ..physics.actuated import ActuatedPlant
 from ..physics.integrate import StepSettings
 from ..physics.plant import SeatSystem
-from ..physics.pulse import Constant, Shifted
+from ..physics.pulse import Constant, HalfSine, Shifted, Triangle
 from ..physics.scenarios import InputError, Scenario, honeycomb_energy_J
 from ..tuning.ttc_table import table_for
 from ..units import G
@@ -71,8 +71,8 @@ def plant_view(outputs: core.Outputs | dict[str, float | int], config: Path | No
     if isinstance(outputs, dict):
         return outputs
     view = view or CommandView(config)
-    return view(outputs.duty, outputs.current_cmd_A, outputs.yield_cmd_N, outputs.mode, outputs.faults,
-                outputs.v0_est_m_s, outputs.v0_source, outputs.mass_est_kg)
+    return view(float(outputs.duty), float(outputs.current_cmd_A), float(outputs.yield_cmd_N), outputs.mode,
+                outputs.faults, float(outputs.v0_est_m_s), outputs.v0_source, float(outputs.mass_est_kg))
 
 
 def quadratic_fit(law, max_current_A: float) -> dict[str, float]:
@@ -98,7 +98,7 @@ def holding_current_A(fit: dict[str, float], weight_N: float, max_current_A: flo
 
 
 def setup(scenario: Scenario, controller: str, current_A: float | None, overrides: dict[str, float],
-          config: Path | None = None, vehicle: tuple[float, float] | None = None) -> FirmwareSetup:
+          config: Path | None = None, vehicle: tuple[float, float | None] | None = None) -> FirmwareSetup:
     """vehicle: (sink rate, mass) to send in VEHICLE messages before the impact; default: the true values
     for sink-rate and FAR 27.562 (a vehicle reports them), none for the drop tower and the sled."""
     if controller not in SCHEMES:
@@ -215,14 +215,15 @@ class _Phase:
         elif self.name == "sled":
             self.impact_s = fw.pre_impact_s
             pulse = base.pulse
+            assert isinstance(pulse, (HalfSine, Triangle)), "a sled scenario has a floor pulse"
             self.systems = (replace(base, pulse=Shifted(pulse, fw.pre_impact_s)),) * 2
             y0 = base.initial_state(0.0, 1)
             y0[2 * nb + 1] = 0.0  # at rest: the floor accelerates from 0 to +dv
         else:  # sink-rate, far-27-562: descending at v0 in static equilibrium
             self.impact_s = fw.pre_impact_s
             if base.pulse is not None:
-                pulse = Shifted(base.pulse, fw.pre_impact_s)
-                self.systems = (replace(base, pulse=pulse),) * 2
+                assert isinstance(base.pulse, (HalfSine, Triangle)), "a scenario's floor pulse"
+                self.systems = (replace(base, pulse=Shifted(base.pulse, fw.pre_impact_s)),) * 2
             else:
                 self.systems = (replace(base, pulse=None),) * 2
             y0 = base.initial_state(self.v0, 1)
@@ -251,7 +252,8 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
     send_vehicle = fw.vehicle_sink_m_s is not None
     observe = getattr(controller, "observe", None)
     vehicle_signals = message_set(config)["VEHICLE"].signals
-    if send_vehicle:  # what the firmware decodes from VEHICLE
+    vehicle_sink = vehicle_mass = 0.0
+    if fw.vehicle_sink_m_s is not None:  # what the firmware decodes from VEHICLE
         vehicle_sink = vehicle_signals["sink_rate_m_s"].quantised(fw.vehicle_sink_m_s)
         vehicle_mass = vehicle_signals["occupant_mass_kg"].quantised(fw.vehicle_mass_kg or 0.0)
     samples: list[np.ndarray] = []  # record rows of the compiled plant, a block per tick
@@ -277,15 +279,14 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
         read = reader.read(**true)
         fresh = (core.FRESH_SENSORS if fw.schedule.due("SENSORS", k) else 0) | \
             (core.FRESH_AUX if fw.schedule.due("SENSORS_AUX", k) else 0)
-        inputs = core.Inputs(load_N=read["load_N"], stroke_m=read["stroke_m"], seat_accel_ms2=read["seat_accel_ms2"],
+        sent = core.Inputs(load_N=read["load_N"], stroke_m=read["stroke_m"], seat_accel_ms2=read["seat_accel_ms2"],
                              coil_current_A=read["coil_current_A"], sink_rate_m_s=0.0, vehicle_mass_kg=0.0,
                              fresh=fresh, vehicle_flags=0)
         if send_vehicle and k < impact_tick and k % vehicle_every == 0:
             flags = core.VEH_SINK_VALID | (core.VEH_MASS_VALID if fw.vehicle_mass_kg is not None else 0)
-            inputs = replace(inputs, sink_rate_m_s=vehicle_sink, vehicle_mass_kg=vehicle_mass,
-                             fresh=inputs.fresh | core.FRESH_VEHICLE, vehicle_flags=flags)
-        if inject is not None:
-            inputs = inject(k, inputs)
+            sent = replace(sent, sink_rate_m_s=vehicle_sink, vehicle_mass_kg=vehicle_mass,
+                           fresh=sent.fresh | core.FRESH_VEHICLE, vehicle_flags=flags)
+        inputs = inject(k, sent) if inject is not None else sent
         outputs = controller.step(inputs) if inputs is not None else controller.step(
             core.Inputs(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0))
         view = plant_view(outputs, view=command_view)
@@ -403,7 +404,7 @@ DERIVED_FROM = {"CTL_STROKE_M": "--stroke", "SNS_STROKE_MAX_M": "--stroke", "FF_
 
 def prepare(scenario: Scenario, controller: str, settings: StepSettings, current_A: float | None = None,
             overrides: dict[str, float] | None = None, config: Path | None = None,
-            vehicle: tuple[float, float] | None = None):
+            vehicle: tuple[float, float | None] | None = None):
     """The set-up of one firmware-mode run: (FirmwareSetup, Params, Lut), overrides checked against
     config/params.toml."""
     from ..control.impl import resolve_params
@@ -438,7 +439,7 @@ def impact_tick(fw: FirmwareSetup, tick_s: float) -> int:
 def simulate_firmware(scenario: Scenario, controller: str, impl: str, settings: StepSettings,
                       current_A: float | None = None, overrides: dict[str, float] | None = None,
                       config: Path | None = None, inject=None, max_after_impact_s: float | None = None,
-                      vehicle: tuple[float, float] | None = None):
+                      vehicle: tuple[float, float | None] | None = None):
     """One firmware-mode run: (setup, trace, record)."""
     from ..control.impl import make_controller
 

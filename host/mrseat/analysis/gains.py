@@ -19,7 +19,7 @@ from ..physics.scenarios import build
 from .firmware import simulate_firmware
 
 # the drops each scenario's gains are tuned on (`mrseat tune gains --scenario`)
-GAIN_CASES = {
+GAIN_CASES: dict[str, list[tuple[str, dict[str, float]]]] = {
     "drop-tower": [("drop-tower", {"payload_mass": 108.86, "drop_height": 0.889}),
                    ("drop-tower", {"payload_mass": 154.22, "drop_height": 1.524})],
     "sled": [("sled", {"pulse_g": 30.0, "pulse_dv": 9.56}), ("sled", {"pulse_g": 40.0, "pulse_dv": 12.72})],

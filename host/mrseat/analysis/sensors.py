@@ -57,7 +57,7 @@ class SensorReader:
         self.next += 1
         values = (load_N, stroke_m, seat_accel_ms2, coil_current_A)
         return {key: codec.quantised(value + scale * n)
-                for key, codec, value, scale, n in zip(SENSOR_KEYS, self.codecs, values, self.scale, noise)}
+                for key, codec, value, scale, n in zip(SENSOR_KEYS, self.codecs, values, self.scale, noise, strict=True)}
 
 
 def load_sensor_model(config: Path | None = None) -> SensorModel:

@@ -28,13 +28,13 @@ def register(verbs) -> None:
 
 
 def cmd_build(args: argparse.Namespace) -> int:
-    for path in build(args.target, output_dir("--build-dir", args.build_dir)):
+    for path in build(args.target, output_dir("--build-dir", args.build_dir) or DEFAULT_BUILD):
         print(path)
     return 0
 
 
 def cmd_size(args: argparse.Namespace) -> int:
-    record = size(output_dir("--build-dir", args.build_dir))
+    record = size(output_dir("--build-dir", args.build_dir) or DEFAULT_BUILD)
     if args.json:
         emit_json(record)
     else:

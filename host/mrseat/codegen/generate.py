@@ -130,6 +130,8 @@ def load_dbc(config_dir: Path):
         db = cantools.database.load_file(str(path), database_format="dbc", strict=True)
     except Exception as exc:  # cantools raises several types; all mean "this file is bad"
         raise ConfigError(file, "<dbc>", f"cantools cannot load it: {exc}") from None
+    if not isinstance(db, cantools.database.can.Database):  # database_format="dbc" gives a CAN database
+        raise ConfigError(file, "<dbc>", f"not a CAN database ({type(db).__name__})")
     if not db.messages:
         raise ConfigError(file, "<dbc>", "no messages")
     placement = None

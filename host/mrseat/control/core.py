@@ -92,16 +92,20 @@ _U8_MAX = 0xFF
 INPUT_F32_FIELDS = ("load_N", "stroke_m", "seat_accel_ms2", "coil_current_A", "sink_rate_m_s", "vehicle_mass_kg")
 
 
+Real32 = Any  # a float32 field: any real number on construction, np.float32 after __post_init__
+
+
 @dataclass
 class Inputs:
-    """mrs_inputs_t. Floats are converted to float32, fresh and vehicle_flags to uint8."""
+    """mrs_inputs_t. Floats are converted to float32, fresh and vehicle_flags to uint8 (so a field is given as any
+    real number and read as np.float32: typed Real32, whose reads are float32 at run time)."""
 
-    load_N: np.float32 = _0
-    stroke_m: np.float32 = _0
-    seat_accel_ms2: np.float32 = _0
-    coil_current_A: np.float32 = _0
-    sink_rate_m_s: np.float32 = _0
-    vehicle_mass_kg: np.float32 = _0
+    load_N: Real32 = _0
+    stroke_m: Real32 = _0
+    seat_accel_ms2: Real32 = _0
+    coil_current_A: Real32 = _0
+    sink_rate_m_s: Real32 = _0
+    vehicle_mass_kg: Real32 = _0
     fresh: int = 0
     vehicle_flags: int = 0
 

@@ -26,13 +26,15 @@ link. The QEMU chardev serves one client at a time: close a ParamLink before ope
 """
 from __future__ import annotations
 
+import builtins
 import math
 import os
 import struct
 import time
-from dataclasses import dataclass, field
-from pathlib import Path
 from collections.abc import Callable
+from dataclasses import dataclass, field
+from functools import partial
+from pathlib import Path
 from typing import Any
 
 DEVICE_SYSTEM = 1
@@ -87,6 +89,10 @@ def _f32(value: float) -> float:
     if math.isfinite(with_inf) and abs(with_inf) > 3.4028234663852886e38:
         return math.copysign(math.inf, with_inf)
     return struct.unpack("<f", struct.pack("<f", with_inf))[0]
+
+
+def _is_value_of(index: int, msg: Any) -> bool:
+    return bool(msg.get_type() == "PARAM_VALUE" and msg.param_index == index)
 
 
 class ParamLink:
@@ -252,7 +258,7 @@ class ParamLink:
                 if left() <= 0:
                     break
                 self.conn.mav.param_request_read_send(DEVICE_SYSTEM, DEVICE_COMPONENT, b"", index)
-                msg = self._wait(lambda m, i=index: m.get_type() == "PARAM_VALUE" and m.param_index == i, left())
+                msg = self._wait(partial(_is_value_of, index), left())
                 if msg is not None:
                     values[index] = (self._param_name(msg), self._value(msg))
         missing = [i for i in range(count) if i not in values]
@@ -368,6 +374,6 @@ class ParamLink:
             raise LinkError(f"no MRSEAT_STATUS from {self.url} within {self.timeout_s:g} s")
         return {name: getattr(msg, name) for name in msg.get_fieldnames()}
 
-    def statustexts(self) -> list[str]:
+    def statustexts(self) -> builtins.list[str]:
         """Every STATUSTEXT received so far."""
         return [text for _, _, text in self.texts]

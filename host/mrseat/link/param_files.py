@@ -15,7 +15,6 @@ from typing import Any
 import numpy as np
 
 
-
 class ParamsInputError(ValueError):
     """A parameter file or value that cannot be used (the CLI: exit 2)."""
 
