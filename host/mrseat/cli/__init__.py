@@ -16,7 +16,7 @@ from .errors import UsageError, debug_requested, report
 __all__ = ["main", "build_parser", "Verbs", "UsageError"]
 
 VERB_MODULES = ("sim", "sweep", "tune", "absorber", "codegen", "verify", "fw", "flash", "params", "can",
-                "identify", "design")
+                "identify", "design", "envelope")
 PLUGIN_GROUP = "mrseat.cli"
 
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from .absorber import Device
 from .occupant import Occupant
-from .pulse import HalfSine, Triangle
+from .pulse import Pulse
 
 N_ENERGY = 5
 
@@ -46,7 +46,7 @@ class SeatSystem:
     gravity_ms2: float  # component along the stroke axis (0 on the horizontal sled)
     stroke_limit_m: float  # the end stop engages past this stroke
     precharge_Pa: float = 0.0
-    pulse: HalfSine | Triangle | None = None
+    pulse: Pulse | None = None
 
     @property
     def n_bodies(self) -> int:
@@ -140,6 +140,7 @@ class Kernel:
         self.stroke_limit = system.stroke_limit_m
         self.precharge = system.precharge_Pa
         self.pulse = system.pulse
+        self.drives_seat = bool(getattr(system.pulse, "drives_seat", False))  # a BaseMotion: body 0 prescribed
 
     def rates(self, t: float, y: np.ndarray, yield_N):
         """dy/dt (n_state, B) and the Outputs at (t, y) for a commanded yield force (B,) or scalar."""
@@ -171,10 +172,12 @@ class Kernel:
                 lumbar_group, lumbar_row = self.lumbar_link
                 lumbar = -forces[lumbar_group][lumbar_row]
         accel = body_force * self.inverse_masses
+        floor_accel = np.full_like(stroke, self.pulse.accel_ms2(t) if self.pulse is not None else 0.0)
+        if self.drives_seat:
+            accel[0] = floor_accel  # the seat pan rides the measured base motion (stroke stays 0)
         if self.lumbar_mass is not None:
             index = self.lumbar_mass
             lumbar = self.masses[index] * accel[index]  # Patil: back mass x back deceleration
-        floor_accel = np.full_like(stroke, self.pulse.accel_ms2(t) if self.pulse is not None else 0.0)
 
         dy = np.empty_like(y)
         dy[:nb] = zdot

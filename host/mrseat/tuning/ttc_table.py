@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import hashlib
 import json
+import os
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -181,15 +182,29 @@ def table_for(name: str, base: SeatSystem, stroke_m: float, settings: StepSettin
             return table
     path = REPO_ROOT / ".cache" / "ttc" / f"{key}.npz"
     if path.exists():
-        data = np.load(path, allow_pickle=False)
-        return Table(grid, data["current_A"], data["yield_N"], data["stroke_m"], data["feasible"],
-                     json.loads(str(data["provenance"])))
-    table = solve_table(base, stroke_m, settings, grid, variant, seat_mass_kg, config=config)
-    table = replace(table, provenance=dict(table.provenance, key=key))
+        return _cached_table(path, grid)
     path.parent.mkdir(parents=True, exist_ok=True)
-    np.savez(path, current_A=table.current_A, yield_N=table.yield_N, stroke_m=table.stroke_m,
-             feasible=table.feasible, provenance=json.dumps(table.provenance))
+    # One solver per key: the processes of a campaign's pool (or of parallel test workers) that need the same
+    # table wait for the first instead of each solving it.
+    with open(path.with_suffix(".lock"), "w") as lock:
+        import fcntl
+
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if path.exists():
+            return _cached_table(path, grid)
+        table = solve_table(base, stroke_m, settings, grid, variant, seat_mass_kg, config=config)
+        table = replace(table, provenance=dict(table.provenance, key=key))
+        partial = path.with_name(f".{key}.{os.getpid()}.npz")
+        np.savez(partial, current_A=table.current_A, yield_N=table.yield_N, stroke_m=table.stroke_m,
+                 feasible=table.feasible, provenance=json.dumps(table.provenance))
+        partial.replace(path)  # atomic: a reader never sees half a file
     return table
+
+
+def _cached_table(path: Path, grid: Grid) -> Table:
+    data = np.load(path, allow_pickle=False)
+    return Table(grid, data["current_A"], data["yield_N"], data["stroke_m"], data["feasible"],
+                 json.loads(str(data["provenance"])))
 
 
 def to_toml(table: Table) -> str:

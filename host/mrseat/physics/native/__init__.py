@@ -39,7 +39,7 @@ from .. import injury
 from ..absorber import VISCOUS_TABLE_MAX_M_S, EmpiricalFit, LinearBingham, TabulatedViscous
 from ..occupant import LAWS
 from ..plant import N_ENERGY, SeatSystem
-from ..pulse import Constant, HalfSine, Shifted, Triangle
+from ..pulse import BaseMotion, Constant, HalfSine, Shifted, Triangle
 
 SOURCES = tuple(Path(__file__).resolve().parent / name for name in ("plant.c", "metrics.c"))
 BUILD_DIR = REPO_ROOT / "build" / "native"
@@ -51,7 +51,7 @@ MAX_BODIES, MAX_LINKS, LINK_PARAMS, MAX_FLUID_POINTS = 8, 16, 7, 32
 LAW_IDS = {"proposed": 0, "linear": 1, "cubic": 2, "linear-zeta": 3, "liu-seat": 4, "liu-spine": 5}
 VISCOUS_QUADRATIC, VISCOUS_LINEAR, VISCOUS_TABLE = 0, 1, 2
 YIELD_QUADRATIC, YIELD_LINEAR, YIELD_FLUID_TABLE = 0, 1, 2
-PULSE_NONE, PULSE_CONSTANT, PULSE_HALF_SINE, PULSE_TRIANGLE = 0, 1, 2, 3
+PULSE_NONE, PULSE_CONSTANT, PULSE_HALF_SINE, PULSE_TRIANGLE, PULSE_BASE_TABLE = 0, 1, 2, 3, 4
 OK, BEYOND_TABLE, BAD_ARGUMENT = 0, 1, 2
 RECORD_COLUMNS = ("t_s", "stroke_m", "rel_velocity_m_s", "damper_N", "accumulator_N", "end_stop_N", "yield_N",
                   "lumbar_N", "floor_accel_ms2", "coil_current_A")
@@ -89,6 +89,7 @@ class CPlant(ctypes.Structure):
         ("pulse_kind", _I), ("pulse_peak_ms2", _D), ("pulse_duration_s", _D), ("pulse_rise_s", _D),
         ("pulse_fall_s", _D), ("pulse_start_s", _D),
         ("coil_resistance_ohm", _D), ("coil_inductance_H", _D), ("coil_bus_voltage_V", _D), ("field_lag_s", _D),
+        ("base_accel_ms2", _PD), ("base_n", _I), ("base_step_s", _D),
     ]
 
 
@@ -176,7 +177,7 @@ def _column(value, drop: int | None) -> float:
     return float(array[0] if array.size == 1 else array[drop or 0])
 
 
-def _pulse(c: CPlant, pulse) -> None:
+def _pulse(c: CPlant, pulse, keep: list) -> None:
     start = 0.0
     if isinstance(pulse, Shifted):
         pulse, start = pulse.pulse, float(pulse.start_s)
@@ -190,6 +191,11 @@ def _pulse(c: CPlant, pulse) -> None:
     elif isinstance(pulse, Triangle):
         c.pulse_kind, c.pulse_peak_ms2 = PULSE_TRIANGLE, pulse.peak_ms2
         c.pulse_duration_s, c.pulse_rise_s, c.pulse_fall_s = pulse.duration_s, pulse.rise_s, pulse.fall_s
+    elif isinstance(pulse, BaseMotion):
+        table = np.ascontiguousarray(pulse.accel_table_ms2, dtype=float)
+        keep.append(table)
+        c.pulse_kind, c.base_accel_ms2, c.base_n, c.base_step_s = (PULSE_BASE_TABLE, _pointer(table), table.size,
+                                                                   pulse.step_s)
     else:
         raise Unsupported(f"floor pulse {type(pulse).__name__} is not modelled by plant.c")
 
@@ -284,7 +290,7 @@ def pack(system: SeatSystem, drop: int | None = None) -> Packed:
     c.stroke_limit_m = system.stroke_limit_m
     c.accumulator_preload_N = system.precharge_Pa * device.rod_area_m2
     c.accumulator_stiffness_N_per_m = device.accumulator_stiffness_N_per_m
-    _pulse(c, system.pulse)
+    _pulse(c, system.pulse, keep)
     coil = device.coil
     c.coil_resistance_ohm, c.coil_inductance_H = coil.resistance_ohm, coil.inductance_H
     c.coil_bus_voltage_V, c.field_lag_s = coil.bus_voltage_V, coil.field_lag_s

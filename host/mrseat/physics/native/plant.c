@@ -26,7 +26,7 @@
 enum { LAW_PROPOSED = 0, LAW_LINEAR, LAW_CUBIC, LAW_LINEAR_ZETA, LAW_LIU_SEAT, LAW_LIU_SPINE };
 enum { VISCOUS_QUADRATIC = 0, VISCOUS_LINEAR, VISCOUS_TABLE };
 enum { YIELD_QUADRATIC = 0, YIELD_LINEAR, YIELD_FLUID_TABLE };
-enum { PULSE_NONE = 0, PULSE_CONSTANT, PULSE_HALF_SINE, PULSE_TRIANGLE };
+enum { PULSE_NONE = 0, PULSE_CONSTANT, PULSE_HALF_SINE, PULSE_TRIANGLE, PULSE_BASE_TABLE };
 
 /* Return codes */
 #define MRS_OK 0
@@ -86,6 +86,11 @@ typedef struct {
     double coil_inductance_H;
     double coil_bus_voltage_V;
     double field_lag_s;
+    /* PULSE_BASE_TABLE (pulse.BaseMotion): the floor's acceleration sampled every base_step_s from t = 0, and the
+     * seat pan held to the floor (occupant identification on a measured seat-pan acceleration) */
+    const double *base_accel_ms2;
+    int32_t base_n;
+    double base_step_s;
 } mrs_plant;
 
 typedef struct {
@@ -197,6 +202,18 @@ static double floor_accel_ms2(const mrs_plant *p, double t_s)
             return p->pulse_peak_ms2 * (p->pulse_duration_s - t) / p->pulse_fall_s;
         }
         return 0.0;
+    case PULSE_BASE_TABLE: { /* as pulse.BaseMotion.accel_ms2: linear, held at the ends */
+        const double *a = p->base_accel_ms2;
+        const double x = t / p->base_step_s;
+        if (!(x > 0.0)) {
+            return a[0];
+        }
+        if (!(x < (double)(p->base_n - 1))) {
+            return a[p->base_n - 1];
+        }
+        const int32_t j = x < (double)(p->base_n - 2) ? (int32_t)x : p->base_n - 2;
+        return a[j] + (x - (double)j) * (a[j + 1] - a[j]);
+    }
     default:
         return 0.0;
     }
@@ -296,10 +313,13 @@ static void rates(const mrs_plant *p, double t, const double *y, double yield_cm
         }
         accel[i] = body_force[i] * (1.0 / p->mass_kg[i]);
     }
+    const double floor_accel = floor_accel_ms2(p, t);
+    if (p->pulse_kind == PULSE_BASE_TABLE) {
+        accel[0] = floor_accel; /* the seat pan rides the measured base motion (stroke stays 0) */
+    }
     if (p->lumbar_mass >= 0) {
         lumbar = p->mass_kg[p->lumbar_mass] * accel[p->lumbar_mass];
     }
-    const double floor_accel = floor_accel_ms2(p, t);
 
     memcpy(dy, zdot, (size_t)nb * sizeof(double));
     memcpy(dy + nb, accel, (size_t)nb * sizeof(double));
@@ -380,6 +400,10 @@ static int32_t valid(const mrs_plant *p)
         return 0;
     }
     if (p->yield_kind == YIELD_FLUID_TABLE && (p->fluid_n < 2 || p->fluid_n > MRS_MAX_FLUID_POINTS)) {
+        return 0;
+    }
+    if (p->pulse_kind == PULSE_BASE_TABLE &&
+        (p->base_accel_ms2 == NULL || p->base_n < 2 || !(p->base_step_s > 0.0))) {
         return 0;
     }
     return 1;
