@@ -155,7 +155,8 @@ def darcy_factor(re, relative_roughness: float, laminar_constant: float = VALVE_
 
     def turbulent(r):
         if fully_rough:
-            return np.full_like(r, fully_rough_darcy(relative_roughness))
+            # broadcast, not full_like: the roughness is an array when the geometry is (design/ evaluates many)
+            return np.zeros_like(r) + fully_rough_darcy(relative_roughness)
         return haaland_darcy(r, relative_roughness)
 
     laminar = laminar_constant / re
