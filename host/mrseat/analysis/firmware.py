@@ -302,11 +302,19 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
             pulse_end = fw.scenario.system.pulse.duration_s if fw.scenario.system.pulse is not None else 0.0
             if (quiet >= quiet_ticks and after > pulse_end) or after >= max_after:
                 break
-    rows = np.concatenate(samples, axis=0)
+    t, signals = plant_signals(fw, np.concatenate(samples, axis=0), phase.impact_s)
+    ticks = {key: np.array([row[key] for row in tick_rows]) for key in tick_rows[0]}
+    tick_t = np.arange(len(tick_rows)) * tick_s - phase.impact_s
+    return FirmwareTrace(t, signals, tick_t, ticks, impact_tick)
+
+
+def plant_signals(fw: FirmwareSetup, rows: np.ndarray, impact_s: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Time from the impact and the plant signals of FirmwareTrace, from the compiled plant's record rows
+    (run_loop's and the native loop's)."""
     column = native.COLUMN
     accel = len(native.RECORD_COLUMNS)  # then one column per body
     occupant = fw.scenario.system.occupant
-    t = rows[:, column["t_s"]] - phase.impact_s
+    t = rows[:, column["t_s"]] - impact_s
     signals = {key: rows[:, column[key]].copy() for key in ("stroke_m", "rel_velocity_m_s", "damper_N",
                                                               "accumulator_N", "end_stop_N", "yield_N", "lumbar_N",
                                                               "floor_accel_ms2", "coil_current_A")}
@@ -314,9 +322,7 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
                     "pelvis_accel_ms2": rows[:, accel + occupant.pelvis].copy(),
                     "chest_accel_ms2": rows[:, accel + occupant.chest].copy(),
                     "head_accel_ms2": rows[:, accel + occupant.head].copy()})
-    ticks = {key: np.array([row[key] for row in tick_rows]) for key in tick_rows[0]}
-    tick_t = np.arange(len(tick_rows)) * tick_s - phase.impact_s
-    return FirmwareTrace(t, signals, tick_t, ticks, impact_tick)
+    return t, signals
 
 
 def record(fw: FirmwareSetup, trace: FirmwareTrace, settings: StepSettings, impl: str) -> dict[str, Any]:
@@ -440,11 +446,24 @@ def simulate_firmware(scenario: Scenario, controller: str, impl: str, settings: 
                       current_A: float | None = None, overrides: dict[str, float] | None = None,
                       config: Path | None = None, inject=None, max_after_impact_s: float | None = None,
                       vehicle: tuple[float, float | None] | None = None):
-    """One firmware-mode run: (setup, trace, record)."""
-    from ..control.impl import make_controller
+    """One firmware-mode run: (setup, trace, record).
 
+    impl: "python" or "c" (the controller in run_loop), or "native" (the whole loop in C: analysis/native_loop,
+    equal to "c" tick for tick). inject: run_loop's inject(k, inputs) callable, or a native_loop.TickFaults (the
+    sensor faults every impl can run; "native" refuses a callable, which it cannot represent)."""
+    from ..control.impl import make_controller
+    from .native_loop import NativeLoopError, TickFaults, run as run_native
+
+    if impl == "native" and inject is not None and not isinstance(inject, TickFaults):
+        raise NativeLoopError("a fault injected by a Python callable cannot be represented in the native loop; "
+                              "give it as native_loop.TickFaults (stuck, NaN burst, lost or corrupt frames, "
+                              "VEHICLE sink rate) or run --impl c")
     fw, params, lut = prepare(scenario, controller, settings, current_A, overrides, config, vehicle)
-    ctl = make_controller(impl, params, lut, config)
     tick_s = 1.0 / float(params.ctl_rate_hz)
-    trace = run_loop(fw, ctl, settings, tick_s, max_after_impact_s, inject, config)
+    if impl == "native":
+        trace = run_native(fw, params, lut, settings, tick_s, max_after_impact_s, inject, config)
+    else:
+        ctl = make_controller(impl, params, lut, config)
+        injector = inject.injector() if isinstance(inject, TickFaults) else inject
+        trace = run_loop(fw, ctl, settings, tick_s, max_after_impact_s, injector, config)
     return fw, trace, record(fw, trace, settings, impl)

@@ -12,7 +12,10 @@ from . import core
 from .lut import Lut
 from .params import Params, load_defaults, load_metadata, params_crc
 
-IMPLS = ("python", "c")
+CONTROLLER_IMPLS = ("python", "c")  # make_controller's
+# firmware mode's choices: "native" is no controller object but the whole loop compiled with the C core
+# (analysis/native_loop, dispatched by analysis/firmware.simulate_firmware), equal to "c" tick for tick
+IMPLS = (*CONTROLLER_IMPLS, "native")
 
 
 def resolve_params(overrides: Mapping[str, Any], config: Path | None = None) -> Params:
@@ -41,4 +44,7 @@ def make_controller(impl: str, params: Params, lut: Lut, config: Path | None = N
         from .cimpl import CController
 
         return CController({k.upper(): v for k, v in params.as_dict().items()}, lut)
-    raise ValueError(f"impl {impl!r} is not one of {list(IMPLS)}")
+    if impl == "native":
+        raise ValueError("impl 'native' runs the whole loop (analysis.firmware.simulate_firmware), not a controller "
+                         f"step; make_controller takes {list(CONTROLLER_IMPLS)}")
+    raise ValueError(f"impl {impl!r} is not one of {list(CONTROLLER_IMPLS)}")

@@ -1,0 +1,109 @@
+"""Issue 16's figure: real-time factor of firmware mode, `--impl native` (analysis/native_loop: the whole loop in
+one C call) against `--impl c` (run_loop in Python with the C core over ctypes), measured in one run on a 4-DOF
+sink-rate drop (50th male, study device, TTC, 7.5 m/s) and a drop-tower drop (240 lb from 60 in, TTC).
+
+    .venv/bin/python bench/bench_native_loop.py [--repeat N]
+
+Two times per case and impl, each the best of --repeat runs, in CPU seconds of this process (time.process_time:
+one core's work, less disturbed by other processes than the wall clock, which is recorded too):
+  loop   the closed loop alone (native_loop.run / firmware.run_loop) on a prepared set-up
+  run    simulate_firmware whole: prepare (parameters, TTC table), the loop, the record (metrics, injury)
+The real-time factor is the simulated time (ticks x tick) over that time. The runs are checked equal first
+(the test of tests/analysis/test_native_loop.py, once more here: a figure of a loop that differs is no figure).
+Writes bench/results/native_loop.json with the machine. Not a test: it asserts nothing about speed.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from datetime import datetime, timezone
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mrseat.analysis import native_loop
+from mrseat.analysis.firmware import prepare, run_loop, simulate_firmware
+from mrseat.control.impl import make_controller
+from mrseat.physics.integrate import load_step_settings
+from mrseat.physics.scenarios import build
+from mrseat.units import INCH, LB
+
+from machine import machine  # bench/machine.py
+
+CASES: dict[str, tuple[str, dict[str, Any], str]] = {
+    "sink-rate 4-DOF (50th male, 7.5 m/s, TTC)": ("sink-rate", {"v0": 7.5, "occupant": "50th-male"}, "ttc"),
+    "drop-tower (240 lb, 60 in, TTC)": ("drop-tower", {"payload_mass": 240 * LB, "drop_height": 60 * INCH}, "ttc"),
+}
+
+
+def best(fn, repeat: int) -> tuple[float, float, Any]:
+    """(CPU s, wall s, result) of the fastest of `repeat` calls (by CPU time)."""
+    cpu, wall, result = float("inf"), float("inf"), None
+    for _ in range(repeat):
+        c0, w0 = time.process_time(), time.perf_counter()
+        result = fn()
+        c1, w1 = time.process_time(), time.perf_counter()
+        if c1 - c0 < cpu:
+            cpu, wall = c1 - c0, w1 - w0
+    return cpu, wall, result
+
+
+def c_loop(fw, params, lut, settings, tick_s):
+    """`--impl c`'s loop: a fresh C controller each run, as simulate_firmware makes it."""
+    return run_loop(fw, make_controller("c", params, lut), settings, tick_s)
+
+
+def equal(a, b) -> bool:
+    return (np.array_equal(a.t_s, b.t_s) and all(np.array_equal(a.signals[k], b.signals[k]) for k in a.signals)
+            and all(np.array_equal(a.ticks[k], b.ticks[k], equal_nan=True) for k in a.ticks))
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--repeat", type=int, default=5, help="runs per figure, the fastest kept (default 5)")
+    args = parser.parse_args()
+    settings = load_step_settings()
+    native_loop.library()  # built before anything is timed
+    rows: list[dict[str, Any]] = []
+    print(f"{'case':44s} {'impl':6s} {'ticks':>6s} {'sim s':>6s} {'loop x RT':>10s} {'run x RT':>9s}")
+    for label, (name, inputs, controller) in CASES.items():
+        scenario = build(name, inputs)
+        fw, params, lut = prepare(scenario, controller, settings)
+        tick_s = 1.0 / float(params.ctl_rate_hz)
+        loops = {"c": partial(c_loop, fw, params, lut, settings, tick_s),
+                 "native": partial(native_loop.run, fw, params, lut, settings, tick_s)}
+        traces = {impl: loop() for impl, loop in loops.items()}  # warm (tables cached, libraries loaded)
+        same = equal(traces["c"], traces["native"])
+        for impl, loop in loops.items():
+            loop_cpu, loop_wall, trace = best(loop, args.repeat)
+            run_cpu, run_wall, _ = best(partial(simulate_firmware, scenario, controller, impl, settings),
+                                        args.repeat)
+            simulated = len(trace.tick_t_s) * tick_s
+            row = {"case": label, "scenario": name, "controller": controller, "impl": impl,
+                   "n_bodies": scenario.system.n_bodies, "ticks": len(trace.tick_t_s),
+                   "simulated_s": simulated, "equal_to_c": same,
+                   "loop_cpu_s": loop_cpu, "loop_wall_s": loop_wall, "loop_real_time_factor": simulated / loop_cpu,
+                   "run_cpu_s": run_cpu, "run_wall_s": run_wall, "run_real_time_factor": simulated / run_cpu}
+            rows.append(row)
+            print(f"{label:44s} {impl:6s} {row['ticks']:6d} {simulated:6.3f} {row['loop_real_time_factor']:10.1f} "
+                  f"{row['run_real_time_factor']:9.1f}" + ("" if same else "  NOT EQUAL TO c"))
+    speedups = {}
+    for label in CASES:
+        c, n = (next(r for r in rows if r["case"] == label and r["impl"] == impl) for impl in ("c", "native"))
+        speedups[label] = {"loop": c["loop_cpu_s"] / n["loop_cpu_s"], "run": c["run_cpu_s"] / n["run_cpu_s"]}
+        print(f"{label}: native is {speedups[label]['loop']:.1f}x faster in the loop, "
+              f"{speedups[label]['run']:.1f}x in the whole run")
+    out = {"bench": "native_loop", "date": datetime.now(timezone.utc).isoformat(), "machine": machine(),
+           "repeat": args.repeat, "timer": "time.process_time (CPU s of this process), best of repeat",
+           "rows": rows, "speedup_native_over_c": speedups}
+    path = Path(__file__).parent / "results" / "native_loop.json"
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(out, indent=2))
+    print(f"wrote {path}")
+
+
+if __name__ == "__main__":
+    main()
