@@ -13,6 +13,7 @@ import numpy as np
 import pytest
 from hypothesis import given, settings as hsettings, strategies as st
 
+from mrseat.physics.absorber import VISCOUS_TABLE_MAX_M_S
 from mrseat.physics import injury, native
 from mrseat.physics.integrate import rk4_step, substep_for
 from mrseat.physics.occupant import load_occupant
@@ -150,8 +151,8 @@ def test_wrong_state_size_is_refused():
 
 
 def test_a_speed_beyond_the_viscous_table_is_an_error_not_a_clamp():
-    system = build("sink-rate", {}).system  # study device: tabulated to 30 m/s
-    state = perturbed_state(system, np.random.default_rng(0), 0.05, -40.0)
+    system = build("sink-rate", {}).system  # study device: tabulated to VISCOUS_TABLE_MAX_M_S (60 m/s)
+    state = perturbed_state(system, np.random.default_rng(0), 0.05, -1.5 * VISCOUS_TABLE_MAX_M_S)
     with pytest.raises(native.NativeError, match="beyond the viscous table"):
         native.tick(native.pack(system), 0.0, native.ActuatedState(state, system.n_state), 1, 1e-6, 0.0, 1)
 

@@ -49,6 +49,7 @@ def _register_defaults() -> None:
     from ..link.image import ImageError
     from ..link.mavlink import LinkError
     from ..link.param_files import ParamsInputError
+    from ..physics.injury import NonFiniteSignal
     from ..physics.native import NativeError
     from ..physics.scenarios import InputError
 
@@ -62,6 +63,7 @@ def _register_defaults() -> None:
     register(EnvironmentFailure, ENVIRONMENT_ERROR)
     register(BuildError, ENVIRONMENT_ERROR)  # the firmware library cannot be built or loaded
     register(NativeError, ENVIRONMENT_ERROR)  # the compiled plant cannot be built or run
+    register(NonFiniteSignal, ENVIRONMENT_ERROR, "the simulation diverged (check the occupant, device and step)")
     register(BuildFailed, ENVIRONMENT_ERROR)
     register(FlashError, ENVIRONMENT_ERROR)
 

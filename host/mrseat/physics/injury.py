@@ -26,6 +26,11 @@ CRITERIA_FILE = "criteria/injury.toml"
 TIME_ABOVE_METHODS = ("longest-contiguous", "cumulative")
 
 
+class NonFiniteSignal(ValueError):
+    """A signal to assess holds NaN or inf: the simulation that made it diverged (a model or step it cannot
+    integrate), so no metric of it means anything."""
+
+
 def _as_runs(x: Any, name: str) -> tuple[np.ndarray, bool]:
     """x as a float (B, N) array and whether it was one 1-D run; rejects NaN and infinities."""
     runs = np.asarray(x, dtype=float)
@@ -34,7 +39,7 @@ def _as_runs(x: Any, name: str) -> tuple[np.ndarray, bool]:
     if runs.shape[-1] == 0:
         raise ValueError(f"{name}: no samples")
     if not np.all(np.isfinite(runs)):
-        raise ValueError(f"{name}: contains NaN or infinite samples")
+        raise NonFiniteSignal(f"{name}: contains NaN or infinite samples")
     return np.atleast_2d(runs), runs.ndim == 1
 
 

@@ -194,8 +194,8 @@ def _compliant_from(top: Section) -> Occupant:
         raise top.error("segments", "expected a list of distinct segment names")
     bodies = ("seat",) + segments
     masses = np.array(top.numbers("masses_kg", len(segments)))
-    if np.any(masses <= 0.0):
-        raise top.error("masses_kg", "every mass must be > 0 kg")
+    if np.any(masses <= 0.0) or np.any(masses > 1000.0):
+        raise top.error("masses_kg", "every mass must lie in (0, 1000] kg")
 
     def body(key: str, value: object) -> int:
         if value not in bodies:
@@ -210,6 +210,14 @@ def _compliant_from(top: Section) -> Occupant:
         if upper == lower:
             raise link.error("lower", "a link joins two different bodies")
         params = {name: link.number(name, *LAWS[law].ranges[name]) for name in LAWS[law].params}
+        if law == "liu-spine":  # its compression stiffness k0 + k1 x + k2 x^2 must not turn negative before the break
+            b = params["delta_break"]
+            vertex = -params["k1"] / (2.0 * params["k2"]) if params["k2"] != 0.0 else 0.0
+            checked = [0.0, b] + ([vertex] if 0.0 < vertex < b else [])
+            lowest = min(params["k0"] + params["k1"] * x + params["k2"] * x * x for x in checked)
+            if lowest < 0.0:
+                raise link.error("k1", f"k0 + k1 x + k2 x^2 falls to {lowest:.4g} N/m inside [0, delta_break]: a "
+                                 "compression stiffness must stay >= 0")
         by_law.setdefault(law, []).append((upper, lower, params, f"{bodies[upper]}-{bodies[lower]}"))
     groups = tuple(
         LinkGroup(law, np.array([u for u, _, _, _ in rows]), np.array([lo for _, lo, _, _ in rows]),

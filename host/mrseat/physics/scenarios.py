@@ -144,7 +144,7 @@ def build(name: str, overrides: dict[str, Any] | None = None, config: Path | Non
     else:
         occupant_name = overrides.get("occupant", top.string("occupant", occupant_names(config), default="50th-male"))
         occupant = load_occupant(occupant_name, config)
-        seat_kg = overrides.get("seat_mass", top.quantity("seat_mass", "mass", 0.0, 500.0))
+        seat_kg = overrides.get("seat_mass", top.quantity("seat_mass", "mass", 0.0, 500.0, lo_open=True))
         if occupant.scaling not in ("none", ""):
             notes.append(f"occupant {occupant_name}: {occupant.scaling}")
     carried = float(occupant.carried_mass_kg)
