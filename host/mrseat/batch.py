@@ -7,7 +7,10 @@
 workers=1 without a scheduler runs in this process (no cluster to start: the quick path for tests and small jobs).
 A task must be a module-level function of picklable arguments that depends on nothing but them, so its result is
 the same on any worker; results come back in the order of the items, so a batch's output never depends on the
-worker count, the scheduler or how the caller chunked it. Dask reruns the tasks of a worker that dies (up to
+worker count, the scheduler or how the caller chunked it. Every task runs with one BLAS thread, in this process as
+on a Dask worker (distributed.nanny.pre-spawn-environ sets OPENBLAS_NUM_THREADS=1 and the like): a BLAS reduction's
+order, and so its last bits, depends on its thread count (measured: a design front's F_MR differed in the 15th digit
+between 1 and 2 workers until the in-process run was limited too). Dask reruns the tasks of a worker that dies (up to
 `allowed-failures` times), so a lost worker loses no result.
 """
 from __future__ import annotations
@@ -36,7 +39,10 @@ class Batch:
     def map(self, fn: Callable[..., Any], items: Iterable[Any], *extra: Iterable[Any]) -> list[Any]:
         columns = [list(items), *(list(e) for e in extra)]
         if self.client is None:
-            return [fn(*args) for args in zip(*columns, strict=True)]
+            from threadpoolctl import threadpool_limits
+
+            with threadpool_limits(limits=1):  # as on a Dask worker: see the module docstring
+                return [fn(*args) for args in zip(*columns, strict=True)]
         futures = self.client.map(fn, *columns, pure=False)
         return list(self.client.gather(futures))
 

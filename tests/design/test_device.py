@@ -3,6 +3,7 @@ Devices are written into a temporary copy of config/ only."""
 from __future__ import annotations
 
 import json
+import re
 
 import pytest
 
@@ -53,17 +54,21 @@ def test_device_refuses_overwrite_and_bad_names(capsys, written):
     assert code == 2 and "--write-device" in err
 
 
-@pytest.mark.slow  # the TTC table of the whole grid and a firmware drop: minutes on 2 shared cores
+@pytest.mark.slow  # curves, a small TTC table and a firmware drop
 def test_written_device_in_every_tool(capsys, written, tmp_path):
-    """absorber curves, the TTC table of a scenario that uses the device, and a firmware-mode drop."""
+    """absorber curves, the TTC table of a scenario on the device, and a firmware-mode drop. The copy's TTC grid is
+    cut to the 3 x 2 cells around the drop (the full 19 x 17 solve takes minutes: the mechanism is the same)."""
     config, _ = written
+    mode = config / "controller" / "firmware_mode.toml"
+    text = mode.read_text()
+    for key, value in (("v0_min", '"7 m/s"'), ("n_v", "3"), ("mass_min", '"80 kg"'), ("n_m", "2")):
+        text = re.sub(rf"(?m)^{key} = .*$", f"{key} = {value}", text, count=1)
+    mode.write_text(text)
     code, out, err = run(capsys, "absorber", "curves", "--device", "designed5", "--config", str(config),
                          "--out", str(tmp_path / "c.png"))
     assert code == 0, err
-    # tune ttc-table takes its device from the scenario file: point the copy's sink-rate scenario at the design
-    scenario = config / "scenarios" / "base" / "sink-rate.toml"
-    scenario.write_text(scenario.read_text().replace('device = "study"', 'device = "designed5"'))
-    code, out, err = run(capsys, "tune", "ttc-table", "--scenario", "sink-rate", "--config", str(config), "--json")
+    code, out, err = run(capsys, "tune", "ttc-table", "--scenario", "sink-rate", "--device", "designed5",
+                         "--config", str(config), "--json")
     assert code == 0, err
     table = json.loads(out)
     assert table["cells"] > 0 and table["max_current_A"] <= 4.04 + 1e-9

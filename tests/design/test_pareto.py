@@ -4,6 +4,7 @@ from __future__ import annotations
 import csv
 import json
 
+import numpy as np
 import pytest
 
 from mrseat.cli import main
@@ -101,3 +102,12 @@ def test_pareto_bad_input_exits_2(capsys, args, flag):
                        *args)
     assert code == 2
     assert flag in err and "Traceback" not in err
+
+
+def test_front_is_the_same_on_one_and_two_workers(basis):
+    """Batch work never depends on the worker count: in this process and on a 2-worker LocalCluster the front is
+    bit-identical (each task runs on one BLAS thread everywhere: mrseat.batch)."""
+    eps = np.array([13000.0, 16000.0])
+    one = pareto_front(basis, coils=(4,), eps_N=eps, starts=4, workers=1)
+    two = pareto_front(basis, coils=(4,), eps_N=eps, starts=4, workers=2)
+    assert one == two
