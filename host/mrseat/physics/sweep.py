@@ -10,8 +10,8 @@ a term-by-term mirror of plant.py's Kernel.rates) with the RK4 substep `run` tak
 (stroking has ended and settled, or max_duration); numpy's cost is per call, and a 4-DOF drop is 2 000-8 000
 RK4 steps of a 15-state system, far too small to vectorise well. Its HIC and DRI come from its records
 by metrics.c (physics/native; injury.py is the reference), and the energy terms from the final states of
-`chunk` drops at a time. The drops are shared out over `workers` processes (round robin, so sorted inputs
-still balance).
+`chunk` drops at a time. The drops are shared out over `workers` processes of the batch executor (mrseat.batch:
+Dask; round robin, so sorted inputs still balance).
 
 Why the result does not depend on workers or chunk: a drop's integration and metrics use nothing of the
 other drops, so the outputs are bit-identical for any workers and chunk. They equal single `run` calls of
@@ -21,8 +21,6 @@ relative). A `run` without it (as `mrseat sim` integrates) takes the shorter ste
 """
 from __future__ import annotations
 
-import multiprocessing
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import replace
 from functools import lru_cache
 from pathlib import Path
@@ -30,6 +28,7 @@ from typing import Any
 
 import numpy as np
 
+from ..batch import executor
 from ..units import G, INCH
 from . import injury, native
 from .integrate import StepSettings, Trace, load_step_settings, substep_for
@@ -245,12 +244,8 @@ def sink_rate_sweep(body_mass_kg, v0_m_s, yield_N, occupant: str = "50th-male", 
     workers = min(workers, mass.size)
     shares = [np.arange(w, mass.size, workers) for w in range(workers)]  # round robin
     jobs = [(mass[p], v0[p], force[p]) + names + (min(chunk, p.size),) for p in shares]
-    if workers == 1:
-        results = [_job(*jobs[0])]
-    else:
-        context = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=context) as pool:
-            results = list(pool.map(_job, *zip(*jobs, strict=True)))
+    with executor(workers=workers) as batch:  # the project's one batch executor (Dask for workers > 1)
+        results = batch.map(_job, *zip(*jobs, strict=True))
     out: dict[str, Any] = {}
     for name in METRICS:
         values = np.empty(mass.size, dtype=bool if name == "settled" else float)
