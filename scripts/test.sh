@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Set up, then run the whole test suite (tests marked slow are left out; run them with -m slow; none at present).
+# Set up, then run the whole test suite, slow tests included, on one pytest-xdist worker per core (pyproject.toml
+# addopts). Arguments go to pytest: -m "not slow" is the quick loop, -n 0 runs in one process.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh

@@ -57,9 +57,28 @@ def _newlib_present() -> bool:
     return proc.returncode == 0 and Path(found).is_absolute() and Path(found).is_file()
 
 
+# One make at a time in a build directory: the lock file that mrseat.control.cimpl and mrseat_hil.nodes take too, so
+# concurrent builders (pytest-xdist workers, a campaign's pool, two shells) wait for each other instead of writing
+# the same objects at once; the second make then finds everything up to date.
+BUILD_LOCK = ".host-build.lock"
+
+
 def make(target: str, build_dir: Path, *extra: str) -> subprocess.CompletedProcess:
-    return subprocess.run(["make", "-C", str(FIRMWARE_DIR), f"BUILD={Path(build_dir).resolve()}", target, *extra],
-                          capture_output=True, text=True)
+    build_dir = Path(build_dir).resolve()
+    args = ["make", "-C", str(FIRMWARE_DIR), f"BUILD={build_dir}", target, *extra]
+    try:
+        build_dir.mkdir(parents=True, exist_ok=True)
+        lock = open(build_dir / BUILD_LOCK, "w")
+    except OSError as exc:  # reported as make's own failure to create the directory would be (BuildFailed)
+        return subprocess.CompletedProcess(args, 2, "", f"cannot use build directory {build_dir}: {exc}\n")
+    with lock:
+        try:
+            import fcntl
+
+            fcntl.flock(lock, fcntl.LOCK_EX)  # released when the file closes
+        except ImportError:  # pragma: no cover - not POSIX: no lock
+            pass
+        return subprocess.run(args, capture_output=True, text=True)
 
 
 def build(target: str, build_dir: Path = DEFAULT_BUILD) -> list[Path]:

@@ -5,10 +5,12 @@ import functools
 
 import pytest
 
+from mrseat.analysis import controllers
 from mrseat.analysis.controllers import plan
 from mrseat.analysis.run import result_record, simulate
 from mrseat.physics.integrate import load_step_settings
 from mrseat.physics.scenarios import build
+from mrseat.tuning.optimal import optimise_cubic
 
 
 @functools.lru_cache(maxsize=None)
@@ -22,9 +24,14 @@ def sim(scenario, controller, overrides=()):
 RIGID6 = (("occupant", "50th-male-rigid"), ("v0", 6.0))
 
 
-def test_oc_cubic_beats_ttc_and_respects_the_physical_bound():
+@pytest.mark.slow
+def test_oc_cubic_beats_ttc_and_respects_the_physical_bound(monkeypatch):
     """The cubic profile keeps the stroke within S, never peaks above constant-yield TTC (it is seeded
     with it), and cannot beat the constant-load bound E/S of a rigid body."""
+    # 20 generations of the search instead of the 60 of `mrseat sim` (75-130 s): each assertion holds after any
+    # number of them (the population starts with the TTC solution and differential evolution keeps its best), and
+    # at 20 the peak is already 18 % under TTC's (4.14 kN against 5.03 kN; 3.84 kN after 60, E/S = 3.81 kN).
+    monkeypatch.setattr(controllers, "optimise_cubic", functools.partial(optimise_cubic, max_generations=20))
     case, cubic = sim("sink-rate", "oc-cubic", RIGID6)
     _, ttc = sim("sink-rate", "ttc-rc", RIGID6)
     assert cubic["stroke_m"] <= case.stroke_m * 1.001 and not cubic["end_stop_impact"]

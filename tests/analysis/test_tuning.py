@@ -4,9 +4,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from mrseat.analysis import gains
 from mrseat.physics.integrate import load_step_settings
 from mrseat.physics.scenarios import build
-from mrseat.analysis import gains
 from mrseat.tuning.ttc_table import Grid, load_grid, read_table, solve_table, stored_table_path, table_key
 
 
@@ -28,6 +28,7 @@ def test_product_table_is_the_drop_tower_table():
     np.testing.assert_array_equal(product.current_A, drop_tower.current_A)
 
 
+@pytest.mark.slow
 def test_table_cells_land_at_the_end_of_the_stroke():
     """A small table: every feasible cell that needs a yield force reaches the stroke, and the current
     grows with the drop velocity and the mass."""

@@ -11,11 +11,9 @@ import contextlib
 import io
 import re
 import signal
-from pathlib import Path
 
 import pytest
-from hypothesis import HealthCheck, given, settings
-from hypothesis import strategies as st
+from hypothesis import HealthCheck, given, settings, strategies as st
 
 from mrseat.cli import main
 
@@ -153,6 +151,7 @@ def _report_count():
     print(f"\nCLI fuzz: {RUNS['cases']} cases run")
 
 
+@pytest.mark.slow  # 300 cases, ~20 s
 def test_no_traceback_no_nan_no_hang(files, monkeypatch):
     monkeypatch.delenv("MRSEAT_DEBUG", raising=False)
 

@@ -9,7 +9,6 @@ import sys
 import pytest
 
 from mrseat.cli import main
-
 from mrseat.results import SIM_JSON_KEYS as REQUIRED
 
 
@@ -46,6 +45,7 @@ def test_sim_json_contract(capsys, tmp_path):
     assert lines[0].startswith("t_s,stroke_m") and len(lines) > 100
 
 
+@pytest.mark.slow
 def test_sim_ttc_reports_yield_force(capsys):
     code, out, _ = run_cli(capsys, "sim", "--scenario", "drop-tower", "--controller", "ttc-rc", "--json")
     record = json.loads(out)

@@ -283,7 +283,7 @@ def test_seed_table_stops_at_the_stroke():
         force = lut_seed.yield_force_for_stroke_N(m, v0, ab)
         assert ab.yield_force_N(ab.i_max_A) > force > m * ab.g
 
-        def rhs(_t, y):
+        def rhs(_t, y, force=force, m=m):  # this iteration's values, bound now
             return [y[1], ab.g - (ab.fv_quad * y[1] ** 2 + ab.fv_lin * y[1] + force) / m]
 
         stop = lambda _t, y: y[1]  # noqa: E731
@@ -527,7 +527,7 @@ def test_generated_c_against_python(tmp_path):
         msg = db.get_message_by_name(name)
         sigs, rows = cases[name]
         values, count = rows[int(k)]
-        expected = can_crc.encode(msg, {s.name: v for s, v in zip(sigs, values)}, count)
+        expected = can_crc.encode(msg, {s.name: v for s, v in zip(sigs, values, strict=True)}, count)
         if bytes.fromhex(hexbytes) != expected:
             mismatches.append((name, k, hexbytes, expected.hex(), values))
             continue

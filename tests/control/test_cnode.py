@@ -10,7 +10,6 @@ import json
 import math
 import os
 import select
-import shutil
 import signal
 import socket
 import struct
@@ -30,7 +29,6 @@ from mrseat.control.params import load_defaults, load_metadata
 from mrseat.link import store
 
 F32 = np.float32
-FIRMWARE = REPO_ROOT / "firmware"
 DBC = cantools.database.load_file(str(REPO_ROOT / "config" / "can" / "mrseat.dbc"))
 SYNC, SENSORS, SENSORS_AUX, VEHICLE, COMMAND, STATUS = 0x080, 0x100, 0x101, 0x110, 0x200, 0x300
 WIRE = struct.Struct("<IB3x8s")  # struct can_frame, little-endian
@@ -39,21 +37,11 @@ STATUS_PERIOD = 20  # ticks at the default 2000 Hz
 TIMEOUT_S = 5.0  # bound of every wait on the executable
 
 
-def need(*tools: str) -> None:
-    for tool in tools:
-        if shutil.which(tool) is None:
-            pytest.skip(f"{tool} is not installed (apt-get install {tool})")
-
-
 @pytest.fixture(scope="module")
-def build(tmp_path_factory) -> Path:
-    need("make", "gcc")
-    out = tmp_path_factory.mktemp("fw-node")
-    proc = subprocess.run(["make", "-C", str(FIRMWARE), f"BUILD={out}", "host"], capture_output=True, text=True,
-                          check=False)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    assert (out / "host" / "mrseat-node").is_file()
-    return out
+def build(host_build) -> Path:
+    """The run's one host build (tests/conftest.py): library and node executable."""
+    assert host_build.node.is_file()
+    return host_build.build_dir
 
 
 @pytest.fixture(scope="module")

@@ -8,6 +8,7 @@ hypothesis (including arbitrary float inputs, NaN and infinities among them).
 from __future__ import annotations
 
 import dataclasses
+import itertools
 import re
 import struct
 import zlib
@@ -20,7 +21,7 @@ from mrseat.config import REPO_ROOT
 from mrseat.control import core
 from mrseat.control.core import Inputs, Outputs
 from mrseat.control.lut import Lut, axis_locate, lut_crc, lut_current_A, lut_valid
-from mrseat.control.params import (FIELDS, Params, check, load_defaults, load_metadata, params_crc)
+from mrseat.control.params import FIELDS, Params, check, load_defaults, load_metadata, params_crc
 
 F32 = np.float32
 SENSORS_AUX = core.FRESH_SENSORS | core.FRESH_AUX
@@ -567,8 +568,8 @@ def test_slew_limit(base):
     outs = run(s, drop())
     step_max = p.cur_slew_a_s * s.dt_s
     cmd = [F32(0.0)] + [o.current_cmd_A for o in outs]
-    assert max(abs(float(b) - float(a)) for a, b in zip(cmd, cmd[1:])) <= float(step_max) * (1 + 1e-6)
-    rising = [float(b) - float(a) for a, b in zip(cmd, cmd[1:]) if b > a]
+    assert max(abs(float(b) - float(a)) for a, b in itertools.pairwise(cmd)) <= float(step_max) * (1 + 1e-6)
+    rising = [float(b) - float(a) for a, b in itertools.pairwise(cmd) if b > a]
     assert rising and max(rising) == pytest.approx(float(step_max), rel=1e-5)
     # the target is reached exactly and held
     assert any(o.current_cmd_A == F32(5.0) for o in outs)

@@ -4,9 +4,7 @@ on every status. The library is built into a temporary directory; skips only whe
 """
 from __future__ import annotations
 
-import shutil
 import struct
-import subprocess
 import zlib
 from pathlib import Path
 
@@ -14,7 +12,6 @@ import numpy as np
 import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from mrseat.config import REPO_ROOT
 from mrseat.control import cimpl, core
 from mrseat.control.lut import Lut, lut_crc
 from mrseat.control.params import FIELDS, Params, load_defaults, load_metadata, params_crc
@@ -22,7 +19,6 @@ from mrseat.link import store
 from mrseat.link.store import StoreError
 
 F32 = np.float32
-FIRMWARE = REPO_ROOT / "firmware"
 METADATA = load_metadata()
 N_PARAMS = len(METADATA)
 INDEX = {row.name.lower(): k for k, row in enumerate(METADATA)}
@@ -30,15 +26,8 @@ REST = core.Inputs(load_N=1068.0, stroke_m=0.0, seat_accel_ms2=9.81, coil_curren
 
 
 @pytest.fixture(scope="module")
-def library(tmp_path_factory) -> Path:
-    for tool in ("make", "gcc"):
-        if shutil.which(tool) is None:
-            pytest.skip(f"{tool} is not installed (apt-get install {tool})")
-    out = tmp_path_factory.mktemp("fw-store")
-    proc = subprocess.run(["make", "-C", str(FIRMWARE), f"BUILD={out}", "host"], capture_output=True, text=True,
-                          check=False)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    return out / "host" / "libmrseat.so"
+def library(host_build) -> Path:
+    return host_build.library  # the run's one host build (tests/conftest.py)
 
 
 # ---------------------------------------------------------------------------------------- inputs

@@ -53,23 +53,18 @@ def build_dir(tmp_path_factory) -> Path:
 
 
 @pytest.fixture(scope="module")
-def host_build(build_dir):
-    need("make", "gcc")
-    return make(build_dir, "host")
-
-
-@pytest.fixture(scope="module")
 def arm_build(build_dir):
     need("make", "arm-none-eabi-gcc", "arm-none-eabi-nm")
     return make(build_dir, "stm32f405")
 
 
-def test_host_build_has_no_warning(host_build, build_dir):
-    no_warnings(host_build)
+def test_host_build_has_no_warning(host_build):
+    """host_build (tests/conftest.py) is the run's one host build: its make output is the compile's."""
+    no_warnings(host_build.proc)
     for flag in ("-std=c99", "-Wall", "-Wextra", "-Werror", "-Wconversion", "-Wdouble-promotion", "-Wshadow",
                  "-pedantic", "-ffp-contract=off", "-fPIC"):
-        assert flag in host_build.stdout, f"{flag} missing from the host compile line"
-    assert (build_dir / "host" / "libmrseat.so").is_file()
+        assert flag in host_build.proc.stdout, f"{flag} missing from the host compile line"
+    assert host_build.library.is_file()
 
 
 def test_cross_build_has_no_warning(arm_build, build_dir):
@@ -102,9 +97,8 @@ def test_cppcheck_is_clean(build_dir):
     assert "--enable=warning,style,performance,portability" in proc.stdout
 
 
-def test_ctypes_layouts_match_the_compiled_c(host_build, build_dir):
-    no_warnings(host_build)
-    lib = cimpl.load_library(build_dir / "host" / "libmrseat.so")  # raises LayoutError on a mismatch
+def test_ctypes_layouts_match_the_compiled_c(host_build):
+    lib = cimpl.load_library(host_build.library)  # raises LayoutError on a mismatch
     assert cimpl.layout_mismatches(lib) == []
     layout = cimpl.c_layout(lib)
     # every field of every mirrored struct is in the table, with sizeof
@@ -114,15 +108,14 @@ def test_ctypes_layouts_match_the_compiled_c(host_build, build_dir):
     assert layout["mrs_state_t"][None][1] == lib.mrs_state_size() > 0
 
 
-def test_c_controller_steps_through_ctypes(host_build, build_dir):
-    no_warnings(host_build)
-    ctl = cimpl.CController(None, library=build_dir / "host" / "libmrseat.so")
+def test_c_controller_steps_through_ctypes(host_build):
+    ctl = cimpl.CController(None, library=host_build.library)
     rest = core.Inputs(load_N=1068.0, stroke_m=0.0, seat_accel_ms2=9.81, coil_current_A=0.0,
                        fresh=core.FRESH_SENSORS | core.FRESH_AUX)
     out = ctl.step(rest)
     assert isinstance(out, core.Outputs)
     assert (out.mode, out.faults) == (core.MODE_ARMED, 0)
-    bad = cimpl.CController(None, library=build_dir / "host" / "libmrseat.so", params_crc=ctl.params_crc ^ 1)
+    bad = cimpl.CController(None, library=host_build.library, params_crc=ctl.params_crc ^ 1)
     out = bad.step(rest)
     assert out.mode == core.MODE_FAULT and out.faults == core.FAULT_PARAM
 
@@ -178,9 +171,9 @@ def test_fw_size_json_contract_and_budget(build_dir, capsys):
     assert record["within_budget"] is True
 
 
-def test_fw_build_host_through_the_cli(build_dir, capsys):
-    need("make", "gcc")
-    assert _fw(["fw", "build", "--target", "host", "--build-dir", str(build_dir)]) == 0
+def test_fw_build_host_through_the_cli(host_build, capsys):
+    # into the run's host build: make has nothing to compile, the CLI still runs it and prints the library
+    assert _fw(["fw", "build", "--target", "host", "--build-dir", str(host_build.build_dir)]) == 0
     assert capsys.readouterr().out.strip().endswith("libmrseat.so")
 
 

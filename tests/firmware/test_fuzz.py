@@ -28,6 +28,7 @@ def _snapshot(directory: Path) -> dict[str, bytes]:
     return {str(p.relative_to(directory)): p.read_bytes() for p in sorted(directory.rglob("*")) if p.is_file()}
 
 
+@pytest.mark.slow  # FUZZ_SECONDS of fuzzing per fuzzer, plus the sanitizer builds
 def test_fuzzers_find_no_crash_and_no_hang(tmp_path):
     if shutil.which("make") is None:
         pytest.skip("make is not installed (apt-get install make)")

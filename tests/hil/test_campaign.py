@@ -87,6 +87,7 @@ def test_replay_with_another_parameter_set_finds_the_first_mismatch(small, tmp_p
     assert result["commands_matched"] < result["commands_logged"]
 
 
+@pytest.mark.slow
 def test_drop_tower_campaign_shows_spec_trends(tmp_path):
     """The README's main job: TTC and OC use 5.5-7.3 in with no end-stop impact, CSLC far less at low energy."""
     results = run_campaign(SCENARIOS / "drop_tower.toml", "c", "virtual", tmp_path, workers=2, progress=False)
@@ -98,6 +99,7 @@ def test_drop_tower_campaign_shows_spec_trends(tmp_path):
             assert 5.5 <= rec["stroke_m"] / 0.0254 <= 7.3 and not rec["end_stop_impact"]
 
 
+@pytest.mark.slow
 def test_fault_campaign_meets_every_expected_outcome(tmp_path):
     results = run_campaign(SCENARIOS / "faults.toml", "c", "virtual", tmp_path, workers=2, progress=False)
     failed = {r["name"]: r.get("outcome", r.get("error")) for r in results["runs"]
@@ -108,7 +110,7 @@ def test_fault_campaign_meets_every_expected_outcome(tmp_path):
     assert by_name["lost-sensors-burst"]["frames_lost"] > 0
 
 
-@pytest.mark.parametrize("name", ["sled.toml", "sink_rate.toml"])
+@pytest.mark.parametrize("name", ["sled.toml", pytest.param("sink_rate.toml", marks=pytest.mark.slow)])
 def test_other_campaigns_run_clean(name, tmp_path):
     """The sled and sink-rate campaigns (4-DOF occupants of three sizes): every run ends in a record, none is
     an error, and their checks pass (marked slow until the compiled plant made them ~10 s each)."""

@@ -52,6 +52,7 @@ def test_the_fast_objective_equals_simulating_the_occupant():
     np.testing.assert_allclose(problem.simulate(occupant), problem.simulate(TRUTH), rtol=1e-12, atol=1e-9)
 
 
+@pytest.mark.slow  # a small differential evolution, ~12 s
 def test_recovery_from_one_per_cent_noise():
     noisy, clean = synthetic.occupant_record(TRUTH, duration_s=0.15, noise=0.01, seed=1)
     problem = oc.problem_for(noisy, START)

@@ -23,12 +23,11 @@ import time
 from pathlib import Path
 
 import pytest
+from an3155_fake import OLD_BYTE, SECTOR_SIZES, FakeBootloader
 
 from mrseat import cli, fw
 from mrseat.link import flashing as flash_cli, image
 from mrseat.link.image import ImageError, check_bytes, check_image, read_image
-
-from an3155_fake import OLD_BYTE, SECTOR_SIZES, FakeBootloader
 
 FIRMWARE = fw.FIRMWARE_DIR
 ARM_APT = "apt-get install gcc-arm-none-eabi libnewlib-arm-none-eabi"

@@ -24,9 +24,6 @@ from mrseat.link import dialect, param_files as params_cli
 from mrseat.link.mavlink import _f32
 from mrseat.link.store import store_image
 
-FIRMWARE = REPO_ROOT / "firmware"
-
-
 # ---------------------------------------------------------------------------------------- dialect
 
 def test_dialect_enums_are_the_controllers():
@@ -76,15 +73,8 @@ def test_python_dialect_is_cached(tmp_path, monkeypatch):
 # ---------------------------------------------------------------------------------------- store writer
 
 @pytest.fixture(scope="module")
-def library(tmp_path_factory):
-    for tool in ("make", "gcc"):
-        if shutil.which(tool) is None:
-            pytest.skip(f"{tool} is not installed (apt-get install {tool})")
-    out = tmp_path_factory.mktemp("fw-mavlink")
-    proc = subprocess.run(["make", "-C", str(FIRMWARE), f"BUILD={out}", "host"], capture_output=True, text=True,
-                          check=False)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    lib = cimpl.load_library(out / "host" / "libmrseat.so")
+def library(host_build):
+    lib = cimpl.load_library(host_build.library)  # the run's one host build (tests/conftest.py)
     lib.mrs_store_write.argtypes = [ctypes.POINTER(cimpl.MrsParams), ctypes.POINTER(cimpl.MrsLut), ctypes.c_void_p,
                                     ctypes.c_uint32]
     lib.mrs_store_write.restype = ctypes.c_uint32

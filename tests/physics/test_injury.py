@@ -5,7 +5,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from hypothesis import given, settings, strategies as st
+from hypothesis import example, given, settings, strategies as st
 from scipy import integrate, optimize, signal
 
 from mrseat.config import ConfigError
@@ -87,12 +87,17 @@ def test_hic_batched_equals_per_row():
 
 @settings(max_examples=40, deadline=None)
 @given(st.lists(st.floats(-200, 200), min_size=2, max_size=80), st.floats(0.1, 20.0))
+@example([-84.0, 0.0, 1e-6], 3.0)
 def test_hic_is_non_negative_and_scales_as_amplitude_to_the_2_5(samples, scale):
     a = np.array(samples)
     value, t1, t2 = injury.hic(a, 5e-4)
     assert value >= 0.0 and 0.0 <= t1 <= t2
     scaled, s1, s2 = injury.hic(scale * a, 5e-4)
-    assert scaled == pytest.approx(scale ** 2.5 * value, rel=1e-9, abs=1e-300)
+    # the window averages come from a cumulative integral, exact to ~eps x the signal's largest magnitude: so the
+    # tolerance is relative to the HIC that magnitude would give, not to a HIC that cancellation made tiny
+    # (hypothesis found [-84, 0, 1e-6]: a 1e-6 average after a -84 sample, off by 2e-8 of itself)
+    floor = 1e-9 * 0.015 * (scale * float(np.max(np.abs(a))) / injury.G) ** 2.5
+    assert scaled == pytest.approx(scale ** 2.5 * value, rel=1e-9, abs=max(floor, 1e-300))
     if value > 0:
         assert t2 - t1 <= 0.015 + 1e-12
 

@@ -126,6 +126,7 @@ def test_runs_are_bit_identical(settings):
         assert np.array_equal(first.signals[key], second.signals[key]), key
 
 
+@pytest.mark.slow
 def test_batch_equals_single_runs(settings):
     """One batched call gives the same drops as separate calls."""
     scenario = build("sink-rate", {})

@@ -13,8 +13,8 @@ import numpy as np
 import pytest
 from hypothesis import given, settings as hsettings, strategies as st
 
-from mrseat.physics.absorber import VISCOUS_TABLE_MAX_M_S
 from mrseat.physics import injury, native
+from mrseat.physics.absorber import VISCOUS_TABLE_MAX_M_S
 from mrseat.physics.integrate import rk4_step, substep_for
 from mrseat.physics.occupant import load_occupant
 from mrseat.physics.plant import SeatSystem

@@ -90,7 +90,7 @@ def test_compliant_cslc_pelvis_exceeds_18g(settings, v0):
     assert r["pelvis_peak_g"] > 18.0
 
 
-@pytest.mark.parametrize("controller", ["cslc", "ttc-cc", "oc"])
+@pytest.mark.parametrize("controller", ["cslc", pytest.param("ttc-cc", marks=pytest.mark.slow), "oc"])
 def test_compliant_chest_lumbar_head_below_severe(settings, controller):
     """Chest, lumbar and head stay below their severe thresholds for every scheme (10 m/s)."""
     r = sim(settings, "sink-rate", {"v0": 10.0}, controller)
