@@ -6,7 +6,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PYTHON=${PYTHON:-python3}
-DEBIAN_PACKAGES="gcc make gcc-arm-none-eabi libnewlib-arm-none-eabi cppcheck valgrind qemu-system-arm clang"
+DEBIAN_PACKAGES="gcc make gcc-arm-none-eabi libnewlib-arm-none-eabi cppcheck valgrind qemu-system-arm clang dfu-util openocd clang-format"
 missing=""
 command -v gcc >/dev/null 2>&1 || missing="yes"
 command -v make >/dev/null 2>&1 || missing="yes"
@@ -15,6 +15,7 @@ command -v cppcheck >/dev/null 2>&1 || missing="yes"
 command -v valgrind >/dev/null 2>&1 || missing="yes"
 command -v qemu-system-arm >/dev/null 2>&1 || missing="yes"
 command -v clang >/dev/null 2>&1 || missing="yes"
+command -v clang-format >/dev/null 2>&1 || missing="yes"
 [ -e /usr/lib/arm-none-eabi/newlib/libc.a ] || [ -e /usr/lib/arm-none-eabi/lib/libc.a ] || missing="yes"
 if [ -n "$missing" ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then
@@ -29,4 +30,4 @@ if [ ! -x .venv/bin/python ]; then
   "$PYTHON" -m venv .venv
 fi
 .venv/bin/python -m pip install --quiet --upgrade pip
-.venv/bin/python -m pip install --quiet -c constraints.txt -e '.[test,flash]'
+.venv/bin/python -m pip install --quiet -c constraints.txt -e '.[test,flash,lint]'

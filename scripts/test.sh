@@ -4,4 +4,5 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
+bash scripts/lint.sh  # ruff, mypy, clang-format (check only), import-linter: a finding fails the run
 exec .venv/bin/python -m pytest "$@"
