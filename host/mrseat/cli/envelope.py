@@ -9,7 +9,10 @@ from .common import PLOT_SUFFIXES, config_dir, emit_json, input_file, number, ou
 from .errors import UsageError
 
 IMPL_CHOICES = ("c", "python", "native")
-DEFAULT_IMPL = "c"  # the lead switches it to native when the native loop (issue 16 part 1) lands
+# c, not native: an envelope drop's time is its Python set-up (config tree, occupant scaling, equilibrium, metrics),
+# so native gains little (16 4-DOF drops: 499 against 440 drops/min, same digest), and it cannot take the sensor-bias
+# injector of a tolerance envelope; --impl native is there for envelopes without bias
+DEFAULT_IMPL = "c"
 
 
 def _executor_flags(p: argparse.ArgumentParser) -> None:
@@ -56,16 +59,6 @@ def register(verbs) -> None:
     t.add_argument("--json", action="store_true")
 
 
-def _impl(name: str) -> str:
-    if name == "native":
-        from ..control.impl import IMPLS
-
-        if "native" not in IMPLS:
-            raise UsageError("--impl native: the native firmware loop (issue 16 part 1) is not in this build; "
-                             "use --impl c or python")
-    return name
-
-
 def _envelope(path: str, samples: int | None, seed: int | None, config: Path | None):
     from dataclasses import replace
 
@@ -86,7 +79,7 @@ def cmd_run(args: argparse.Namespace) -> int:
 
     out = output_dir("--out", args.out)
     assert out is not None
-    impl = _impl(args.impl)
+    impl = args.impl
     env = _envelope(args.file, args.samples, args.seed, args.config)
     try:
         summary = run(env, out, impl, args.workers, args.scheduler, args.config, args.chunk)
@@ -108,7 +101,7 @@ def cmd_robust(args: argparse.Namespace) -> int:
     from ..envelope.robust import tune
 
     plot = output_file("--plot", args.plot, PLOT_SUFFIXES)
-    impl = _impl(args.impl)
+    impl = args.impl
     env = _envelope(args.envelope, None, None, args.config)
     try:
         result = tune(env, args.samples, args.generations, args.population, args.seed, impl, args.workers,
