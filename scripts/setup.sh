@@ -16,6 +16,8 @@ command -v valgrind >/dev/null 2>&1 || missing="yes"
 command -v qemu-system-arm >/dev/null 2>&1 || missing="yes"
 command -v clang >/dev/null 2>&1 || missing="yes"
 command -v clang-format >/dev/null 2>&1 || missing="yes"
+command -v dfu-util >/dev/null 2>&1 || missing="yes"
+command -v openocd >/dev/null 2>&1 || missing="yes"
 [ -e /usr/lib/arm-none-eabi/newlib/libc.a ] || [ -e /usr/lib/arm-none-eabi/lib/libc.a ] || missing="yes"
 if [ -n "$missing" ]; then
   if [ "$(id -u)" = 0 ] && command -v apt-get >/dev/null 2>&1; then

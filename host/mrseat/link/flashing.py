@@ -1,4 +1,13 @@
-"""Flashing an STM32F405 over its UART ROM bootloader (`mrseat flash --port DEV IMAGE`: mrseat.cli.flash).
+"""Flashing an STM32F405 (`mrseat flash [--method serial|dfu|swd] IMAGE`: mrseat.cli.flash; docs/FLASHING.md).
+
+Three backends, each a separate program run as a subprocess under a timeout, after the image's checks
+(mrseat.link.image.check_image: a refused image exits 2 before any of them runs):
+
+- serial (the default, `--port DEV`): stm32loader over the UART ROM bootloader (AN3155), below;
+- dfu: a DfuSe file (mrseat.link.dfuse) downloaded by dfu-util to the USB DFU ROM bootloader (AN3156, 0483:df11);
+- swd: OpenOCD with an ST-Link and the STM32F4 target config, `program IMAGE.bin 0x08000000 verify reset exit`.
+
+The serial backend:
 
 flash checks the image (mrseat.link.image.check_image: a refused image exits 2 before the port is opened), then
 runs stm32loader (ST's AN3155 UART bootloader protocol; GPL, so always as a separate program: `python -m
@@ -38,7 +47,8 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from .image import CODE_REGION_BYTES, FLASH_BASE, ImageInfo, read_image
+from . import dfuse
+from .image import CODE_REGION_BYTES, FLASH_BASE, ImageInfo, check_bytes, read_image
 
 # RM0090 table 5: sectors 0-3 16 KB, 4 64 KB, 5-11 128 KB; sector 11 is the store.
 SECTOR_SIZES = (0x4000,) * 4 + (0x10000,) + (0x20000,) * 7
@@ -61,7 +71,7 @@ class Step:
 
 
 class FlashError(Exception):
-    """stm32loader failed (exit 1)."""
+    """The flashing program failed (exit 1)."""
 
 
 def find_stm32loader() -> list[str] | None:
@@ -98,19 +108,77 @@ def loader_steps(loader: list[str], port: str, baud: int, image_bin: str, size: 
     return [erase, write]
 
 
+METHODS = ("serial", "dfu", "swd")
+# the program each USB/SWD backend runs, and the Debian package that has it
+TOOLS = {"dfu": ("dfu-util", "dfu-util"), "swd": ("openocd", "openocd")}
+DFU_DEVICE = f"{dfuse.ST_VENDOR_ID:04x}:{dfuse.ST_DFU_PRODUCT_ID:04x}"
+# RM0090 table 40 (x32 parallelism): sector erase up to 1 s for 16 KB, 2 s for 128 KB; 4 s is the margin
+SECTOR_ERASE_MAX_S = 4.0
+USB_FS_WRITE_BYTES_PER_S = 8_000.0  # DfuSe: 2 KB blocks, each a DNLOAD + GETSTATUS polls (a slow host's figure)
+SWD_WRITE_BYTES_PER_S = 8_000.0  # ST-Link V2 flash loader, at its slowest adapter speed
+TOOL_START_S = 15.0  # the program starting, finding the device or probe, and the reset at the end
+OPENOCD_INTERFACE = "interface/stlink.cfg"
+OPENOCD_TARGET = "target/stm32f4x.cfg"
+
+
+def find_tool(method: str) -> str | None:
+    """The path of the program the dfu or swd backend runs, or None."""
+    return shutil.which(TOOLS[method][0])
+
+
+def tool_missing_message(method: str) -> str:
+    exe, package = TOOLS[method]
+    return f"--method {method} runs {exe}, which is not on PATH: apt-get install {package}"
+
+
+def _transfer_timeout_s(size: int, bytes_per_s: float) -> float:
+    # erase of every sector the image touches, the write and (swd) the read-back, then a factor 2 margin
+    return TOOL_START_S + 2.0 * (sectors_for(size) * SECTOR_ERASE_MAX_S + 2 * size / bytes_per_s)
+
+
+def dfu_steps(dfu_util: str, dfu_file: str, size: int) -> list[Step]:
+    """The dfu-util run: download the DfuSe file (its element says 0x08000000), then leave DFU mode.
+
+    No address after -s: dfu-util refuses an address with a DfuSe file (the file carries it) and takes the
+    modifier alone. DfuSe erases each page (here: sector) just before writing into it, so only the image's
+    sectors are erased; no ``mass-erase`` modifier, so sector 11, the store, is kept."""
+    return [Step("download", [dfu_util, "-d", DFU_DEVICE, "-a", "0", "-s", ":leave", "-D", dfu_file],
+                 _transfer_timeout_s(size, USB_FS_WRITE_BYTES_PER_S))]
+
+
+def openocd_config(info: ImageInfo) -> str:
+    """The board config `--method swd` writes next to the image and passes with -f (the ST-Link, the F4 target)."""
+    sectors = sectors_for(info.size_bytes)
+    end = FLASH_BASE + sum(SECTOR_SIZES[:sectors])
+    return (f"# mrseat flash --method swd: {info.board} over an ST-Link (SWD)\n"
+            f"# image {info.path.name}: {info.size_bytes} bytes at 0x{FLASH_BASE:08x}, CRC 0x{info.crc32:08x}, "
+            f"build id {info.build_id}\n"
+            f"# program erases only the sectors it writes: 0-{sectors - 1} (0x{FLASH_BASE:08x}..0x{end:08x}); "
+            f"sector {STORE_SECTOR}, the parameter store, is kept\n"
+            f"source [find {OPENOCD_INTERFACE}]\n"
+            f"source [find {OPENOCD_TARGET}]\n")
+
+
+def swd_steps(openocd: str, config: str, image_bin: str, size: int) -> list[Step]:
+    """The OpenOCD run: `program` = init, reset halt, `flash write_image erase` (the sectors the image covers
+    only), verify_image (read back and compared), reset run, shutdown."""
+    return [Step("program", [openocd, "-f", config, "-c", f"program {image_bin} 0x{FLASH_BASE:08x} verify reset exit"],
+                 _transfer_timeout_s(size, SWD_WRITE_BYTES_PER_S))]
+
+
 def _tail(text: str) -> str:
     lines = [line for line in text.replace("\r", "\n").splitlines() if line.strip()]
     return "\n".join(lines[-TAIL_LINES:])
 
 
-def _run_step(step: Step, env: dict[str, str]) -> dict:
+def _run_step(step: Step, env: dict[str, str], tool: str = "stm32loader") -> dict:
     started = time.monotonic()
     try:
         proc = subprocess.run(step.argv, capture_output=True, text=True, errors="replace", timeout=step.timeout_s,
                               env=env, stdin=subprocess.DEVNULL)
     except subprocess.TimeoutExpired as exc:
         err = exc.stderr.decode(errors="replace") if isinstance(exc.stderr, bytes) else (exc.stderr or "")
-        raise FlashError(f"stm32loader ({step.name}) did not finish within {step.timeout_s:.0f} s and was stopped:\n"
+        raise FlashError(f"{tool} ({step.name}) did not finish within {step.timeout_s:.0f} s and was stopped:\n"
                          f"{_tail(err)}") from None
     except OSError as exc:
         raise FlashError(f"cannot run {step.argv[0]}: {exc}") from None
@@ -120,7 +188,7 @@ def _run_step(step: Step, env: dict[str, str]) -> dict:
         tail = _tail(proc.stderr) or _tail(proc.stdout)
         hint = ("\n(the port has no modem-control lines, e.g. a pseudo-terminal: stm32loader drives RTS/DTR for "
                 "BOOT0/RESET and needs a serial device)" if "Inappropriate ioctl for device" in tail else "")
-        raise FlashError(f"stm32loader ({step.name}) failed with status {proc.returncode}:\n{tail}{hint}")
+        raise FlashError(f"{tool} ({step.name}) failed with status {proc.returncode}:\n{tail}{hint}")
     return record
 
 
@@ -156,3 +224,54 @@ def flash(info: ImageInfo, loader: list[str], port: str, baud: int, go: bool = T
     return {"image": info.to_dict(), "port": port, "baud": baud, "chip_id": f"0x{chip_id:03x}",
             "sectors_erased": list(range(sectors_for(info.size_bytes))), "written_at": f"0x{FLASH_BASE:08x}",
             "verified": True, "started": go, "steps": records}
+
+
+def _flash_bytes(info: ImageInfo) -> bytes:
+    data = read_image(info.path)[0]
+    check_bytes(data, info.path, info.format)  # the bytes written are the bytes checked, even if the file changed
+    return data
+
+
+def write_dfu(info: ImageInfo, path: Path) -> bytes:
+    """Write the checked image as a DfuSe file (one element at 0x08000000, ST's bootloader VID:PID); its bytes."""
+    data = dfuse.build(_flash_bytes(info), FLASH_BASE)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(data)
+    return data
+
+
+def _image_record(info: ImageInfo, method: str, steps: list[Step], records: list[dict]) -> dict:
+    for record in records:
+        record["output"] = _tail(record["output"])
+    return {"image": info.to_dict(), "method": method, "commands": [s.argv for s in steps],
+            "sectors_erased": list(range(sectors_for(info.size_bytes))), "written_at": f"0x{FLASH_BASE:08x}",
+            "steps": records}
+
+
+def flash_dfu(info: ImageInfo, dfu_util: str, dfu_out: Path | None = None) -> dict:
+    """Download a checked image with dfu-util as a DfuSe file (kept at dfu_out if given). Raises FlashError."""
+    with tempfile.TemporaryDirectory(prefix="mrseat-flash-") as tmp:
+        dfu_file = dfu_out or Path(tmp) / f"{info.path.stem}.dfu"
+        write_dfu(info, dfu_file)
+        steps = dfu_steps(dfu_util, str(dfu_file), info.size_bytes)
+        records = [_run_step(steps[0], dict(os.environ), "dfu-util")]
+    result = _image_record(info, "dfu", steps, records)
+    # the DFU bootloader reports each block's write status; dfu-util reads nothing back
+    result.update(dfu_file=str(dfu_file) if dfu_out else None, verified=False, started=True)
+    return result
+
+
+def flash_swd(info: ImageInfo, openocd: str) -> dict:
+    """Program, verify and reset a checked image with OpenOCD over an ST-Link. Raises FlashError."""
+    with tempfile.TemporaryDirectory(prefix="mrseat-flash-") as tmp:
+        image_bin = Path(tmp) / f"{info.path.stem}.bin"  # the checked bytes (an ELF's loadable segments)
+        image_bin.write_bytes(_flash_bytes(info))
+        config = Path(tmp) / "mrseat-stm32f405.cfg"
+        config.write_text(openocd_config(info))
+        steps = swd_steps(openocd, str(config), str(image_bin), info.size_bytes)
+        records = [_run_step(steps[0], dict(os.environ), "openocd")]
+    if "Verified OK" not in records[0]["output"]:
+        raise FlashError(f"openocd (program) did not report a verification:\n{_tail(records[0]['output'])}")
+    result = _image_record(info, "swd", steps, records)
+    result.update(verified=True, started=True)
+    return result
