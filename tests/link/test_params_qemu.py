@@ -151,7 +151,15 @@ def test_save_is_kept_in_ram_under_qemu_and_a_reload_reads_it(link):
     assert link.get("FF_G1") == 1.25  # the RAM copy of the save, not the sector QEMU loaded (0.5)
 
 
+def ff_g1_at_1_25(url: str) -> None:
+    """The state the CLI tests start from, set by each of them: pytest-xdist may run them on another worker (another
+    QEMU instance) than the tests above, so none may lean on what an earlier test left."""
+    proc = cli("set", "FF_G1", "1.25", "--link", url)
+    assert proc.returncode == 0, proc.stderr
+
+
 def test_cli_list_json(device):
+    ff_g1_at_1_25(f"tcp:127.0.0.1:{device.mavlink_port}")
     proc = cli("list", "--link", f"tcp:127.0.0.1:{device.mavlink_port}", "--json")
     assert proc.returncode == 0, proc.stderr
     out = json.loads(proc.stdout)
@@ -162,6 +170,7 @@ def test_cli_list_json(device):
 
 def test_cli_diff_against_run_setup_data(device, tmp_path):
     url = f"tcp:127.0.0.1:{device.mavlink_port}"
+    ff_g1_at_1_25(url)
     setup = {"params": {k.upper(): (int(v) if isinstance(v, int) else float(v)) for k, v in STORED.as_dict().items()},
              "lut": {"n_v": 2}}
     path = tmp_path / "can.setup.json"
@@ -180,6 +189,7 @@ def test_cli_diff_against_run_setup_data(device, tmp_path):
 
 def test_cli_refusals_exit_2(device):
     url = f"tcp:127.0.0.1:{device.mavlink_port}"
+    ff_g1_at_1_25(url)
     proc = cli("set", "FF_G1", "90", "--link", url)
     assert proc.returncode == 2 and "FF_G1=90 outside [0, 20]" in proc.stderr and "stays 1.25" in proc.stderr
     proc = cli("get", "NO_SUCH_PARAM", "--link", url)
