@@ -25,7 +25,11 @@ MAX_LOCAL_WORKERS = 64
 
 
 class BatchError(RuntimeError):
-    """The executor could not start (a bad scheduler address, an unreachable cluster)."""
+    """The executor could not start: the cluster at the scheduler address cannot be reached (the CLI: exit 3)."""
+
+
+class SchedulerAddressError(BatchError, ValueError):
+    """A scheduler address that is not one (the CLI: exit 2, naming --scheduler)."""
 
 
 @dataclass
@@ -69,11 +73,11 @@ def executor(workers: int = 1, scheduler: str | None = None) -> Iterator[Batch]:
 
     if scheduler is not None:
         if not scheduler.startswith(("tcp://", "tls://", "inproc://", "ucx://")):
-            raise BatchError(f"scheduler {scheduler!r}: expected an address such as tcp://127.0.0.1:8786")
+            raise SchedulerAddressError(f"--scheduler {scheduler!r}: expected an address such as tcp://127.0.0.1:8786")
         try:
             client = Client(scheduler, timeout="10s")
         except (OSError, TimeoutError) as exc:
-            raise BatchError(f"scheduler {scheduler}: cannot connect ({exc})") from None
+            raise BatchError(f"--scheduler {scheduler}: cannot connect ({exc}); is a scheduler running there?") from None
         try:
             n = len(client.scheduler_info().get("workers", {}))
             yield Batch(max(n, 1), scheduler, client)

@@ -21,7 +21,11 @@ class LyingDevice:
     """Accepts one client, sends HEARTBEATs, and answers PARAM_REQUEST_LIST / _READ with what `lie` says."""
 
     def __init__(self, lie: str):
+        from mrseat.paramschema import load_params
+
         self.lie = lie
+        rows = {p.name: p for p in load_params()}
+        self.ttc_min_left = (float(rows["TTC_MIN_LEFT_M"].min), float(rows["TTC_MIN_LEFT_M"].max))
         self.server = socket.create_server(("127.0.0.1", 0))
         self.port = self.server.getsockname()[1]
         self.stop = threading.Event()
@@ -71,6 +75,11 @@ class LyingDevice:
             "index-past-count": [(b"FF_G1", 0.75, real32, 2, 7)],
             "fractional-integer": [(b"CTL_SCHEME", 2.5, uint8, 1, 0)],
             "silent": [],
+            "same-name-twice": [(b"FF_G1", 0.75, real32, 2, 0), (b"FF_G1", 0.5, real32, 2, 1)],
+            # honest: every value at its declared edge, as the float32 the firmware holds (0.01 -> 0.0099999998)
+            "at-the-edges": [(b"CTL_STROKE_M", 0.01, real32, 3, 0), (b"TTC_MIN_LEFT_M", self.ttc_min_left[1],
+                                                                       real32, 3, 1),
+                             (b"EST_FF_MIN_S", 0.005, real32, 3, 2)],
         }[self.lie]
         return [mav.param_value_encode(name, value, ptype, count, index).pack(mav)
                 for name, value, ptype, count, index in rows]
@@ -91,6 +100,7 @@ class LyingDevice:
     ("index-past-count", "contradicts"),
     ("fractional-integer", "for an integer parameter"),
     ("silent", "no PARAM_VALUE"),
+    ("same-name-twice", "the same parameter name at two indices"),
 ])
 def test_params_list_answers_a_lying_device_with_a_named_error(lie, reason):
     device = LyingDevice(lie)
@@ -105,3 +115,19 @@ def test_params_list_answers_a_lying_device_with_a_named_error(lie, reason):
     assert "Traceback" not in proc.stderr
     for word in ("NaN", "Infinity"):
         assert word not in proc.stdout
+
+
+def test_params_list_accepts_an_honest_device_at_the_edges_of_its_ranges():
+    """Values at a declared min or max arrive as their float32 (0.01 -> 0.0099999998): no DeviceError."""
+    import json
+
+    device = LyingDevice("at-the-edges")
+    try:
+        proc = subprocess.run([sys.executable, "-m", "mrseat.cli", "params", "list", "--json", "--timeout", "0.5",
+                               "--link", f"tcp:127.0.0.1:{device.port}"], capture_output=True, text=True,
+                              timeout=HANG_GUARD_S, cwd=REPO_ROOT, check=False)
+    finally:
+        device.close()
+    assert proc.returncode == 0, proc.stderr
+    assert set(json.loads(proc.stdout)["params"]) == {"CTL_STROKE_M", "TTC_MIN_LEFT_M", "EST_FF_MIN_S"}
+

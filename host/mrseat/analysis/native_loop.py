@@ -56,9 +56,14 @@ FRESH_OF = {LOST_SENSORS: core.FRESH_SENSORS, LOST_AUX: core.FRESH_AUX, LOST_VEH
 SUPPORTED_FAULTS = ("stuck-sensor", "nan-burst", "vehicle-out-of-range", "lost-frames", "corrupt-crc")
 
 
+class NativeBuildError(RuntimeError):
+    """The native loop's library cannot be built or loaded (no compiler, a failed compile or link, a layout that
+    disagrees): an environment failure (the CLI: exit 1), not the user's input."""
+
+
 class NativeLoopError(InputError):
-    """What `--impl native` cannot run: a fault it cannot represent, a plant plant.c does not model, a failed
-    build. An InputError: the CLI exits 2 with the message."""
+    """What `--impl native` cannot run: a fault it cannot represent, a plant plant.c does not model. An InputError:
+    the CLI exits 2 with the message."""
 
     def __init__(self, reason: str):
         super().__init__("--impl native", reason)
@@ -84,7 +89,7 @@ def _firmware_cflags() -> list[str]:
     proc = subprocess.run(["make", "-s", "-C", str(FIRMWARE_DIR), "print-HOST_CFLAGS"], capture_output=True,
                           text=True)
     if proc.returncode != 0 or not proc.stdout.strip():
-        raise NativeLoopError(f"cannot read the firmware's HOST_CFLAGS: {proc.stderr.strip() or proc.stdout}")
+        raise NativeBuildError(f"cannot read the firmware's HOST_CFLAGS: {proc.stderr.strip() or proc.stdout}")
     return proc.stdout.split()
 
 
@@ -97,7 +102,7 @@ def library_path(build_dir: Path | None = None) -> Path:
     compiler = os.environ.get("CC", "gcc")
     missing = [tool for tool in (compiler, "make") if shutil.which(tool) is None]
     if missing:
-        raise NativeLoopError(f"building {LIB_NAME} needs {' and '.join(missing)}: apt-get install gcc make")
+        raise NativeBuildError(f"building {LIB_NAME} needs {' and '.join(missing)}: apt-get install gcc make")
     build_dir.mkdir(parents=True, exist_ok=True)
     with open(build_dir / ".build.lock", "w") as lock:
         import fcntl
@@ -116,13 +121,13 @@ def library_path(build_dir: Path | None = None) -> Path:
                 proc = subprocess.run([compiler, *flags, "-c", str(source), "-o", obj], capture_output=True,
                                       text=True)
                 if proc.returncode != 0:
-                    raise NativeLoopError(f"compiling {source} failed:\n{proc.stdout}{proc.stderr}")
+                    raise NativeBuildError(f"compiling {source} failed:\n{proc.stdout}{proc.stderr}")
                 objects.append(obj)
             partial = build_dir / f".{LIB_NAME}.{os.getpid()}"
             proc = subprocess.run([compiler, "-shared", "-Wl,--no-undefined", "-o", str(partial), *objects, "-lm"], capture_output=True,
                                   text=True)
             if proc.returncode != 0:
-                raise NativeLoopError(f"linking {lib} failed:\n{proc.stdout}{proc.stderr}")
+                raise NativeBuildError(f"linking {lib} failed:\n{proc.stdout}{proc.stderr}")
             partial.replace(lib)  # atomic: a concurrent loader never sees half a library
     return lib
 
@@ -184,7 +189,7 @@ def library() -> ctypes.CDLL:
                  "mrs_fil_result_t": (lib.mrs_fil_result_sizeof(), ctypes.sizeof(CResult))}
         wrong = [f"{name}: C {c} bytes, ctypes {py}" for name, (c, py) in sizes.items() if c != py]
         if wrong or lib.mrs_fil_row_width() != len(TICK_COLUMNS):
-            raise NativeLoopError(f"native_loop.c and {__name__} disagree on the layout: {'; '.join(wrong)}")
+            raise NativeBuildError(f"native_loop.c and {__name__} disagree on the layout: {'; '.join(wrong)}")
         lib.mrs_fil_run.argtypes = [ctypes.POINTER(CSetup), _VP, _U32, _VP, ctypes.POINTER(CTicks), _VP, _I, _VP, _I,
                                     _VP, ctypes.POINTER(CResult)]
         lib.mrs_fil_run.restype = _I

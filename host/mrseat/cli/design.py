@@ -138,15 +138,10 @@ def _coils(text: str) -> tuple[int, ...]:
 
 
 def _front(args, basis, coils, eps) -> dict[str, list]:
-    from ..batch import BatchError
-    from ..design.model import DesignInputError
     from ..design.pareto import pareto_front
 
-    try:
-        return pareto_front(basis, coils, eps, args.velocity, args.current_limit, args.model == "bpm-modified",
-                            getattr(args, "starts", 25), int(args.workers), args.scheduler)
-    except (DesignInputError, BatchError) as exc:
-        raise UsageError(str(exc)) from None
+    return pareto_front(basis, coils, eps, args.velocity, args.current_limit, args.model == "bpm-modified",
+                        getattr(args, "starts", 25), int(args.workers), args.scheduler)
 
 
 def cmd_pareto(args: argparse.Namespace) -> int:
@@ -261,13 +256,8 @@ def cmd_codesign(args: argparse.Namespace) -> int:
         from ..design.pareto import EPS_DEFAULT_N, eps_grid
 
         fronts = _front(args, basis, (3, 4, 5), eps_grid(*EPS_DEFAULT_N))
-    from ..batch import BatchError
-
-    try:
-        record = codesign(fronts, basis, env, args.every, limit, model, args.velocity, int(args.workers),
-                          args.scheduler, args.config)
-    except BatchError as exc:
-        raise UsageError(str(exc)) from None
+    record = codesign(fronts, basis, env, args.every, limit, model, args.velocity, int(args.workers),
+                      args.scheduler, args.config)
     text = json_text(record)
     if plot_path:
         plot_codesign(plot_path, record)

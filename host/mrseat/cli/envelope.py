@@ -6,7 +6,6 @@ import argparse
 from pathlib import Path
 
 from .common import PLOT_SUFFIXES, config_dir, emit_json, input_file, number, output_dir, output_file
-from .errors import UsageError
 
 IMPL_CHOICES = ("c", "python", "native")
 # c, not native: an envelope drop's time is its Python set-up (config tree, occupant scaling, equilibrium, metrics),
@@ -27,8 +26,9 @@ def _executor_flags(p: argparse.ArgumentParser) -> None:
 def register(verbs) -> None:
     verbs.group("envelope", help="the crash envelope: firmware-in-the-loop drops over populations and tolerances")
     r = verbs.add_to("envelope", "run", cmd_run, help="run every drop of an envelope file (config/envelopes/)",
-                     epilog="Exit status: 0 done (failed drops are counted, not fatal); 2 bad input or envelope "
-                            "file; 1 the executor could not start.")
+                     epilog="Exit status: 0 done (failed drops are counted, not fatal); 2 bad input, envelope "
+                            "file or scheduler address; 3 no cluster at the scheduler address; 1 an environment "
+                            "failure (a part that cannot be built).")
     r.add_argument("file", metavar="FILE", help="an envelope file (config/envelopes/*.toml)")
     r.add_argument("--out", required=True, metavar="DIR", help="where results.json, drops.csv, report.md go")
     r.add_argument("--samples", type=number(1, 10_000_000, integer=True), metavar="N",
@@ -68,12 +68,6 @@ def _envelope(path: str, samples: int | None, seed: int | None, config: Path | N
     return replace(env, seed=seed) if seed is not None else env
 
 
-def _batch_errors():
-    from ..batch import BatchError
-
-    return BatchError
-
-
 def cmd_run(args: argparse.Namespace) -> int:
     from ..envelope.run import run
 
@@ -81,10 +75,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     assert out is not None
     impl = args.impl
     env = _envelope(args.file, args.samples, args.seed, args.config)
-    try:
-        summary = run(env, out, impl, args.workers, args.scheduler, args.config, args.chunk)
-    except _batch_errors() as exc:
-        raise UsageError(f"--scheduler: {exc}") from None
+    summary = run(env, out, impl, args.workers, args.scheduler, args.config, args.chunk)
     if args.json:
         emit_json(summary)
     else:
@@ -103,11 +94,8 @@ def cmd_robust(args: argparse.Namespace) -> int:
     plot = output_file("--plot", args.plot, PLOT_SUFFIXES)
     impl = args.impl
     env = _envelope(args.envelope, None, None, args.config)
-    try:
-        result = tune(env, args.samples, args.generations, args.population, args.seed, impl, args.workers,
-                      args.scheduler, args.config, plot, args.write)
-    except _batch_errors() as exc:
-        raise UsageError(f"--scheduler: {exc}") from None
+    result = tune(env, args.samples, args.generations, args.population, args.seed, impl, args.workers,
+                  args.scheduler, args.config, plot, args.write)
     if args.write and result.get("diff"):
         import sys
 

@@ -42,8 +42,11 @@ def register(exc_type: type[BaseException], status: int, label: str = "error") -
 
 
 def _register_defaults() -> None:
+    from ..analysis.native_loop import NativeBuildError
+    from ..batch import BatchError, SchedulerAddressError
     from ..config import ConfigError
     from ..control.cimpl import BuildError
+    from ..design.model import DesignInputError
     from ..fw import BuildFailed, ToolchainMissing
     from ..link.flashing import FlashError
     from ..link.image import ImageError
@@ -63,6 +66,10 @@ def _register_defaults() -> None:
     register(EnvironmentFailure, ENVIRONMENT_ERROR)
     register(BuildError, ENVIRONMENT_ERROR)  # the firmware library cannot be built or loaded
     register(NativeError, ENVIRONMENT_ERROR)  # the compiled plant cannot be built or run
+    register(NativeBuildError, ENVIRONMENT_ERROR)  # the native firmware loop's library cannot be built
+    register(DesignInputError, USER_ERROR)
+    register(SchedulerAddressError, USER_ERROR)
+    register(BatchError, UNAVAILABLE, "cluster unavailable")
     register(NonFiniteSignal, ENVIRONMENT_ERROR, "the simulation diverged (check the occupant, device and step)")
     register(BuildFailed, ENVIRONMENT_ERROR)
     register(FlashError, ENVIRONMENT_ERROR)

@@ -14,7 +14,7 @@ BINS = 8
 
 def _axis_values(specs: list[DropSpec], name: str) -> np.ndarray | None:
     values = [s.inputs.get(name) for s in specs]
-    if any(not isinstance(v, (int, float)) for v in values):
+    if not values or any(not isinstance(v, (int, float)) for v in values):  # no drop ran: nothing to bin
         return None
     array = np.array(values, dtype=float)
     return array if np.ptp(array) > 0 else None

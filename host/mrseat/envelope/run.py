@@ -20,6 +20,7 @@ from pathlib import Path
 from typing import Any, Callable
 
 from ..batch import chunks as cut, default_chunk, executor
+from ..physics.scenarios import InputError
 from .drop import METRICS, REGIONS, DropSpec, Snapshot, replay_command, run_chunk, snapshot, write_tree
 from .spec import Envelope, describe, drop_inputs, noise_seed
 
@@ -44,6 +45,13 @@ def nominal_device(env: Envelope, config: Path | None) -> tuple[str, dict[str, f
 
 
 def drop_specs(env: Envelope, impl: str, config: Path | None = None) -> list[DropSpec]:
+    if impl == "native":  # refused before any drop runs, not drop by drop
+        from .spec import BIAS_KEYS
+
+        biased = sorted(a.name for a in env.axes if a.name in BIAS_KEYS)
+        if biased:
+            raise InputError("--impl", f"native cannot add the sensor bias of {biased} (it takes per-tick faults, "
+                             f"not the Python injector bias needs): use --impl c for {env.file}")
     device, pins = nominal_device(env, config)
     overrides = dict(pins, **env.overrides)  # the envelope's [set] wins
     return [DropSpec(i, env.scenario, env.controller, impl, device, env.occupant_base, inputs, noise_seed(env, i),

@@ -15,6 +15,8 @@ from __future__ import annotations
 
 import math
 import re
+import shutil
+import tempfile
 from datetime import date
 from pathlib import Path
 
@@ -163,12 +165,14 @@ def write_device(name: str, base: str, values: dict[str, str | float], header: l
         text = _set(text, section, key, value if isinstance(value, str) else _float(value))
     provenance = "\n".join([IDENTIFIED_MARK + f" on {date.today().isoformat()}, base device {base!r}."]
                            + [f"# {line}" for line in header] + history + [_END])
+    # checked as a device in a scratch copy of the folder first, so a file that would not load never replaces the one
+    # there (an earlier identification is never lost)
+    with tempfile.TemporaryDirectory(prefix="mrseat-identify-") as scratch:
+        probe = Path(scratch) / "config"
+        shutil.copytree(folder.parent, probe, ignore=shutil.ignore_patterns("ttc", "envelopes", "scenarios"))
+        (probe / "absorbers" / f"{name}.toml").write_text(provenance + "\n" + text)
+        load_device(name, config=probe)
     partial = folder / f".{name}.toml.partial"
     partial.write_text(provenance + "\n" + text)
-    try:
-        partial.replace(path)
-        load_device(name, config=config)
-    except ConfigError:
-        path.unlink(missing_ok=True)
-        raise
+    partial.replace(path)  # atomic: a reader sees the old file or the new one
     return path

@@ -175,6 +175,18 @@ def _from_trace(path, header, columns, kind):
     return t, channels
 
 
+# The largest magnitude a channel of a seat or dummy test can carry, by its SI unit suffix: far above any test (a
+# 100 kN load, 1000 m/s^2 = 100 g are large), far below where a least-squares fit overflows.
+_LIMITS = {"_s": 1e5, "_m": 1e2, "_m_s": 1e3, "_m_s2": 1e6, "_N": 1e7, "_A": 1e3}
+
+
+def _physical_limit(column: str) -> float:
+    for suffix in sorted(_LIMITS, key=len, reverse=True):
+        if column.endswith(suffix):
+            return _LIMITS[suffix]
+    return 1e12
+
+
 def check(record: Record, kind: str) -> Record:
     """Refuse what cannot be identified from: too few samples, NaN/inf, time not increasing, a zero channel,
     a seat-pan acceleration whose integral is not a plausible motion."""
@@ -187,6 +199,11 @@ def check(record: Record, kind: str) -> Record:
         if bad.any():
             raise DataError(path, name, f"{int(bad.sum())} non-finite values (NaN/inf), the first at row "
                             f"{int(np.argmax(bad)) + 2}")
+        limit = _physical_limit(name)
+        if np.any(np.abs(values) > limit):
+            row = int(np.argmax(np.abs(values) > limit)) + 2
+            raise DataError(path, name, f"{values[row - 2]:.6g} at row {row} is beyond any test rig (|value| <= "
+                            f"{limit:g} in SI): a unit or a corrupt row")
     steps = np.diff(t)
     if np.any(steps <= 0.0):
         i = int(np.argmax(steps <= 0.0))

@@ -37,6 +37,8 @@ from functools import partial
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 DEVICE_SYSTEM = 1
 DEVICE_COMPONENT = 1  # MAV_COMP_ID_AUTOPILOT1
 OUR_SYSTEM = 255
@@ -181,7 +183,9 @@ class ParamLink:
             raise DeviceError(f"{self.url}: the device sent {name} = {value!r} for an integer parameter "
                               "(C cast: the integer as a float)")
         declared = self._ranges().get(name)
-        if declared is not None and not declared[0] <= value <= declared[1]:
+        # compared in float32, as the firmware's mrs_params_check does: a device at its own minimum 0.01 sends the
+        # float32 0.0099999998, which is no lie
+        if declared is not None and not np.float32(declared[0]) <= np.float32(value) <= np.float32(declared[1]):
             raise DeviceError(f"{self.url}: the device sent {name} = {value:g}, outside its declared range "
                               f"[{declared[0]:g}, {declared[1]:g}] (config/params.toml)")
         return int(value) if integer else value
@@ -200,10 +204,8 @@ class ParamLink:
         if self._declared is None:
             from ..paramschema import load_params
 
-            try:
-                self._declared = {p.name: (float(p.min), float(p.max)) for p in load_params(self._config)}
-            except (OSError, ValueError):  # no readable params.toml here: values are checked for finiteness only
-                self._declared = {}
+            # a broken params.toml is the user's to mend (ConfigError: exit 2), not a reason to check nothing
+            self._declared = {p.name: (float(p.min), float(p.max)) for p in load_params(self._config)}
         return self._declared
 
     @staticmethod
