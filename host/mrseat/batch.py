@@ -84,9 +84,10 @@ def executor(workers: int = 1, scheduler: str | None = None) -> Iterator[Batch]:
         finally:
             client.close()
         return
-    # processes, one thread each: the physics holds the GIL; loopback only, no dashboard
+    # processes, one thread each: the physics holds the GIL; loopback only, the dashboard on a free loopback port
+    # (dashboard_address=None still takes the default :8787, and two clusters at once would fight over it)
     with LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, silence_logs=50) as cluster, Client(cluster) as client:
+                      dashboard_address="127.0.0.1:0", silence_logs=50) as cluster, Client(cluster) as client:
         yield Batch(workers, None, client)
 
 

@@ -114,7 +114,30 @@ def _argv(files: dict[str, str]) -> st.SearchStrategy:
         "--config": path}))
     curves = st.tuples(st.just(["absorber", "curves"]), st.just([]), _flags({
         "--out": path, "--device": st.sampled_from(["built", "nope", "bpm_losses"]), "--config": path}))
-    verb = st.one_of(sim, sweep, bingham, busload, campaign, replay, params, image, codegen, b2b, curves)
+    scheduler = st.sampled_from(["foo://x", "", "tcp:/x", "tcp://"])  # (a reachable-looking one waits 10 s)
+    identify = st.tuples(st.sampled_from([["identify", "absorber", "--form", "empirical"],
+                                          ["identify", "absorber", "--form", "cyclic"],
+                                          ["identify", "occupant", "--maxiter", "1", "--popsize", "2"]]),
+                         path.map(lambda p: ["--data", p]),
+                         _flags({"--out": path, "--write-device": text, "--workers": number, "--scheduler": scheduler,
+                                 "--start": st.sampled_from(["liu-50th", "nope", "50th-male"]), "--seed": number,
+                                 "--config": path, "--json": none, "--plot": path}))
+    design = st.tuples(st.sampled_from([["design", "evaluate", "--coils", "5", "--active-length", "0.03",
+                                         "--coil-length", "0.01", "--gap", "0.0026", "--coil-gap", "0.0026",
+                                         "--bore", "0.061"],
+                                        ["design", "pareto", "--coils", "5", "--eps-min", "15000", "--eps-max",
+                                         "15000", "--starts", "1"]]), st.just([]),
+                       _flags({"--rod": number, "--turns": number, "--roughness": number, "--velocity": number,
+                               "--yield-stress": number, "--current": number, "--current-limit": number,
+                               "--workers": number, "--scheduler": scheduler, "--plot": path, "--csv": path,
+                               "--json": none}))
+    envelope = st.tuples(st.sampled_from([["envelope", "run"], ["tune", "robust", "--envelope"]]),
+                         path.map(lambda p: [p]),
+                         _flags({"--out": path, "--samples": number, "--seed": number, "--workers": number,
+                                 "--scheduler": scheduler, "--impl": st.sampled_from(["c", "native", "x"]),
+                                 "--generations": number, "--population": number}))
+    verb = st.one_of(sim, sweep, bingham, busload, campaign, replay, params, image, codegen, b2b, curves, identify,
+                     design, envelope)
     return verb.map(lambda parts: [*parts[0], *parts[1], *parts[2]])
 
 
@@ -151,11 +174,11 @@ def _report_count():
     print(f"\nCLI fuzz: {RUNS['cases']} cases run")
 
 
-@pytest.mark.slow  # 300 cases, ~20 s
+@pytest.mark.slow  # 400 cases, ~30 s
 def test_no_traceback_no_nan_no_hang(files, monkeypatch):
     monkeypatch.delenv("MRSEAT_DEBUG", raising=False)
 
-    @settings(max_examples=300, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
+    @settings(max_examples=400, suppress_health_check=[HealthCheck.too_slow, HealthCheck.function_scoped_fixture],
               deadline=None, derandomize=True)
     @given(argv=_argv(files))
     def case(argv):
