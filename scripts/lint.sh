@@ -27,7 +27,8 @@ need() {
 run_ruff() { need "$VENV_BIN/ruff" "pip install ruff" && "$VENV_BIN/ruff" check --no-cache .; }
 run_mypy() { need "$VENV_BIN/mypy" "pip install mypy" && "$VENV_BIN/mypy" --config-file mypy.ini; }
 
-# Hand-written firmware C only: firmware/gen is written by `mrseat codegen`. .clang-format was chosen with
+# Hand-written C only (the firmware's, and the host's compiled plant and native loop): firmware/gen is written by
+# `mrseat codegen`. .clang-format was chosen with
 # clang-format 14 (Debian 12); another major version may lay some lines out differently.
 run_clang_format() {
   need "$CLANG_FORMAT" "apt-get install clang-format" || return 1
@@ -37,7 +38,7 @@ run_clang_format() {
     echo "lint: note: $CLANG_FORMAT is version ${version:-unknown}, .clang-format was chosen with 14" >&2
   fi
   local files
-  mapfile -t files < <(find firmware/core firmware/port firmware/tests firmware/tools \
+  mapfile -t files < <(find firmware/core firmware/port firmware/tests firmware/tools host/mrseat \
     -type f \( -name '*.c' -o -name '*.h' \) 2>/dev/null | sort)
   if [ "${#files[@]}" -eq 0 ]; then
     echo "lint: no firmware C found" >&2

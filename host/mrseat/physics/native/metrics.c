@@ -58,7 +58,7 @@ int32_t mrs_dri_peak(const double *accel_ms2, int32_t n, const double *mode, dou
 {
     if (accel_ms2 == 0 || mode == 0 || peak_m == 0 || n < 1)
         return MRS_BAD_ARGUMENT;
-    const double dr = mode[0], di = mode[1]; /* decay */
+    const double dr = mode[0], di = mode[1];                                 /* decay */
     const double v0r = mode[2], v0i = mode[3], v1r = mode[4], v1i = mode[5]; /* varying part's weights */
     const double cr = mode[6], ci = mode[7]; /* constant part's weight (on the previous sample) */
     const double a0 = accel_ms2[0];

@@ -61,7 +61,7 @@ typedef struct {
     double yield_linear;
     double max_current_A;
     double max_yield_N;
-    double fluid_turns;        /* YIELD_FLUID_TABLE: H_f = N I / L_eff, tau = interp(H_f), F = k tau */
+    double fluid_turns; /* YIELD_FLUID_TABLE: H_f = N I / L_eff, tau = interp(H_f), F = k tau */
     double fluid_length_m;
     double yield_per_stress_m2;
     double fluid_field[MRS_MAX_FLUID_POINTS];
@@ -106,12 +106,27 @@ typedef struct {
     double peak_stroke_m, peak_load_N, peak_pelvis_ms2, peak_chest_ms2, peak_lumbar_N;
 } mrs_drop_result;
 
-int32_t mrs_plant_sizeof(void) { return (int32_t)sizeof(mrs_plant); }
-int32_t mrs_drop_result_sizeof(void) { return (int32_t)sizeof(mrs_drop_result); }
-int32_t mrs_plant_max_bodies(void) { return MRS_MAX_BODIES; }
-int32_t mrs_plant_max_links(void) { return MRS_MAX_LINKS; }
+int32_t mrs_plant_sizeof(void)
+{
+    return (int32_t)sizeof(mrs_plant);
+}
+int32_t mrs_drop_result_sizeof(void)
+{
+    return (int32_t)sizeof(mrs_drop_result);
+}
+int32_t mrs_plant_max_bodies(void)
+{
+    return MRS_MAX_BODIES;
+}
+int32_t mrs_plant_max_links(void)
+{
+    return MRS_MAX_LINKS;
+}
 
-static double clip(double x, double lo, double hi) { return x < lo ? lo : (x > hi ? hi : x); }
+static double clip(double x, double lo, double hi)
+{
+    return x < lo ? lo : (x > hi ? hi : x);
+}
 
 /* np.interp on a strictly increasing table (held at the ends); `step` > 0 is a uniform spacing to guess from. */
 static double interp(double x, const double *xp, const double *fp, int32_t n, double step)
@@ -220,8 +235,8 @@ static double floor_accel_ms2(const mrs_plant *p, double t_s)
 }
 
 /* Elastic and damping force of link l (occupant.py's laws); delta = z_upper - z_lower. */
-static void link_forces(const mrs_plant *p, int32_t l, double delta, double rate, double upper_mass,
-                        double *elastic, double *damping)
+static void link_forces(const mrs_plant *p, int32_t l, double delta, double rate, double upper_mass, double *elastic,
+                        double *damping)
 {
     const double *q = p->link_param[l];
     switch (p->link_law[l]) {
@@ -271,8 +286,8 @@ static void rates(const mrs_plant *p, double t, const double *y, double yield_cm
     const double yield_N = fmin(fmax(yield_cmd_N, 0.0), p->max_yield_N);
     const double smooth_sign = tanh(p->tanh_sharpness_s_per_m * v_rel);
     const double damper = (viscous_force_N(p, v_rel, status) + yield_N + p->seal_friction_N) * smooth_sign;
-    const double accumulator = stroke > 0.0 ? p->accumulator_preload_N + p->accumulator_stiffness_N_per_m * stroke
-                                            : 0.0;
+    const double accumulator =
+        stroke > 0.0 ? p->accumulator_preload_N + p->accumulator_stiffness_N_per_m * stroke : 0.0;
     const double end_damping = p->end_damping_N_s_per_m * -v_rel;
     const double bottom = stroke - p->stroke_limit_m;
     double end_stop = 0.0;
@@ -385,8 +400,8 @@ static void rk4_step(rates_fn f, const mrs_plant *p, double t, double *y, int32_
 
 static int32_t valid(const mrs_plant *p)
 {
-    if (p == NULL || p->n_bodies < 1 || p->n_bodies > MRS_MAX_BODIES || p->n_links < 0 ||
-        p->n_links > MRS_MAX_LINKS || p->lumbar_link >= p->n_links || p->lumbar_mass >= p->n_bodies) {
+    if (p == NULL || p->n_bodies < 1 || p->n_bodies > MRS_MAX_BODIES || p->n_links < 0 || p->n_links > MRS_MAX_LINKS ||
+        p->lumbar_link >= p->n_links || p->lumbar_mass >= p->n_bodies) {
         return 0;
     }
     for (int32_t l = 0; l < p->n_links; l++) {
@@ -395,15 +410,14 @@ static int32_t valid(const mrs_plant *p)
             return 0;
         }
     }
-    if (p->viscous_kind == VISCOUS_TABLE && (p->viscous_speed == NULL || p->viscous_force == NULL ||
-                                             p->viscous_n < 2)) {
+    if (p->viscous_kind == VISCOUS_TABLE &&
+        (p->viscous_speed == NULL || p->viscous_force == NULL || p->viscous_n < 2)) {
         return 0;
     }
     if (p->yield_kind == YIELD_FLUID_TABLE && (p->fluid_n < 2 || p->fluid_n > MRS_MAX_FLUID_POINTS)) {
         return 0;
     }
-    if (p->pulse_kind == PULSE_BASE_TABLE &&
-        (p->base_accel_ms2 == NULL || p->base_n < 2 || !(p->base_step_s > 0.0))) {
+    if (p->pulse_kind == PULSE_BASE_TABLE && (p->base_accel_ms2 == NULL || p->base_n < 2 || !(p->base_step_s > 0.0))) {
         return 0;
     }
     return 1;
@@ -442,11 +456,10 @@ int32_t mrs_plant_outputs(const mrs_plant *p, double t, const double *y, double 
  * a record row (outputs at the start of the substep) every `record_every` substeps. *t advances by dt a step.
  * end_row (optional): the record row at the final state, what the next tick's sensors read. */
 int32_t mrs_plant_tick(const mrs_plant *p, double *t, double *y, int32_t substeps, double dt, double duty,
-                       int32_t record_every, double *records, int32_t max_records, int32_t *n_records,
-                       double *end_row)
+                       int32_t record_every, double *records, int32_t max_records, int32_t *n_records, double *end_row)
 {
-    if (!valid(p) || t == NULL || y == NULL || n_records == NULL || substeps < 1 || record_every < 1 ||
-        !(dt > 0.0) || (records == NULL && max_records > 0)) {
+    if (!valid(p) || t == NULL || y == NULL || n_records == NULL || substeps < 1 || record_every < 1 || !(dt > 0.0) ||
+        (records == NULL && max_records > 0)) {
         return MRS_BAD_ARGUMENT;
     }
     const int32_t nb = p->n_bodies;
@@ -485,8 +498,8 @@ int32_t mrs_plant_drop(const mrs_plant *p, double *y, double yield_N, double dt,
                        int32_t head, double *head_ms2, double *seat_ms2, int32_t capacity, mrs_drop_result *result)
 {
     if (!valid(p) || y == NULL || result == NULL || head_ms2 == NULL || seat_ms2 == NULL || !(dt > 0.0) ||
-        record_every < 1 || n_max < 0 || pelvis < 0 || pelvis >= p->n_bodies || chest < 0 ||
-        chest >= p->n_bodies || head < 0 || head >= p->n_bodies) {
+        record_every < 1 || n_max < 0 || pelvis < 0 || pelvis >= p->n_bodies || chest < 0 || chest >= p->n_bodies ||
+        head < 0 || head >= p->n_bodies) {
         return MRS_BAD_ARGUMENT;
     }
     const int32_t n = 2 * p->n_bodies + 2 + MRS_N_ENERGY;
