@@ -39,3 +39,8 @@ def test_robust_tuning_on_a_tiny_envelope_writes_a_temp_config(small_envelope, t
     for name, value in chosen.items():
         assert defaults[name] == pytest.approx(value, rel=1e-6), name
     assert written != before_repo or chosen == result["baseline"]["params"]
+    # the drop-tower profile sets FF_G1/FF_G2, which would hide the new defaults in simulation: written there too
+    from mrseat.config import load_named
+    profile = load_named("controller/profiles.toml", config).sub("drop-tower")
+    for name in ("FF_G1", "FF_G2"):
+        assert profile.number(name) == pytest.approx(chosen[name], rel=1e-6), name

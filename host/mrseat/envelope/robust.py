@@ -158,16 +158,21 @@ def tune(env: Envelope, samples: int | None, generations: int, population: int, 
         "population": population, "envelope": env.file, "tuned": names,
         "search_box": {k: [float(a), float(b)] for k, a, b in zip(names, lo, hi, strict=True)}, "notes": []}
     profile = load_named("controller/profiles.toml", config)
-    if profile.has(env.scenario):
-        shadowed = [k for k in profile.sub(env.scenario).keys() if k in names]
-        if shadowed:
-            result["notes"].append(f"controller/profiles.toml [{env.scenario}] sets {', '.join(shadowed)}: in "
-                                   "simulation the profile overrides params.toml's default (update it too)")
+    shadowed = [k for k in profile.sub(env.scenario).keys() if k in names] if profile.has(env.scenario) else []
+    if shadowed:
+        result["notes"].append(f"controller/profiles.toml [{env.scenario}] sets {', '.join(shadowed)}, which "
+                               "override params.toml's defaults in simulation" +
+                               (": --write sets them there as well" if write else ""))
     if plot is not None:
         plot_pareto(plot, F, front, chosen)
         result["plot"] = str(plot)
     if write:
-        result["diff"] = write_defaults(archive[chosen]["params"], config)
+        chosen_params = archive[chosen]["params"]
+        result["diff"] = write_defaults(chosen_params, config)
+        if shadowed:  # the scenario's profile would hide the tuned values: they are the scenario's, so set them there
+            result["diff"] += write_profile({k: chosen_params[k] for k in shadowed}, env.scenario, config)
+        result["notes"].append("run `mrseat codegen` to carry the new defaults into firmware/gen (and `mrseat "
+                               "params set` for a device already running)")
     return result
 
 
@@ -197,9 +202,37 @@ def write_defaults(values: dict[str, float], config: Path | None) -> str:
         load_params(probe)
     finally:
         shutil.rmtree(probe, ignore_errors=True)
-    path.write_text(new)
+    _replace(path, new)
     return "".join(difflib.unified_diff(old.splitlines(keepends=True), new.splitlines(keepends=True),
                                         str(path), str(path)))
+
+
+def write_profile(values: dict[str, float], scenario: str, config: Path | None) -> str:
+    """Set KEY = value in controller/profiles.toml's [scenario] table (keys it already sets); the unified diff."""
+    path = (config or config_dir()) / "controller" / "profiles.toml"
+    old = path.read_text()
+    lines = old.splitlines(keepends=True)
+    section = None
+    for i, line in enumerate(lines):
+        header = re.match(r"^\s*\[([^\]]+)\]\s*$", line)
+        if header:
+            section = header.group(1).strip()
+            continue
+        key = re.match(r"^\s*([A-Z0-9_]+)\s*=", line)
+        if section == scenario and key and key.group(1) in values:
+            lines[i] = f"{key.group(1)} = {float(np.float32(values[key.group(1)]))!r}\n"
+    new = "".join(lines)
+    _replace(path, new)
+    load_named("controller/profiles.toml", config)  # still TOML
+    return "".join(difflib.unified_diff(old.splitlines(keepends=True), new.splitlines(keepends=True),
+                                        str(path), str(path)))
+
+
+def _replace(path: Path, text: str) -> None:
+    """Write atomically: a reader sees the old file or the new one, never half of it."""
+    partial = path.with_name(f".{path.name}.partial")
+    partial.write_text(text)
+    partial.replace(path)
 
 
 def plot_pareto(path: Path, F: np.ndarray, front: list[int], chosen: int) -> None:
