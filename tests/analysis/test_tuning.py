@@ -10,7 +10,7 @@ from mrseat.physics.scenarios import build
 from mrseat.tuning.ttc_table import Grid, load_grid, read_table, solve_table, stored_table_path, table_key
 
 
-@pytest.mark.parametrize("scenario", ["drop-tower", "sink-rate"])
+@pytest.mark.parametrize("scenario", ["drop-tower", "sink-rate", "sled"])
 def test_stored_ttc_tables_are_not_stale(scenario):
     """config/controller/ttc/<scenario>.toml was solved for today's device, stroke, grid and timing."""
     case = build(scenario)

@@ -90,6 +90,17 @@ class LyingDevice:
         self.thread.join(timeout=5)
 
 
+def params_list_against(lie: str) -> subprocess.CompletedProcess:
+    """`mrseat params list --json` against a LyingDevice telling `lie` (a separate process, as a user runs it)."""
+    device = LyingDevice(lie)
+    try:
+        return subprocess.run([sys.executable, "-m", "mrseat.cli", "params", "list", "--json", "--timeout", "0.5",
+                               "--link", f"tcp:127.0.0.1:{device.port}"], capture_output=True, text=True,
+                              timeout=HANG_GUARD_S, cwd=REPO_ROOT, check=False)
+    finally:
+        device.close()
+
+
 @pytest.mark.parametrize("lie, reason", [
     ("nan", "must be finite"),
     ("inf", "must be finite"),
@@ -103,13 +114,7 @@ class LyingDevice:
     ("same-name-twice", "the same parameter name at two indices"),
 ])
 def test_params_list_answers_a_lying_device_with_a_named_error(lie, reason):
-    device = LyingDevice(lie)
-    try:
-        proc = subprocess.run([sys.executable, "-m", "mrseat.cli", "params", "list", "--json", "--timeout", "0.5",
-                               "--link", f"tcp:127.0.0.1:{device.port}"], capture_output=True, text=True,
-                              timeout=HANG_GUARD_S, cwd=REPO_ROOT, check=False)
-    finally:
-        device.close()
+    proc = params_list_against(lie)
     assert proc.returncode == 2, proc.stdout + proc.stderr
     assert reason in proc.stderr, proc.stderr
     assert "Traceback" not in proc.stderr
@@ -121,13 +126,7 @@ def test_params_list_accepts_an_honest_device_at_the_edges_of_its_ranges():
     """Values at a declared min or max arrive as their float32 (0.01 -> 0.0099999998): no DeviceError."""
     import json
 
-    device = LyingDevice("at-the-edges")
-    try:
-        proc = subprocess.run([sys.executable, "-m", "mrseat.cli", "params", "list", "--json", "--timeout", "0.5",
-                               "--link", f"tcp:127.0.0.1:{device.port}"], capture_output=True, text=True,
-                              timeout=HANG_GUARD_S, cwd=REPO_ROOT, check=False)
-    finally:
-        device.close()
+    proc = params_list_against("at-the-edges")
     assert proc.returncode == 0, proc.stderr
     assert set(json.loads(proc.stdout)["params"]) == {"CTL_STROKE_M", "TTC_MIN_LEFT_M", "EST_FF_MIN_S"}
 

@@ -97,19 +97,12 @@ def library_path(build_dir: Path | None = None) -> Path:
     """The loop library, built when missing or older than a source (one builder at a time, atomically replaced)."""
     build_dir = Path(build_dir) if build_dir is not None else BUILD_DIR
     lib = build_dir / LIB_NAME
-    if _fresh(lib):
-        return lib
     compiler = os.environ.get("CC", "gcc")
-    missing = [tool for tool in (compiler, "make") if shutil.which(tool) is None]
-    if missing:
-        raise NativeBuildError(f"building {LIB_NAME} needs {' and '.join(missing)}: apt-get install gcc make")
-    build_dir.mkdir(parents=True, exist_ok=True)
-    with open(build_dir / ".build.lock", "w") as lock:
-        import fcntl
 
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        if _fresh(lib):
-            return lib  # another process built it meanwhile
+    def build(partial: Path) -> None:
+        missing = [tool for tool in (compiler, "make") if shutil.which(tool) is None]
+        if missing:
+            raise NativeBuildError(f"building {LIB_NAME} needs {' and '.join(missing)}: apt-get install gcc make")
         firmware_flags = _firmware_cflags()
         plant_flags = [f for f in native.CFLAGS if f != "-shared"]
         with tempfile.TemporaryDirectory(dir=build_dir) as tmp:
@@ -123,13 +116,12 @@ def library_path(build_dir: Path | None = None) -> Path:
                 if proc.returncode != 0:
                     raise NativeBuildError(f"compiling {source} failed:\n{proc.stdout}{proc.stderr}")
                 objects.append(obj)
-            partial = build_dir / f".{LIB_NAME}.{os.getpid()}"
-            proc = subprocess.run([compiler, "-shared", "-Wl,--no-undefined", "-o", str(partial), *objects, "-lm"], capture_output=True,
-                                  text=True)
+            proc = subprocess.run([compiler, "-shared", "-Wl,--no-undefined", "-o", str(partial), *objects, "-lm"],
+                                  capture_output=True, text=True)
             if proc.returncode != 0:
                 raise NativeBuildError(f"linking {lib} failed:\n{proc.stdout}{proc.stderr}")
-            partial.replace(lib)  # atomic: a concurrent loader never sees half a library
-    return lib
+
+    return native.built_library(lib, _fresh, build)
 
 
 _D, _I, _U8, _U32 = ctypes.c_double, ctypes.c_int32, ctypes.c_uint8, ctypes.c_uint32

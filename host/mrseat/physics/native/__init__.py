@@ -22,10 +22,12 @@ A record row is RECORD_COLUMNS then one acceleration per body.
 from __future__ import annotations
 
 import ctypes
+import fcntl
 import math
 import os
 import shutil
 import subprocess
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
@@ -105,29 +107,37 @@ def _fresh(lib: Path) -> bool:
     return lib.is_file() and lib.stat().st_mtime >= max(source.stat().st_mtime for source in SOURCES)
 
 
+def built_library(lib: Path, fresh: Callable[[Path], bool], build: Callable[[Path], None]) -> Path:
+    """lib, built by build(partial_path) when fresh(lib) is false: one builder at a time (a file lock beside it, the
+    check repeated under the lock), the result moved into place atomically, so a concurrent loader never sees half
+    a library. Shared by the compiled plant and the native firmware loop (analysis/native_loop.py)."""
+    if fresh(lib):
+        return lib
+    lib.parent.mkdir(parents=True, exist_ok=True)
+    with open(lib.parent / ".build.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        if fresh(lib):
+            return lib  # another process built it meanwhile
+        partial = lib.parent / f".{lib.name}.{os.getpid()}"
+        build(partial)
+        partial.replace(lib)
+    return lib
+
+
 def library_path(build_dir: Path | None = None) -> Path:
     """The compiled plant, built with gcc when missing or older than a source (one builder at a time)."""
     build_dir = Path(build_dir) if build_dir is not None else BUILD_DIR
-    lib = build_dir / LIB_NAME
-    if _fresh(lib):
-        return lib
     compiler = os.environ.get("CC", "gcc")
-    if shutil.which(compiler) is None:
-        raise NativeError(f"the compiled plant needs a C compiler ({compiler!r} not found): apt-get install gcc")
-    build_dir.mkdir(parents=True, exist_ok=True)
-    with open(build_dir / ".build.lock", "w") as lock:
-        import fcntl
 
-        fcntl.flock(lock, fcntl.LOCK_EX)
-        if _fresh(lib):
-            return lib  # another process built it meanwhile
-        partial = build_dir / f".{LIB_NAME}.{os.getpid()}"
+    def build(partial: Path) -> None:
+        if shutil.which(compiler) is None:
+            raise NativeError(f"the compiled plant needs a C compiler ({compiler!r} not found): apt-get install gcc")
         proc = subprocess.run([compiler, *CFLAGS, *map(str, SOURCES), "-o", str(partial), "-lm"], capture_output=True,
                               text=True)
         if proc.returncode != 0:
-            raise NativeError(f"building {lib} failed:\n{proc.stdout}{proc.stderr}")
-        partial.replace(lib)  # atomic: a concurrent loader never sees half a library
-    return lib
+            raise NativeError(f"building {build_dir / LIB_NAME} failed:\n{proc.stdout}{proc.stderr}")
+
+    return built_library(build_dir / LIB_NAME, _fresh, build)
 
 
 _LIB: ctypes.CDLL | None = None
