@@ -33,6 +33,7 @@ class Mapping:
 
 
 _MAPPINGS: dict[type[BaseException], Mapping] = {}
+_PATH_ERROR = Mapping(USER_ERROR, "error")  # an unregistered OSError on a path the user named
 _DEFAULTS: list[bool] = []  # [True] once the classes of mrseat's own layers are mapped
 
 
@@ -85,7 +86,7 @@ def classify(exc: BaseException) -> Mapping | None:
             return _MAPPINGS[cls]
     if isinstance(exc, OSError) and exc.filename is not None and isinstance(
             exc, (FileNotFoundError, FileExistsError, IsADirectoryError, NotADirectoryError, PermissionError)):
-        return Mapping(USER_ERROR, "error")  # a path the user named that cannot be read or written
+        return _PATH_ERROR  # a path the user named that cannot be read or written
     return None
 
 
@@ -102,8 +103,7 @@ def report(command: str, exc: BaseException) -> int:
               file=sys.stderr)
         return ENVIRONMENT_ERROR
     message = str(exc)
-    if isinstance(exc, OSError) and exc.filename is not None and mapping.label == "error" \
-            and not isinstance(exc, tuple(c for c in _MAPPINGS if issubclass(c, OSError))):
+    if mapping is _PATH_ERROR and isinstance(exc, OSError):
         message = f"{exc.filename}: {exc.strerror or exc}"
     print(f"mrseat {command}: {mapping.label}: {message}", file=sys.stderr)
     return mapping.status
