@@ -16,7 +16,7 @@ from typing import Any, Iterable, Mapping, Sequence
 import numpy as np
 
 from ..config import ConfigError
-from ..paramschema import Param, crc32, load_params, params_path
+from ..paramschema import INT_RANGE, Param, crc32, load_params, params_path
 from .params_gen import FIELDS, ParamsFields
 
 __all__ = ["FIELDS", "FIELD_TYPES", "ParamMeta", "Params", "check", "crc32", "defaults_from", "field_names",
@@ -26,7 +26,6 @@ F32 = np.float32
 FIELD_TYPES: dict[str, str] = dict(FIELDS)
 # A row of the table: name, type, default, min, max (and unit, doc), as checked by mrseat.paramschema.
 ParamMeta = Param
-_INT_LIMITS = {"u8": 0xFF, "u16": 0xFFFF}
 
 
 def _field_value(name: str, ctype: str, value: Any):
@@ -38,7 +37,8 @@ def _field_value(name: str, ctype: str, value: Any):
         if not float(value).is_integer():
             raise ValueError(f"{name}: {ctype} parameter needs an integer, got {value!r}")
     number = int(value)
-    if not 0 <= number <= _INT_LIMITS[ctype]:
+    low, high = INT_RANGE[ctype]
+    if not low <= number <= high:
         raise ValueError(f"{name}: {number} does not fit a {ctype}")
     return number
 

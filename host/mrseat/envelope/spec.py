@@ -341,11 +341,10 @@ def seed_sequence(seed: int, index: int) -> np.random.SeedSequence:
 
 
 def quantiles(env: Envelope) -> np.ndarray:
-    """(samples, varied axes) points in [0, 1): the design of the sampling."""
+    """(samples, varied axes) points in [0, 1): the design of a random or quasi-random sampling (a grid's points
+    are enumerated by drop_inputs instead)."""
     d = len(env.varied)
     n = env.samples
-    if env.sampling == "grid":
-        return np.zeros((n, d))  # unused: grid points are enumerated
     if d == 0:
         return np.zeros((n, 0))
     if env.sampling == "monte-carlo":
