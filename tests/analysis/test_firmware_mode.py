@@ -63,3 +63,26 @@ def test_record_has_the_ideal_mode_keys():
     _, _, r = drop("ttc")
     for key in SIM_JSON_KEYS + ("impl", "scheme", "fault_codes"):
         assert key in r, key
+
+
+@pytest.mark.parametrize("body_mass_kg", [58.387969924812026, 67.30225563909775, 75.98195488721805, 70.0])
+def test_static_equilibrium_of_scaled_occupants(body_mass_kg):
+    """Scaled occupants where fsolve's step test gave up at a solution already at rounding level (18 of the
+    10 000-drop envelope failed so): the equilibrium is judged by the segments' accelerations."""
+    import dataclasses
+
+    import numpy as np
+
+    from mrseat.analysis.firmware import EQUILIBRIUM_TOL_MS2, static_equilibrium
+    from mrseat.physics.occupant import load_occupant, scaled
+
+    base = build("sink-rate", {"v0": 6.0, "occupant": "50th-male"}).system
+    system = dataclasses.replace(base, occupant=scaled(load_occupant("50th-male"), body_mass_kg))
+    z = static_equilibrium(system)
+    nb = system.n_bodies
+    y = system.initial_state(0.0, 1)
+    y[:nb, 0] = z
+    dy, _ = system.kernel().rates(0.0, y, 0.0)
+    # the links compress under the weight above them: each segment sinks further than the one below it
+    assert z[0] == 0.0 and np.all(np.diff(z) < 0.0)
+    assert np.max(np.abs(dy[nb + 1:2 * nb, 0])) <= EQUILIBRIUM_TOL_MS2

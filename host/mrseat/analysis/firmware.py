@@ -162,6 +162,9 @@ def setup(scenario: Scenario, controller: str, current_A: float | None, override
                          tuple(notes))
 
 
+EQUILIBRIUM_TOL_MS2 = 1e-9  # at rest means no segment accelerating by more than this (1e-10 g)
+
+
 def static_equilibrium(system: SeatSystem) -> np.ndarray:
     """Occupant segment positions (seat held at z = 0) where the link forces carry the weights."""
     nb = system.n_bodies
@@ -177,8 +180,12 @@ def static_equilibrium(system: SeatSystem) -> np.ndarray:
 
     guess = -np.cumsum(np.ones(nb - 1)) * 0.005
     solution, info, ok, message = fsolve(residual, guess, full_output=True, xtol=1e-12)
-    if ok != 1:
-        raise RuntimeError(f"no static equilibrium for the occupant: {message}")
+    # judged by what it is for, the segments' accelerations: fsolve's step test (xtol) can report "not making good
+    # progress" at a solution already at rounding level (a scaled 58.4 kg occupant: 4e-12 m/s^2)
+    worst_ms2 = float(np.max(np.abs(residual(solution))))
+    if not worst_ms2 <= EQUILIBRIUM_TOL_MS2:
+        raise RuntimeError(f"no static equilibrium for the occupant: {message} (segment acceleration "
+                           f"{worst_ms2:.3g} m/s^2 left)")
     return np.concatenate([[0.0], solution])
 
 
