@@ -12,7 +12,6 @@ from __future__ import annotations
 import atexit
 import hashlib
 import math
-import re
 import shutil
 import tempfile
 import threading
@@ -21,6 +20,7 @@ from pathlib import Path
 from typing import Any
 
 from ..config import config_dir
+from ..tomledit import set_keys
 
 OCCUPANT_FILE = "envelope-drop"
 SCENARIO_FLAGS = ("v0", "drop_height", "pulse_g", "pulse_dv", "payload_mass", "seat_mass", "stroke")
@@ -89,23 +89,6 @@ def _tree(snap: Snapshot) -> Path:
                 path.write_bytes(data)
             _TREES[key] = root
         return _TREES[key]
-
-
-def set_keys(text: str, section: str, values: dict[str, str]) -> str:
-    """text with `key = value` set in [section] (replaced where present, else added under the header)."""
-    lines = text.splitlines()
-    start = next((i for i, line in enumerate(lines) if line.strip() == f"[{section}]"), None)
-    if start is None:
-        lines += ["", f"[{section}]"]
-        start = len(lines) - 1
-    end = next((i for i in range(start + 1, len(lines)) if lines[i].lstrip().startswith("[")), len(lines))
-    missing = dict(values)
-    for i in range(start + 1, end):
-        match = re.match(r"^\s*([A-Za-z0-9_]+)\s*=", lines[i])
-        if match and match.group(1) in missing:
-            lines[i] = f"{match.group(1)} = {missing.pop(match.group(1))}"
-    lines[start + 1:start + 1] = [f"{k} = {v}" for k, v in missing.items()]
-    return "\n".join(lines) + "\n"
 
 
 def drop_files(spec: DropSpec, snap: Snapshot) -> dict[str, str]:

@@ -18,7 +18,6 @@ stopping force) is tuned in its place.
 from __future__ import annotations
 
 import difflib
-import re
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -28,6 +27,7 @@ import numpy as np
 from ..batch import executor
 from ..config import config_dir, load_named
 from ..paramschema import load_params
+from ..tomledit import set_keys
 from .drop import snapshot
 from .run import drop_specs, execute_on
 from .spec import Envelope
@@ -182,17 +182,10 @@ def write_defaults(values: dict[str, float], config: Path | None) -> str:
     path = (config or config_dir()) / "params.toml"
     old = path.read_text()
     rows = {p.name: p for p in load_params(config)}
-    lines = old.splitlines(keepends=True)
-    section = None
-    for i, line in enumerate(lines):
-        header = re.match(r"^\s*\[([A-Z0-9_]+)\]\s*$", line)
-        if header:
-            section = header.group(1)
-            continue
-        if section in values and re.match(r"^\s*default\s*=", line):
-            value = float(np.float32(values[section])) if rows[section].type == "f32" else int(values[section])
-            lines[i] = f"default = {value!r}\n"
-    new = "".join(lines)
+    new = old
+    for name, value in values.items():
+        literal = float(np.float32(value)) if rows[name].type == "f32" else int(value)
+        new = set_keys(new, name, {"default": repr(literal)}, add=False)
     import shutil
     import tempfile
 
@@ -211,17 +204,7 @@ def write_profile(values: dict[str, float], scenario: str, config: Path | None) 
     """Set KEY = value in controller/profiles.toml's [scenario] table (keys it already sets); the unified diff."""
     path = (config or config_dir()) / "controller" / "profiles.toml"
     old = path.read_text()
-    lines = old.splitlines(keepends=True)
-    section = None
-    for i, line in enumerate(lines):
-        header = re.match(r"^\s*\[([^\]]+)\]\s*$", line)
-        if header:
-            section = header.group(1).strip()
-            continue
-        key = re.match(r"^\s*([A-Z0-9_]+)\s*=", line)
-        if section == scenario and key and key.group(1) in values:
-            lines[i] = f"{key.group(1)} = {float(np.float32(values[key.group(1)]))!r}\n"
-    new = "".join(lines)
+    new = set_keys(old, scenario, {k: repr(float(np.float32(v))) for k, v in values.items()}, add=False)
     _replace(path, new)
     load_named("controller/profiles.toml", config)  # still TOML
     return "".join(difflib.unified_diff(old.splitlines(keepends=True), new.splitlines(keepends=True),

@@ -25,6 +25,7 @@ from scipy import optimize, stats
 
 from ..config import ConfigError, config_dir
 from ..physics.absorber import device_names, load_device
+from ..tomledit import set_keys
 from .data import DataError, Record
 
 TANH_LEVEL = 0.999
@@ -115,24 +116,6 @@ def fit_cyclic(record: Record, starts: int = 8, seed: int = 0) -> dict:
 _NAME = re.compile(r"^[a-z0-9][a-z0-9._-]{0,63}$")
 
 
-def _set(text: str, section: str | None, key: str, value: str) -> str:
-    """Set `key = value` in [section] (None: the top table) of a TOML text, keeping everything else."""
-    lines = text.splitlines()
-    start = 0
-    if section is not None:
-        header = [i for i, line in enumerate(lines) if line.strip() == f"[{section}]"]
-        if not header:
-            return text.rstrip("\n") + f"\n\n[{section}]\n{key} = {value}\n"
-        start = header[0] + 1
-    end = next((i for i in range(start, len(lines)) if lines[i].lstrip().startswith("[")), len(lines))
-    for i in range(start, end):
-        if re.match(rf"^\s*{re.escape(key)}\s*=", lines[i]):
-            lines[i] = f"{key} = {value}"
-            return "\n".join(lines) + "\n"
-    lines.insert(end if section is None else start, f"{key} = {value}")
-    return "\n".join(lines) + "\n"
-
-
 def _float(value: float) -> str:
     return repr(float(f"{value:.7g}"))
 
@@ -158,11 +141,11 @@ def write_device(name: str, base: str, values: dict[str, str | float], header: l
             history, text = text.split(_END + "\n", 1)[0].splitlines(), text.split(_END + "\n", 1)[1]
     else:
         text = (folder / f"{base}.toml").read_text()
-    text = _set(text, None, "name", f'"{name}"')
-    text = _set(text, None, "description", f'"identified from test data (base device {base})"')
+    text = set_keys(text, None, {"name": f'"{name}"',
+                                 "description": f'"identified from test data (base device {base})"'})
     for dotted, value in values.items():
         section, key = dotted.split(".")
-        text = _set(text, section, key, value if isinstance(value, str) else _float(value))
+        text = set_keys(text, section, {key: value if isinstance(value, str) else _float(value)})
     provenance = "\n".join([IDENTIFIED_MARK + f" on {date.today().isoformat()}, base device {base!r}."]
                            + [f"# {line}" for line in header] + history + [_END])
     # checked as a device in a scratch copy of the folder first, so a file that would not load never replaces the one
