@@ -387,7 +387,7 @@
       <entry value="1" name="MRSEAT_MODE_ARMED"><description>Armed, waiting for an impact.</description></entry>
       <entry value="2" name="MRSEAT_MODE_STROKING"><description>Impact: the absorber strokes under control.</description></entry>
       <entry value="3" name="MRSEAT_MODE_SETTLED"><description>The stroke has stopped.</description></entry>
-      <entry value="4" name="MRSEAT_MODE_FAULT"><description>A critical fault: the fallback current is commanded.</description></entry>
+      <entry value="4" name="MRSEAT_MODE_FAULT"><description>A critical fault: the fallback current is commanded (the H-bridge is off after COIL_OPEN or OVERCURRENT).</description></entry>
     </enum>
     <enum name="MRSEAT_SCHEME">
       <description>Stroking-load scheme (mrs_scheme_t, parameter CTL_SCHEME).</description>
@@ -417,6 +417,11 @@
       <entry value="128" name="MRSEAT_FAULT_STALE_AUX"><description>SENSORS_AUX not refreshed.</description></entry>
       <entry value="256" name="MRSEAT_FAULT_FROZEN"><description>Load, or stroke under load, frozen while stroking.</description></entry>
       <entry value="512" name="MRSEAT_FAULT_VEHICLE"><description>VEHICLE message out of range (its data is ignored).</description></entry>
+      <entry value="1024" name="MRSEAT_FAULT_COIL_OPEN"><description>The coil current does not follow the drive (open coil or lead): H-bridge off.</description></entry>
+      <entry value="2048" name="MRSEAT_FAULT_OVERCURRENT"><description>Coil current above FS_OC_A (a short of the coil, its leads or the bridge): H-bridge off.</description></entry>
+      <entry value="4096" name="MRSEAT_FAULT_SUPPLY"><description>Bus voltage low or not measured: the controller re-plans with the current it can reach (not critical).</description></entry>
+      <entry value="8192" name="MRSEAT_FAULT_STORE"><description>The parameter store was refused at boot: running on the compiled-in defaults (not critical).</description></entry>
+      <entry value="16384" name="MRSEAT_FAULT_RESET"><description>Started after a watchdog or brown-out reset (not critical).</description></entry>
     </enum>
   </enums>
   <messages>

@@ -161,6 +161,8 @@ void mrs_init(mrs_state_t *s, const mrs_params_t *params, uint32_t params_crc, c
     }
     s->dt_s = 1.0f / s->p.ctl_rate_hz;
     s->scheme = s->p.ctl_scheme;
+    s->vbus_use_V = s->p.cur_vbus_v;
+    s->i_reach_A = s->p.cur_max_a;
     if (s->faults != 0u) {
         s->mode = (uint8_t)MRS_MODE_FAULT;
     }
@@ -190,9 +192,23 @@ static void supervise(mrs_state_t *s, const mrs_inputs_t *in)
             s->faults |= MRS_FAULT_ACCEL;
         }
     }
-    if ((in->fresh & MRS_FRESH_AUX) &&
-        (!is_finite(in->coil_current_A) || fabsf(in->coil_current_A) > p->sns_cur_max_a)) {
-        s->faults |= MRS_FAULT_CURRENT;
+    if (in->fresh & MRS_FRESH_AUX) {
+        const float v = in->bus_voltage_V;
+        if (!is_finite(in->coil_current_A) || fabsf(in->coil_current_A) > p->sns_cur_max_a) {
+            s->faults |= MRS_FAULT_CURRENT;
+        }
+        /* a short (coil, lead or bridge) reads high: also beyond the sensor's range, where CURRENT is set too */
+        if (is_finite(in->coil_current_A) && fabsf(in->coil_current_A) > p->fs_oc_a) {
+            s->faults |= MRS_FAULT_OVERCURRENT;
+        }
+        if (is_finite(v) && v >= 0.0f && v <= p->sns_vbus_max_v) {
+            s->vbus_use_V = v;
+            if (v < p->fs_vbus_low * p->cur_vbus_v) {
+                s->faults |= MRS_FAULT_SUPPLY;
+            }
+        } else {
+            s->faults |= MRS_FAULT_SUPPLY; /* no usable reading: the last valid one (or CUR_VBUS_V) stands */
+        }
     }
     if (in->fresh & MRS_FRESH_VEHICLE) {
         const int sink = (in->vehicle_flags & MRS_VEH_SINK_VALID) != 0u;
@@ -297,6 +313,23 @@ static void latch_impact(mrs_state_t *s)
     s->settle_ref_m = s->stroke_ok_m;
 }
 
+/* Open coil: on each fresh, valid current reading, the drive of the last tick (its duty on the bus voltage, over
+ * the coil resistance) would have pushed >= 4 FS_OPEN_A while the reading stays below FS_OPEN_A. A healthy coil
+ * driven so passes FS_OPEN_A within L/R ln(4/3) (2.4 ms); FS_OPEN_TICKS such readings in a row cannot be one. */
+static void watch_coil(mrs_state_t *s)
+{
+    const mrs_params_t *p = &s->p;
+    const float drive_A = s->prev_duty * s->vbus_use_V / p->cur_r_ohm;
+    if (drive_A >= 4.0f * p->fs_open_a && fabsf(s->current_ok_A) < p->fs_open_a) {
+        s->open_count = age_step(s->open_count);
+        if (s->open_count >= p->fs_open_ticks) {
+            s->faults |= MRS_FAULT_COIL_OPEN;
+        }
+    } else {
+        s->open_count = 0u;
+    }
+}
+
 static void advance_mode(mrs_state_t *s, const mrs_inputs_t *in, int sensors_ok)
 {
     const mrs_params_t *p = &s->p;
@@ -346,7 +379,7 @@ static float force_feedback_A(mrs_state_t *s, float target_N, mrs_outputs_t *out
     const float pre = mrs_current_for_yield_A(p, yield_ff);
     const float error_kN = (target_N - s->load_ok_N) * 0.001f;
     const float raw = pre + p->ff_g1 * error_kN + p->ff_g2 * s->integral_kN_s;
-    const float current = clampf(raw, 0.0f, p->cur_max_a);
+    const float current = clampf(raw, 0.0f, s->i_reach_A);
     if (raw == current || (raw > current && error_kN < 0.0f) || (raw < current && error_kN > 0.0f)) {
         s->integral_kN_s = s->integral_kN_s + error_kN * s->dt_s;
     }
@@ -357,11 +390,12 @@ static float force_feedback_A(mrs_state_t *s, float target_N, mrs_outputs_t *out
 
 /* Closed-loop TTC: the constant yield force that stops the seat, moving at the measured rate, in the
  * stroke that is left, for a rigid mass with the quadratic viscous model (mean viscous force over a
- * constant-deceleration stop: a v^2/2 + 2 b v/3) and the accumulator pre-charge, rate limited. */
+ * constant-deceleration stop: a v^2/2 + 2 b v/3) and the accumulator pre-charge, rate limited; at most
+ * the yield of the current the supply can reach. */
 static float closed_loop_ttc_A(mrs_state_t *s, mrs_outputs_t *out)
 {
     const mrs_params_t *p = &s->p;
-    const float max_yield = yield_force_N(p, p->cur_max_a);
+    const float max_yield = yield_force_N(p, s->i_reach_A);
     float left = p->ctl_stroke_m - s->stroke_ok_m;
     float v = s->rate_m_s;
     float need;
@@ -426,7 +460,12 @@ static float scheme_current_A(mrs_state_t *s, mrs_outputs_t *out)
         return force_feedback_A(s, target, out);
     }
     case MRS_SCHEME_TTC: {
-        const float current = mrs_lut_current_A(s->lut, s->v0_m_s, s->mass_kg);
+        float current;
+        if ((s->faults & MRS_FAULT_SUPPLY) != 0u) {
+            /* the table's current may be out of reach: re-plan on the measured stroke with what is left */
+            return closed_loop_ttc_A(s, out);
+        }
+        current = mrs_lut_current_A(s->lut, s->v0_m_s, s->mass_kg);
         out->yield_cmd_N = yield_force_N(p, current);
         return current;
     }
@@ -437,16 +476,19 @@ static float scheme_current_A(mrs_state_t *s, mrs_outputs_t *out)
     }
 }
 
-/* Coil current loop: slew-limited command, feedforward R I / V_bus plus PI on the current error;
- * open loop on the feedforward alone when the current sensor cannot be trusted. */
+/* Coil current loop: slew-limited command up to the reachable current, feedforward R I / V_bus on the
+ * measured bus voltage plus PI on the current error; open loop on the feedforward alone when the current
+ * sensor cannot be trusted. */
 static float current_loop_duty(mrs_state_t *s, float target_A)
 {
     const mrs_params_t *p = &s->p;
     const float step = p->cur_slew_a_s * s->dt_s;
-    const float target = clampf(target_A, 0.0f, p->cur_max_a);
-    float feedforward;
+    const float target = clampf(target_A, 0.0f, s->i_reach_A);
+    float feedforward = 0.0f; /* a dead bus (0 V) moves no current whatever the duty */
     s->current_cmd_A = s->current_cmd_A + clampf(target - s->current_cmd_A, -step, step);
-    feedforward = p->cur_r_ohm * s->current_cmd_A / p->cur_vbus_v;
+    if (s->vbus_use_V > 0.0f) {
+        feedforward = p->cur_r_ohm * s->current_cmd_A / s->vbus_use_V;
+    }
     if ((s->faults & (MRS_FAULT_CURRENT | MRS_FAULT_STALE_AUX)) == 0u) {
         const float error = s->current_cmd_A - s->current_ok_A;
         const float raw = feedforward + p->cur_kp * error + p->cur_ki * s->current_integral;
@@ -462,8 +504,10 @@ static float current_loop_duty(mrs_state_t *s, float target_A)
 void mrs_step(mrs_state_t *s, const mrs_inputs_t *in, mrs_outputs_t *out)
 {
     int sensors_ok;
-    float target_A;
+    float reach_A;
     supervise(s, in);
+    reach_A = s->vbus_use_V / s->p.cur_r_ohm;
+    s->i_reach_A = (reach_A < s->p.cur_max_a) ? reach_A : s->p.cur_max_a;
     sensors_ok = (in->fresh & MRS_FRESH_SENSORS) != 0u &&
                  (s->faults & (MRS_FAULT_LOAD | MRS_FAULT_STROKE | MRS_FAULT_ACCEL)) == 0u;
     if (sensors_ok) {
@@ -474,12 +518,20 @@ void mrs_step(mrs_state_t *s, const mrs_inputs_t *in, mrs_outputs_t *out)
     }
     if ((in->fresh & MRS_FRESH_AUX) != 0u && (s->faults & MRS_FAULT_CURRENT) == 0u) {
         s->current_ok_A = in->coil_current_A;
+        watch_coil(s);
     }
     advance_mode(s, in, sensors_ok);
     out->force_target_N = 0.0f;
     out->yield_cmd_N = 0.0f;
-    target_A = scheme_current_A(s, out);
-    out->duty = current_loop_duty(s, target_A);
+    if ((s->faults & (MRS_FAULT_COIL_OPEN | MRS_FAULT_OVERCURRENT)) != 0u) {
+        /* the driver's safe state: H-bridge off (an open coil takes no current, a short must get none) */
+        s->current_cmd_A = 0.0f;
+        s->current_integral = 0.0f;
+        out->duty = 0.0f;
+    } else {
+        out->duty = current_loop_duty(s, scheme_current_A(s, out));
+    }
+    s->prev_duty = out->duty;
     out->current_cmd_A = s->current_cmd_A;
     out->v0_est_m_s = s->v0_m_s;
     out->mass_est_kg = s->mass_kg;
@@ -487,4 +539,9 @@ void mrs_step(mrs_state_t *s, const mrs_inputs_t *in, mrs_outputs_t *out)
     out->mode = s->mode;
     out->v0_source = s->v0_source;
     out->scheme = s->scheme;
+}
+
+void mrs_flag_faults(mrs_state_t *s, uint16_t bits)
+{
+    s->faults = (uint16_t)(s->faults | bits);
 }

@@ -36,18 +36,30 @@ typedef enum {
 } mrs_v0_source_t;
 
 /* Fault bits (latched until init). */
-#define MRS_FAULT_PARAM 0x0001u     /* parameter set out of range or CRC mismatch */
-#define MRS_FAULT_LUT 0x0002u       /* lookup table invalid (CRC, size, or a non-finite entry) */
-#define MRS_FAULT_LOAD 0x0004u      /* load cell NaN or out of range */
-#define MRS_FAULT_STROKE 0x0008u    /* stroke sensor NaN or out of range */
-#define MRS_FAULT_ACCEL 0x0010u     /* accelerometer NaN or out of range */
-#define MRS_FAULT_CURRENT 0x0020u   /* coil current sensor NaN or out of range */
-#define MRS_FAULT_STALE 0x0040u     /* SENSORS not refreshed: the sensor link is lost */
-#define MRS_FAULT_STALE_AUX 0x0080u /* SENSORS_AUX (coil current) not refreshed */
-#define MRS_FAULT_FROZEN 0x0100u    /* load, or stroke under load, frozen while stroking */
-#define MRS_FAULT_VEHICLE 0x0200u   /* VEHICLE message out of range (its data is then ignored) */
-/* Faults that put the device in FAULT; a bad VEHICLE message only means its data is not used. */
-#define MRS_FAULTS_CRITICAL ((uint16_t)(0xFFFFu & ~MRS_FAULT_VEHICLE))
+#define MRS_FAULT_PARAM 0x0001u       /* parameter set out of range or CRC mismatch */
+#define MRS_FAULT_LUT 0x0002u         /* lookup table invalid (CRC, size, or a non-finite entry) */
+#define MRS_FAULT_LOAD 0x0004u        /* load cell NaN or out of range */
+#define MRS_FAULT_STROKE 0x0008u      /* stroke sensor NaN or out of range */
+#define MRS_FAULT_ACCEL 0x0010u       /* accelerometer NaN or out of range */
+#define MRS_FAULT_CURRENT 0x0020u     /* coil current sensor NaN or out of range */
+#define MRS_FAULT_STALE 0x0040u       /* SENSORS not refreshed: the sensor link is lost */
+#define MRS_FAULT_STALE_AUX 0x0080u   /* SENSORS_AUX (coil current) not refreshed */
+#define MRS_FAULT_FROZEN 0x0100u      /* load, or stroke under load, frozen while stroking */
+#define MRS_FAULT_VEHICLE 0x0200u     /* VEHICLE message out of range (its data is then ignored) */
+#define MRS_FAULT_COIL_OPEN 0x0400u   /* coil current does not follow the drive (open coil or lead) */
+#define MRS_FAULT_OVERCURRENT 0x0800u /* coil current sense above FS_OC_A (coil/lead short, H-bridge fault) */
+/* bus voltage below FS_VBUS_LOW x CUR_VBUS_V, or not available / outside [0, SNS_VBUS_MAX_V] (then the last valid
+ * reading is used, CUR_VBUS_V before any): not critical, the schemes re-plan with the current the supply can still
+ * reach (open-loop TTC switches to the closed-loop law) */
+#define MRS_FAULT_SUPPLY 0x1000u
+/* the parameter store was refused at boot: running on the compiled-in defaults and table (set by the port
+ * after mrs_init, mrs_flag_faults) */
+#define MRS_FAULT_STORE 0x2000u
+#define MRS_FAULT_RESET 0x4000u /* started after a watchdog or brown-out reset (set by the port) */
+/* 0x8000 unused. Faults that put the device in FAULT; the others are reported and the seat keeps control: a bad
+ * VEHICLE message only means its data is not used, a low supply a re-plan, STORE and RESET are boot history. */
+#define MRS_FAULTS_CRITICAL \
+    ((uint16_t)(0xFFFFu & ~(MRS_FAULT_VEHICLE | MRS_FAULT_SUPPLY | MRS_FAULT_STORE | MRS_FAULT_RESET)))
 
 /* Input freshness bits: which messages arrived since the last tick. */
 #define MRS_FRESH_SENSORS 0x01u
@@ -63,6 +75,7 @@ typedef struct {
     float stroke_m;        /* absorber stroke, compression positive */
     float seat_accel_ms2;  /* seat accelerometer along the spine: specific force, +g at rest, 0 in free fall */
     float coil_current_A;  /* measured coil current */
+    float bus_voltage_V;   /* measured H-bridge supply (SENSORS_AUX; NaN = not available) */
     float sink_rate_m_s;   /* VEHICLE: sink rate, downward positive */
     float vehicle_mass_kg; /* VEHICLE: mass carried by the seat */
     uint8_t fresh;         /* MRS_FRESH_* */
@@ -111,6 +124,10 @@ typedef struct {
     /* current loop */
     float current_cmd_A;
     float current_integral;
+    float prev_duty;     /* the duty of the last tick: what drove the coil since the last reading */
+    float vbus_use_V;    /* the last valid measured bus voltage, else CUR_VBUS_V */
+    float i_reach_A;     /* the current the supply can still reach: min(CUR_MAX_A, vbus_use_V / CUR_R_OHM) */
+    uint16_t open_count; /* consecutive fresh readings below FS_OPEN_A under a drive of >= 4 FS_OPEN_A */
     /* supervision */
     uint16_t sensors_age;
     uint16_t aux_age;
@@ -134,6 +151,9 @@ typedef struct {
 void mrs_init(mrs_state_t *s, const mrs_params_t *params, uint32_t params_crc, const mrs_lut_t *lut);
 /* One control tick. */
 void mrs_step(mrs_state_t *s, const mrs_inputs_t *in, mrs_outputs_t *out);
+/* Latch fault bits the port detects outside the core (MRS_FAULT_STORE, MRS_FAULT_RESET after mrs_init); a
+ * critical bit puts the core in FAULT at the next step. */
+void mrs_flag_faults(mrs_state_t *s, uint16_t bits);
 /* Helpers shared with tests and the port. */
 float mrs_viscous_force_N(const mrs_params_t *p, float speed_m_s);
 float mrs_current_for_yield_A(const mrs_params_t *p, float yield_N);

@@ -441,6 +441,8 @@ int mrs_can_sensors_aux_pack(
     dst_p[2] |= pack_left_shift_u16(floor_accel_ms2, 0u, 0xffu);
     dst_p[3] |= pack_right_shift_u16(floor_accel_ms2, 8u, 0xffu);
     dst_p[4] |= pack_left_shift_u8(src_p->status, 0u, 0xffu);
+    dst_p[5] |= pack_left_shift_u16(src_p->bus_voltage_v, 0u, 0xffu);
+    dst_p[6] |= pack_right_shift_u16(src_p->bus_voltage_v, 8u, 0x0fu);
     dst_p[6] |= pack_left_shift_u8(src_p->counter, 4u, 0xf0u);
     dst_p[7] |= pack_left_shift_u8(src_p->crc, 0u, 0xffu);
 
@@ -466,6 +468,8 @@ int mrs_can_sensors_aux_unpack(
     floor_accel_ms2 |= unpack_left_shift_u16(src_p[3], 8u, 0xffu);
     dst_p->floor_accel_ms2 = (int16_t)floor_accel_ms2;
     dst_p->status = unpack_right_shift_u8(src_p[4], 0u, 0xffu);
+    dst_p->bus_voltage_v = unpack_right_shift_u16(src_p[5], 0u, 0xffu);
+    dst_p->bus_voltage_v |= unpack_left_shift_u16(src_p[6], 8u, 0x0fu);
     dst_p->counter = unpack_right_shift_u8(src_p[6], 4u, 0xf0u);
     dst_p->crc = unpack_right_shift_u8(src_p[7], 0u, 0xffu);
 
@@ -541,6 +545,26 @@ bool mrs_can_sensors_aux_status_is_in_range(uint8_t value)
 bool mrs_can_sensors_aux_status_is_in_phys_range(float value)
 {
     return ((value >= 0.0f) && (value <= 255.0f));
+}
+
+uint16_t mrs_can_sensors_aux_bus_voltage_v_encode(float value)
+{
+    return (uint16_t)(cantools_unsigned_from_float(roundf(value / 0.05f)));
+}
+
+float mrs_can_sensors_aux_bus_voltage_v_decode(uint16_t value)
+{
+    return ((float)value * 0.05f);
+}
+
+bool mrs_can_sensors_aux_bus_voltage_v_is_in_range(uint16_t value)
+{
+    return (value <= 4000u);
+}
+
+bool mrs_can_sensors_aux_bus_voltage_v_is_in_phys_range(float value)
+{
+    return ((value >= 0.0f) && (value <= 200.0f));
 }
 
 uint8_t mrs_can_sensors_aux_counter_encode(float value)

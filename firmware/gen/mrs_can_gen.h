@@ -125,6 +125,7 @@ extern "C" {
 #define MRS_CAN_SENSORS_AUX_COIL_CURRENT_A_NAME "coil_current_A"
 #define MRS_CAN_SENSORS_AUX_FLOOR_ACCEL_MS2_NAME "floor_accel_ms2"
 #define MRS_CAN_SENSORS_AUX_STATUS_NAME "status"
+#define MRS_CAN_SENSORS_AUX_BUS_VOLTAGE_V_NAME "bus_voltage_V"
 #define MRS_CAN_SENSORS_AUX_COUNTER_NAME "counter"
 #define MRS_CAN_SENSORS_AUX_CRC_NAME "crc"
 #define MRS_CAN_VEHICLE_SINK_RATE_M_S_NAME "sink_rate_m_s"
@@ -242,7 +243,7 @@ struct mrs_can_sensors_t {
 /**
  * Signals in message SENSORS_AUX.
  *
- * Plant to firmware, every control tick (or a lower rate: see the bus-load note in ARCHITECTURE.md). Coil current 16 bits signed at 1 mA (-32.768..32.767 A; raw -32768 = not available), floor acceleration 16 bits signed at 0.05 m/s^2, status 8 bits. Bits 40..51 spare.
+ * Plant to firmware, every control tick (or a lower rate: see the bus-load note in ARCHITECTURE.md). Coil current 16 bits signed at 1 mA (-32.768..32.767 A; raw -32768 = not available), floor acceleration 16 bits signed at 0.05 m/s^2, status 8 bits, H-bridge bus voltage 12 bits unsigned at 50 mV (0..204.7 V; raw 4095 = not available). No spare bits.
  *
  * All signal values are as on the CAN bus.
  */
@@ -273,6 +274,15 @@ struct mrs_can_sensors_aux_t {
      * Offset: 0
      */
     uint8_t status;
+
+    /**
+     * Measured H-bridge supply (bus) voltage. 0.05 V per bit, 12 bits unsigned; raw 4095 = not available (decoded as NaN). The firmware uses it for the current-loop feedforward and flags MRS_FAULT_SUPPLY below FS_VBUS_LOW x CUR_VBUS_V, or when it is not available or outside [0, SNS_VBUS_MAX_V] (CUR_VBUS_V is then assumed).
+     *
+     * Range: 0..4000 (0..200 V)
+     * Scale: 0.05
+     * Offset: 0
+     */
+    uint16_t bus_voltage_v;
 
     /**
      * Rolling counter, +1 per frame mod 16, high nibble of byte 6.
@@ -1059,6 +1069,46 @@ bool mrs_can_sensors_aux_status_is_in_range(uint8_t value);
  * @return true if in range, false otherwise.
  */
 bool mrs_can_sensors_aux_status_is_in_phys_range(float value);
+
+/**
+ * Encode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to encode.
+ *
+ * @return Encoded signal.
+ */
+uint16_t mrs_can_sensors_aux_bus_voltage_v_encode(float value);
+
+/**
+ * Decode given signal by applying scaling and offset.
+ *
+ * @param[in] value Signal to decode.
+ *
+ * @return Decoded signal.
+ */
+float mrs_can_sensors_aux_bus_voltage_v_decode(uint16_t value);
+
+/**
+ * Check that given signal is in allowed range.
+ *
+ * @param[in] value Signal to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool mrs_can_sensors_aux_bus_voltage_v_is_in_range(uint16_t value);
+
+/**
+ * Check that given physical value is in allowed range before encoding.
+ *
+ * Use this BEFORE calling _encode() to avoid silent integer overflow:
+ *   encode(-1.0) on a [0,100] signal wraps to 255 and passes is_in_range().
+ *   is_in_phys_range(-1.0) correctly returns false.
+ *
+ * @param[in] value Physical signal value to check.
+ *
+ * @return true if in range, false otherwise.
+ */
+bool mrs_can_sensors_aux_bus_voltage_v_is_in_phys_range(float value);
 
 /**
  * Encode given signal by applying scaling and offset.

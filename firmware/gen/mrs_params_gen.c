@@ -92,22 +92,32 @@ const mrs_param_meta_t MRS_PARAM_META[MRS_GEN_PARAM_COUNT] = {
     [38] = { .name = "FS_FROZEN_TICKS", .offset = (uint16_t)offsetof(mrs_params_t, fs_frozen_ticks), .type = (uint8_t)MRS_PARAM_U16, .def = 40.0f, .min = 2.0f, .max = 10000.0f },
     /* a stroke value repeated FS_FROZEN_TICKS while the load exceeds MR_PRELOAD_N by this much is frozen [N] */
     [39] = { .name = "FS_MOVING_N", .offset = (uint16_t)offsetof(mrs_params_t, fs_moving_n), .type = (uint8_t)MRS_PARAM_F32, .def = 2000.0f, .min = 100.0f, .max = 50000.0f },
+    /* over-current: a fresh, finite coil-current reading with |I| above this latches OVERCURRENT (coil or lead short, H-bridge fault); the H-bridge is then switched off [A] */
+    [40] = { .name = "FS_OC_A", .offset = (uint16_t)offsetof(mrs_params_t, fs_oc_a), .type = (uint8_t)MRS_PARAM_F32, .def = 6.5f, .min = 1.0f, .max = 20.0f },
+    /* open coil: the current reading stays below this while the drive (duty x bus voltage / CUR_R_OHM) would push at least 4 x this [A] */
+    [41] = { .name = "FS_OPEN_A", .offset = (uint16_t)offsetof(mrs_params_t, fs_open_a), .type = (uint8_t)MRS_PARAM_F32, .def = 0.20000000298023224f, .min = 0.009999999776482582f, .max = 5.0f },
+    /* open coil after this many consecutive such ticks (COIL_OPEN, H-bridge off). A healthy coil (tau = L/R = 0.1 H / 12 ohm = 8.3 ms) driven at >= 4 FS_OPEN_A from 0 A passes FS_OPEN_A within tau ln(4/3) = 2.4 ms = 4.8 ticks at 2 kHz; 10 ticks is twice that [ticks] */
+    [42] = { .name = "FS_OPEN_TICKS", .offset = (uint16_t)offsetof(mrs_params_t, fs_open_ticks), .type = (uint8_t)MRS_PARAM_U16, .def = 10.0f, .min = 1.0f, .max = 10000.0f },
+    /* supply low: a bus voltage below this share of CUR_VBUS_V latches SUPPLY (not critical: the schemes re-plan with the current the supply can reach) */
+    [43] = { .name = "FS_VBUS_LOW", .offset = (uint16_t)offsetof(mrs_params_t, fs_vbus_low), .type = (uint8_t)MRS_PARAM_F32, .def = 0.8500000238418579f, .min = 0.10000000149011612f, .max = 1.0f },
     /* load cell range: |load| above this is out of range [N] */
-    [40] = { .name = "SNS_LOAD_MAX_N", .offset = (uint16_t)offsetof(mrs_params_t, sns_load_max_n), .type = (uint8_t)MRS_PARAM_F32, .def = 60000.0f, .min = 1000.0f, .max = 200000.0f },
+    [44] = { .name = "SNS_LOAD_MAX_N", .offset = (uint16_t)offsetof(mrs_params_t, sns_load_max_n), .type = (uint8_t)MRS_PARAM_F32, .def = 60000.0f, .min = 1000.0f, .max = 200000.0f },
     /* stroke sensor range: stroke outside [-0.01 m, this] is out of range [m] */
-    [41] = { .name = "SNS_STROKE_MAX_M", .offset = (uint16_t)offsetof(mrs_params_t, sns_stroke_max_m), .type = (uint8_t)MRS_PARAM_F32, .def = 0.30000001192092896f, .min = 0.009999999776482582f, .max = 2.0f },
+    [45] = { .name = "SNS_STROKE_MAX_M", .offset = (uint16_t)offsetof(mrs_params_t, sns_stroke_max_m), .type = (uint8_t)MRS_PARAM_F32, .def = 0.30000001192092896f, .min = 0.009999999776482582f, .max = 2.0f },
     /* accelerometer range [m/s2] */
-    [42] = { .name = "SNS_ACC_MAX_MS2", .offset = (uint16_t)offsetof(mrs_params_t, sns_acc_max_ms2), .type = (uint8_t)MRS_PARAM_F32, .def = 1000.0f, .min = 50.0f, .max = 5000.0f },
+    [46] = { .name = "SNS_ACC_MAX_MS2", .offset = (uint16_t)offsetof(mrs_params_t, sns_acc_max_ms2), .type = (uint8_t)MRS_PARAM_F32, .def = 1000.0f, .min = 50.0f, .max = 5000.0f },
     /* coil current sensor range [A] */
-    [43] = { .name = "SNS_CUR_MAX_A", .offset = (uint16_t)offsetof(mrs_params_t, sns_cur_max_a), .type = (uint8_t)MRS_PARAM_F32, .def = 8.0f, .min = 1.0f, .max = 20.0f },
+    [47] = { .name = "SNS_CUR_MAX_A", .offset = (uint16_t)offsetof(mrs_params_t, sns_cur_max_a), .type = (uint8_t)MRS_PARAM_F32, .def = 8.0f, .min = 1.0f, .max = 20.0f },
+    /* bus-voltage sense range: a reading outside [0, this] (or not available) latches SUPPLY and CUR_VBUS_V is assumed [V] */
+    [48] = { .name = "SNS_VBUS_MAX_V", .offset = (uint16_t)offsetof(mrs_params_t, sns_vbus_max_v), .type = (uint8_t)MRS_PARAM_F32, .def = 150.0f, .min = 1.0f, .max = 200.0f },
     /* a VEHICLE sink rate outside [0, this] is out of range [m/s] */
-    [44] = { .name = "VEH_SINK_MAX_MS", .offset = (uint16_t)offsetof(mrs_params_t, veh_sink_max_ms), .type = (uint8_t)MRS_PARAM_F32, .def = 20.0f, .min = 1.0f, .max = 50.0f },
+    [49] = { .name = "VEH_SINK_MAX_MS", .offset = (uint16_t)offsetof(mrs_params_t, veh_sink_max_ms), .type = (uint8_t)MRS_PARAM_F32, .def = 20.0f, .min = 1.0f, .max = 50.0f },
     /* VEHICLE data older than this many ticks is not used (it arrives at 100 Hz: every 20 ticks at 2 kHz) [ticks] */
-    [45] = { .name = "VEH_TIMEOUT", .offset = (uint16_t)offsetof(mrs_params_t, veh_timeout), .type = (uint8_t)MRS_PARAM_U16, .def = 100.0f, .min = 1.0f, .max = 60000.0f },
+    [50] = { .name = "VEH_TIMEOUT", .offset = (uint16_t)offsetof(mrs_params_t, veh_timeout), .type = (uint8_t)MRS_PARAM_U16, .def = 100.0f, .min = 1.0f, .max = 60000.0f },
 };
 
 const uint16_t MRS_PARAM_COUNT = (uint16_t)MRS_GEN_PARAM_COUNT;
-const uint32_t MRS_PARAM_META_CRC = 0x384E979Au;
+const uint32_t MRS_PARAM_META_CRC = 0x7E866D45u;
 
 void mrs_params_defaults(mrs_params_t *params)
 {
@@ -155,10 +165,15 @@ void mrs_params_defaults(mrs_params_t *params)
     params->fs_stale_ticks = (uint16_t)10u;
     params->fs_frozen_ticks = (uint16_t)40u;
     params->fs_moving_n = 2000.0f;
+    params->fs_oc_a = 6.5f;
+    params->fs_open_a = 0.20000000298023224f;
+    params->fs_open_ticks = (uint16_t)10u;
+    params->fs_vbus_low = 0.8500000238418579f;
     params->sns_load_max_n = 60000.0f;
     params->sns_stroke_max_m = 0.30000001192092896f;
     params->sns_acc_max_ms2 = 1000.0f;
     params->sns_cur_max_a = 8.0f;
+    params->sns_vbus_max_v = 150.0f;
     params->veh_sink_max_ms = 20.0f;
     params->veh_timeout = (uint16_t)100u;
 }
@@ -290,21 +305,36 @@ int mrs_param_get(const mrs_params_t *params, uint16_t index, float *value)
         *value = params->fs_moving_n;
         break;
     case 40u:
-        *value = params->sns_load_max_n;
+        *value = params->fs_oc_a;
         break;
     case 41u:
-        *value = params->sns_stroke_max_m;
+        *value = params->fs_open_a;
         break;
     case 42u:
-        *value = params->sns_acc_max_ms2;
+        *value = (float)params->fs_open_ticks;
         break;
     case 43u:
-        *value = params->sns_cur_max_a;
+        *value = params->fs_vbus_low;
         break;
     case 44u:
-        *value = params->veh_sink_max_ms;
+        *value = params->sns_load_max_n;
         break;
     case 45u:
+        *value = params->sns_stroke_max_m;
+        break;
+    case 46u:
+        *value = params->sns_acc_max_ms2;
+        break;
+    case 47u:
+        *value = params->sns_cur_max_a;
+        break;
+    case 48u:
+        *value = params->sns_vbus_max_v;
+        break;
+    case 49u:
+        *value = params->veh_sink_max_ms;
+        break;
+    case 50u:
         *value = (float)params->veh_timeout;
         break;
     default:
@@ -467,21 +497,39 @@ int mrs_param_set(mrs_params_t *params, uint16_t index, float value)
         params->fs_moving_n = value;
         break;
     case 40u:
-        params->sns_load_max_n = value;
+        params->fs_oc_a = value;
         break;
     case 41u:
-        params->sns_stroke_max_m = value;
+        params->fs_open_a = value;
         break;
     case 42u:
-        params->sns_acc_max_ms2 = value;
+        if ((float)(uint16_t)value != value) {
+            return -2;
+        }
+        params->fs_open_ticks = (uint16_t)value;
         break;
     case 43u:
-        params->sns_cur_max_a = value;
+        params->fs_vbus_low = value;
         break;
     case 44u:
-        params->veh_sink_max_ms = value;
+        params->sns_load_max_n = value;
         break;
     case 45u:
+        params->sns_stroke_max_m = value;
+        break;
+    case 46u:
+        params->sns_acc_max_ms2 = value;
+        break;
+    case 47u:
+        params->sns_cur_max_a = value;
+        break;
+    case 48u:
+        params->sns_vbus_max_v = value;
+        break;
+    case 49u:
+        params->veh_sink_max_ms = value;
+        break;
+    case 50u:
         if ((float)(uint16_t)value != value) {
             return -2;
         }

@@ -10,7 +10,7 @@
 
 #include <stdint.h>
 
-#define MRS_GEN_PARAM_COUNT 46u
+#define MRS_GEN_PARAM_COUNT 51u
 #define MRS_GEN_PARAM_NAME_MAX 16u
 
 typedef struct {
@@ -54,10 +54,15 @@ typedef struct {
     uint16_t fs_stale_ticks; /* ticks */
     uint16_t fs_frozen_ticks; /* ticks */
     float fs_moving_n; /* N */
+    float fs_oc_a; /* A */
+    float fs_open_a; /* A */
+    uint16_t fs_open_ticks; /* ticks */
+    float fs_vbus_low;
     float sns_load_max_n; /* N */
     float sns_stroke_max_m; /* m */
     float sns_acc_max_ms2; /* m/s2 */
     float sns_cur_max_a; /* A */
+    float sns_vbus_max_v; /* V */
     float veh_sink_max_ms; /* m/s */
     uint16_t veh_timeout; /* ticks */
 } mrs_params_t;

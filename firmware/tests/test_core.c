@@ -11,6 +11,7 @@
 
 #define DT_S (1.0f / 2000.0f)
 #define OCCUPANT_LOAD_N 1068.0f /* 108.9 kg at rest */
+#define NOMINAL_VBUS_V 70.0f    /* the H-bridge supply (CUR_VBUS_V default) */
 
 /* ------------------------------------------------------------------ helpers */
 
@@ -100,6 +101,7 @@ static mrs_inputs_t rest_input(void)
     in.stroke_m = 0.0f;
     in.seat_accel_ms2 = MRS_G_MS2;
     in.coil_current_A = 0.0f;
+    in.bus_voltage_V = NOMINAL_VBUS_V;
     in.fresh = (uint8_t)(MRS_FRESH_SENSORS | MRS_FRESH_AUX);
     return in;
 }
@@ -109,6 +111,28 @@ static void step_n(mrs_state_t *s, const mrs_inputs_t *in, mrs_outputs_t *out, i
     int k;
     for (k = 0; k < n; k++) {
         mrs_step(s, in, out);
+    }
+}
+
+/* A healthy coil (L = 0.1 H, R = 12 ohm: tau = 8.3 ms) on the nominal bus, driven by the duty of each tick; the
+ * current sensor reads what it carries (a fallback current in FAULT must not look like an open coil). */
+#define COIL_L_H 0.1f
+#define COIL_R_OHM 12.0f
+
+static float coil_next_A(float current_A, float duty, float bus_V)
+{
+    const float steady = duty * bus_V / COIL_R_OHM;
+    return steady + (current_A - steady) * expf(-DT_S * COIL_R_OHM / COIL_L_H);
+}
+
+static void step_coil(mrs_state_t *s, const mrs_inputs_t *in, mrs_outputs_t *out, int n, float *coil_A)
+{
+    int k;
+    for (k = 0; k < n; k++) {
+        mrs_inputs_t now = *in;
+        now.coil_current_A = *coil_A;
+        mrs_step(s, &now, out);
+        *coil_A = coil_next_A(*coil_A, out->duty, in->bus_voltage_V);
     }
 }
 
@@ -514,6 +538,7 @@ static void expect_fault(const mrs_params_t *p, const mrs_inputs_t *bad, int tic
     mrs_outputs_t out;
     mrs_inputs_t in = rest_input();
     int k;
+    float coil_A = 0.0f;
     const int failures_before = mrs_test_current_failures;
     init_with(&s, p, &MRS_LUT);
     step_n(&s, &in, &out, 5);
@@ -525,7 +550,7 @@ static void expect_fault(const mrs_params_t *p, const mrs_inputs_t *bad, int tic
     CHECK_EQ_U(out.mode, MRS_MODE_FAULT);
     CHECK_EQ_U(out.faults & bit, bit);
     /* latched: good data again does not clear it; the current settles at the fallback */
-    step_n(&s, &in, &out, 20);
+    step_coil(&s, &in, &out, 20, &coil_A);
     CHECK_EQ_U(out.mode, MRS_MODE_FAULT);
     CHECK_EQ_U(out.faults & bit, bit);
     CHECK_NEAR(out.current_cmd_A, p->fs_fallback_a, 1e-6);
@@ -576,6 +601,7 @@ static void test_fault_out_of_range_inputs(void)
     expect_fault(&p, &bad, 1, MRS_FAULT_ACCEL, "acceleration out of range");
     bad = rest_input();
     bad.coil_current_A = p.sns_cur_max_a + 0.5f;
+    p.fs_oc_a = 20.0f; /* the over-current limit above the sensor's range: CURRENT alone, the fallback runs */
     expect_fault(&p, &bad, 1, MRS_FAULT_CURRENT, "coil current out of range");
 }
 
@@ -672,6 +698,7 @@ static void test_fault_after_impact_uses_table_when_configured(void)
     drop_t d = {5.0f, 0.0f, 12.0f * MRS_G_MS2, 0, 0};
     int k;
     float expected;
+    float coil_A;
     p.fs_mode = 1u; /* TTC from the last good estimate */
     p.ctl_scheme = (uint8_t)MRS_SCHEME_CSLC;
     init_with(&s, &p, &MRS_LUT);
@@ -686,7 +713,8 @@ static void test_fault_after_impact_uses_table_when_configured(void)
     CHECK_EQ_U(out.mode, MRS_MODE_FAULT);
     CHECK_EQ_U(out.faults, MRS_FAULT_LOAD);
     in.load_N = 1000.0f;
-    step_n(&s, &in, &out, 20);
+    coil_A = in.coil_current_A;
+    step_coil(&s, &in, &out, 20, &coil_A);
     expected = mrs_lut_current_A(&MRS_LUT, out.v0_est_m_s, out.mass_est_kg);
     CHECK_NEAR(out.current_cmd_A, expected, 1e-5);
 }
@@ -698,12 +726,13 @@ static void test_fault_param_crc_mismatch(void)
     mrs_state_t s;
     mrs_outputs_t out;
     mrs_inputs_t in = rest_input();
+    float coil_A = 0.0f;
     p.fs_fallback_a = 3.0f;
     mrs_init(&s, &p, mrs_params_crc(&p) ^ 1u, &MRS_LUT);
     mrs_step(&s, &in, &out);
     CHECK_EQ_U(out.mode, MRS_MODE_FAULT);
     CHECK_EQ_U(out.faults, MRS_FAULT_PARAM);
-    step_n(&s, &in, &out, 20);
+    step_coil(&s, &in, &out, 20, &coil_A);
     /* the unverified set is not used: the fallback is the default one */
     CHECK_NEAR(out.current_cmd_A, def.fs_fallback_a, 1e-6);
     CHECK(duty_ok(&out));
@@ -716,12 +745,13 @@ static void test_fault_param_out_of_range(void)
     mrs_state_t s;
     mrs_outputs_t out;
     mrs_inputs_t in = rest_input();
+    float coil_A = 0.0f;
     p.ctl_rate_hz = 1.0e6f;
     init_with(&s, &p, &MRS_LUT); /* CRC matches, range does not */
     mrs_step(&s, &in, &out);
     CHECK_EQ_U(out.mode, MRS_MODE_FAULT);
     CHECK_EQ_U(out.faults, MRS_FAULT_PARAM);
-    step_n(&s, &in, &out, 20);
+    step_coil(&s, &in, &out, 20, &coil_A);
     CHECK_NEAR(out.current_cmd_A, def.fs_fallback_a, 1e-6);
     p = defaults();
     p.mr_fmr_lin = nanf("");
@@ -756,13 +786,14 @@ static void test_fault_bad_lut(void)
     mrs_state_t s;
     mrs_outputs_t out;
     mrs_inputs_t in = rest_input();
+    float coil_A = 0.0f;
     lut = MRS_LUT;
     lut.crc ^= 0x80000000u;
     init_with(&s, &p, &lut);
     mrs_step(&s, &in, &out);
     CHECK_EQ_U(out.mode, MRS_MODE_FAULT);
     CHECK_EQ_U(out.faults, MRS_FAULT_LUT);
-    step_n(&s, &in, &out, 20);
+    step_coil(&s, &in, &out, 20, &coil_A);
     CHECK_NEAR(out.current_cmd_A, p.fs_fallback_a, 1e-6);
     init_with(&s, &p, NULL);
     mrs_step(&s, &in, &out);
@@ -778,7 +809,7 @@ static void test_fault_open_loop_when_current_sensor_bad(void)
     mrs_inputs_t in = rest_input();
     init_with(&s, &p, &MRS_LUT);
     step_n(&s, &in, &out, 5);
-    in.coil_current_A = 50.0f;
+    in.coil_current_A = nanf(""); /* no reading (50 A would be an over-current: the bridge goes off) */
     step_n(&s, &in, &out, 30);
     CHECK_EQ_U(out.faults, MRS_FAULT_CURRENT);
     /* duty = R I / V_bus: feedforward only */
@@ -945,6 +976,325 @@ static void test_duty_always_bounded(void)
     CHECK(bad == 0);
 }
 
+/* ------------------------------------------------------------------ hardware faults (issue 18) */
+
+/* ARMED on a standby current through a healthy coil until it has settled; returns the coil current. */
+static float settle_on_standby(mrs_state_t *s, mrs_params_t *p, mrs_outputs_t *out, float standby_A)
+{
+    mrs_inputs_t in = rest_input();
+    float coil_A = 0.0f;
+    p->ctl_armed_a = standby_A;
+    init_with(s, p, &MRS_LUT);
+    step_coil(s, &in, out, 400, &coil_A);
+    return coil_A;
+}
+
+/* The H-bridge's safe state: nothing driven, nothing commanded, nothing integrated; FAULT without fallback. */
+static void check_bridge_off(const mrs_state_t *s, const mrs_outputs_t *out)
+{
+    CHECK_EQ_U(out->mode, MRS_MODE_FAULT);
+    CHECK(out->duty == 0.0f);
+    CHECK(out->current_cmd_A == 0.0f);
+    CHECK(s->current_integral == 0.0f);
+}
+
+static void test_open_coil_after_fs_open_ticks_and_not_before(void)
+{
+    mrs_params_t p = defaults();
+    mrs_state_t s;
+    mrs_outputs_t out;
+    mrs_inputs_t open = rest_input();
+    int k;
+    (void)settle_on_standby(&s, &p, &out, 2.0f); /* drive 2 A >= 4 FS_OPEN_A */
+    CHECK_EQ_U(out.faults, 0u);
+    CHECK_EQ_U(out.mode, MRS_MODE_ARMED);
+    open.coil_current_A = 0.0f; /* the lead is cut: the sense reads nothing */
+    for (k = 1; k < (int)p.fs_open_ticks; k++) {
+        mrs_step(&s, &open, &out);
+        CHECK_EQ_U(out.faults, 0u);
+        CHECK_EQ_U(out.mode, MRS_MODE_ARMED);
+        CHECK(out.duty > 0.0f);
+    }
+    mrs_step(&s, &open, &out); /* the FS_OPEN_TICKS-th reading */
+    CHECK_EQ_U(out.faults, MRS_FAULT_COIL_OPEN);
+    check_bridge_off(&s, &out);
+    step_n(&s, &open, &out, 50); /* latched, and the fallback current of FAULT does not apply */
+    CHECK_EQ_U(out.faults, MRS_FAULT_COIL_OPEN);
+    check_bridge_off(&s, &out);
+    /* one reading above FS_OPEN_A restarts the count; a stale AUX tick neither counts nor restarts it */
+    (void)settle_on_standby(&s, &p, &out, 2.0f);
+    for (k = 0; k < 3 * (int)p.fs_open_ticks; k++) {
+        mrs_inputs_t in = open;
+        if (k % 5 == 4) {
+            in.coil_current_A = 2.0f * p.fs_open_a;
+        }
+        mrs_step(&s, &in, &out);
+    }
+    CHECK_EQ_U(out.faults, 0u);
+    (void)settle_on_standby(&s, &p, &out, 2.0f);
+    for (k = 0; k < 2 * (int)p.fs_open_ticks - 2; k++) {
+        mrs_inputs_t in = open;
+        if (k % 2 == 1) {
+            in.fresh = (uint8_t)MRS_FRESH_SENSORS;
+        }
+        mrs_step(&s, &in, &out);
+    }
+    CHECK_EQ_U(out.faults, 0u);
+    mrs_step(&s, &open, &out);
+    CHECK_EQ_U(out.faults, MRS_FAULT_COIL_OPEN);
+    /* a drive below 4 FS_OPEN_A is no evidence: on the feedforward alone (no PI to push harder), a standby
+     * current of 2 FS_OPEN_A on an open coil goes unflagged */
+    p.cur_kp = 0.0f;
+    p.cur_ki = 0.0f;
+    (void)settle_on_standby(&s, &p, &out, 2.0f * p.fs_open_a);
+    step_n(&s, &open, &out, 200);
+    CHECK_EQ_U(out.faults, 0u);
+}
+
+/* A healthy coil never looks open: standby and fixed currents over their range, current steps up and down, fast
+ * and slow slew, on supplies from low to high. */
+static void test_healthy_coil_never_trips_open(void)
+{
+    static const float currents_A[] = {0.05f, 0.2f, 0.8f, 1.0f, 2.0f, 3.5f, 5.5f, 6.0f};
+    static const float buses_V[] = {25.0f, 59.0f, 70.0f, 100.0f, 150.0f};
+    static const float slews[] = {100.0f, 2000.0f, 100000.0f};
+    uint32_t a;
+    uint32_t b;
+    uint32_t c;
+    for (a = 0u; a < sizeof currents_A / sizeof currents_A[0]; a++) {
+        for (b = 0u; b < sizeof buses_V / sizeof buses_V[0]; b++) {
+            for (c = 0u; c < sizeof slews / sizeof slews[0]; c++) {
+                mrs_params_t p = defaults();
+                mrs_state_t s;
+                mrs_outputs_t out;
+                mrs_inputs_t in = rest_input();
+                float coil_A = 0.0f;
+                int k;
+                p.ctl_armed_a = currents_A[a];
+                p.cur_slew_a_s = slews[c];
+                in.bus_voltage_V = buses_V[b];
+                init_with(&s, &p, &MRS_LUT);
+                for (k = 0; k < 600; k++) {
+                    /* the standby current switched off and on again every 100 ticks: steps from 0 A */
+                    s.p.ctl_armed_a = ((k / 100) % 2 == 0) ? currents_A[a] : 0.0f;
+                    step_coil(&s, &in, &out, 1, &coil_A);
+                }
+                CHECK_EQ_U(out.faults & (MRS_FAULT_COIL_OPEN | MRS_FAULT_OVERCURRENT), 0u);
+                CHECK(out.mode == MRS_MODE_ARMED);
+            }
+        }
+    }
+}
+
+static void test_overcurrent_on_one_reading(void)
+{
+    mrs_params_t p = defaults();
+    mrs_state_t s;
+    mrs_outputs_t out;
+    mrs_inputs_t in = rest_input();
+    float coil_A = settle_on_standby(&s, &p, &out, 2.0f);
+    /* just below the limit: nothing */
+    in.coil_current_A = p.fs_oc_a * 0.99f;
+    mrs_step(&s, &in, &out);
+    CHECK_EQ_U(out.faults, 0u);
+    in.coil_current_A = -p.fs_oc_a * 0.99f;
+    mrs_step(&s, &in, &out);
+    CHECK_EQ_U(out.faults, 0u);
+    step_coil(&s, &in, &out, 20, &coil_A);
+    /* one reading above it, inside the sensor's range: OVERCURRENT alone, the bridge off from that tick */
+    in.coil_current_A = p.fs_oc_a + 0.1f;
+    mrs_step(&s, &in, &out);
+    CHECK_EQ_U(out.faults, MRS_FAULT_OVERCURRENT);
+    check_bridge_off(&s, &out);
+    in.coil_current_A = 0.0f;
+    step_n(&s, &in, &out, 30);
+    CHECK_EQ_U(out.faults, MRS_FAULT_OVERCURRENT);
+    check_bridge_off(&s, &out);
+    /* beyond the sensor's range (negative as well): CURRENT as before, and OVERCURRENT */
+    (void)settle_on_standby(&s, &p, &out, 2.0f);
+    in.coil_current_A = -(p.sns_cur_max_a + 1.0f);
+    mrs_step(&s, &in, &out);
+    CHECK_EQ_U(out.faults, MRS_FAULT_CURRENT | MRS_FAULT_OVERCURRENT);
+    check_bridge_off(&s, &out);
+    /* no reading (NaN) is a sensor fault, not an over-current: the fallback runs open loop */
+    (void)settle_on_standby(&s, &p, &out, 2.0f);
+    in.coil_current_A = nanf("");
+    mrs_step(&s, &in, &out);
+    CHECK_EQ_U(out.faults, MRS_FAULT_CURRENT);
+    CHECK(out.duty > 0.0f);
+    /* a reading in a stale AUX slot is not read */
+    (void)settle_on_standby(&s, &p, &out, 2.0f);
+    in.coil_current_A = 2.0f * p.fs_oc_a;
+    in.fresh = (uint8_t)MRS_FRESH_SENSORS;
+    mrs_step(&s, &in, &out);
+    CHECK_EQ_U(out.faults, 0u);
+}
+
+static void test_supply_low_nan_and_range(void)
+{
+    const mrs_params_t p = defaults();
+    mrs_state_t s;
+    mrs_outputs_t out;
+    mrs_inputs_t in = rest_input();
+    const float low_V = p.fs_vbus_low * p.cur_vbus_v;
+    /* the nominal supply, and just above the threshold: no fault */
+    init_with(&s, &p, &MRS_LUT);
+    step_n(&s, &in, &out, 20);
+    CHECK_EQ_U(out.faults, 0u);
+    in.bus_voltage_V = low_V * 1.001f;
+    step_n(&s, &in, &out, 20);
+    CHECK_EQ_U(out.faults, 0u);
+    CHECK(s.vbus_use_V == in.bus_voltage_V);
+    /* below it: SUPPLY, latched, not critical */
+    in.bus_voltage_V = low_V * 0.999f;
+    mrs_step(&s, &in, &out);
+    CHECK_EQ_U(out.faults, MRS_FAULT_SUPPLY);
+    CHECK_EQ_U(out.mode, MRS_MODE_ARMED);
+    in.bus_voltage_V = p.cur_vbus_v;
+    step_n(&s, &in, &out, 5);
+    CHECK_EQ_U(out.faults, MRS_FAULT_SUPPLY);
+    /* not available (NaN), negative, above the sense range: SUPPLY; the last valid reading stands */
+    {
+        const float bad_V[] = {nanf(""), INFINITY, -0.5f, p.sns_vbus_max_v * 1.01f};
+        uint32_t k;
+        for (k = 0u; k < sizeof bad_V / sizeof bad_V[0]; k++) {
+            in = rest_input();
+            init_with(&s, &p, &MRS_LUT);
+            in.bus_voltage_V = 60.0f;
+            step_n(&s, &in, &out, 5);
+            CHECK_EQ_U(out.faults, 0u);
+            in.bus_voltage_V = bad_V[k];
+            mrs_step(&s, &in, &out);
+            CHECK_EQ_U(out.faults, MRS_FAULT_SUPPLY);
+            CHECK_EQ_U(out.mode, MRS_MODE_ARMED);
+            CHECK(s.vbus_use_V == 60.0f);
+        }
+    }
+    /* never a reading at all: CUR_VBUS_V is assumed */
+    in = rest_input();
+    in.bus_voltage_V = nanf("");
+    init_with(&s, &p, &MRS_LUT);
+    step_n(&s, &in, &out, 5);
+    CHECK_EQ_U(out.faults, MRS_FAULT_SUPPLY);
+    CHECK(s.vbus_use_V == p.cur_vbus_v);
+    CHECK(s.i_reach_A == p.cur_max_a);
+}
+
+/* The feedforward divides by the measured bus voltage, and the reachable current clamps the target. */
+static void test_feedforward_and_reach_follow_the_bus(void)
+{
+    mrs_params_t p = defaults();
+    mrs_state_t s;
+    mrs_outputs_t out;
+    mrs_inputs_t in = rest_input();
+    p.fs_fallback_a = 5.0f; /* the current sensor fault below puts it in FAULT: 5 A asked for */
+    init_with(&s, &p, &MRS_LUT);
+    in.coil_current_A = nanf(""); /* open loop: the duty is the feedforward alone */
+    in.bus_voltage_V = 35.0f;
+    step_n(&s, &in, &out, 20);
+    CHECK_EQ_U(out.faults, MRS_FAULT_CURRENT | MRS_FAULT_SUPPLY);
+    CHECK(s.i_reach_A == 35.0f / p.cur_r_ohm);
+    CHECK(out.current_cmd_A == 35.0f / p.cur_r_ohm); /* 2.92 A, not the 5 A asked for */
+    CHECK_NEAR(out.duty, p.cur_r_ohm * out.current_cmd_A / 35.0f, 1e-6);
+    /* a dead bus: no current to reach, a zero feedforward */
+    in.bus_voltage_V = 0.0f;
+    step_n(&s, &in, &out, 20);
+    CHECK(s.i_reach_A == 0.0f);
+    CHECK(out.current_cmd_A == 0.0f);
+    CHECK(out.duty == 0.0f);
+}
+
+/* A drop on a sagged supply: TTC re-plans with the closed-loop law, limited to the reachable current, so it
+ * commands exactly what closed-loop TTC commands on the same inputs; on a healthy supply it does not. */
+static void test_supply_replans_ttc_on_the_closed_loop_law(void)
+{
+    int sagged;
+    for (sagged = 0; sagged < 2; sagged++) {
+        mrs_params_t p_ttc = defaults();
+        mrs_params_t p_closed = defaults();
+        mrs_state_t s_ttc;
+        mrs_state_t s_closed;
+        mrs_outputs_t o_ttc;
+        mrs_outputs_t o_closed;
+        mrs_inputs_t in = rest_input();
+        drop_t d = {6.0f, 0.0f, 10.0f * MRS_G_MS2, 0, 0};
+        const float bus_V = sagged ? 40.0f : 70.0f;
+        const float reach_A = bus_V / p_ttc.cur_r_ohm;
+        int k;
+        int differ = 0;
+        int stroking = 0;
+        p_ttc.ctl_scheme = (uint8_t)MRS_SCHEME_TTC;
+        p_closed.ctl_scheme = (uint8_t)MRS_SCHEME_TTC_CLOSED;
+        init_with(&s_ttc, &p_ttc, &MRS_LUT);
+        init_with(&s_closed, &p_closed, &MRS_LUT);
+        in.bus_voltage_V = bus_V;
+        step_n(&s_ttc, &in, &o_ttc, 5);
+        step_n(&s_closed, &in, &o_closed, 5);
+        for (k = 0; k < 400; k++) {
+            in = stroking_input(&d, &o_ttc);
+            in.bus_voltage_V = bus_V;
+            mrs_step(&s_ttc, &in, &o_ttc);
+            mrs_step(&s_closed, &in, &o_closed);
+            stroking += o_ttc.mode == MRS_MODE_STROKING;
+            differ += o_ttc.duty != o_closed.duty || o_ttc.current_cmd_A != o_closed.current_cmd_A ||
+                      o_ttc.yield_cmd_N != o_closed.yield_cmd_N;
+            CHECK(o_ttc.current_cmd_A <= (reach_A < p_ttc.cur_max_a ? reach_A : p_ttc.cur_max_a));
+            CHECK(duty_ok(&o_ttc));
+        }
+        CHECK(stroking > 50);
+        CHECK_EQ_U(o_ttc.faults, sagged ? MRS_FAULT_SUPPLY : 0u);
+        CHECK_EQ_U(o_ttc.scheme, MRS_SCHEME_TTC); /* the configured scheme is still reported */
+        if (sagged) {
+            CHECK(differ == 0);
+        } else {
+            CHECK(differ > 0);
+        }
+    }
+}
+
+/* The port's STORE and RESET bits are reported and change nothing else: the device arms, strokes and settles
+ * exactly as without them. A critical bit flagged by the port puts it in FAULT at the next step. */
+static void test_port_bits_do_not_change_the_mode(void)
+{
+    const mrs_params_t p = defaults();
+    mrs_state_t plain;
+    mrs_state_t flagged;
+    mrs_outputs_t o_plain;
+    mrs_outputs_t o_flagged;
+    mrs_inputs_t in = rest_input();
+    drop_t d = {4.0f, 0.0f, 15.0f * MRS_G_MS2, 0, 0};
+    int k;
+    int same = 1;
+    int settled = 0;
+    init_with(&plain, &p, &MRS_LUT);
+    init_with(&flagged, &p, &MRS_LUT);
+    mrs_flag_faults(&flagged, (uint16_t)(MRS_FAULT_STORE | MRS_FAULT_RESET));
+    CHECK_EQ_U(flagged.mode, MRS_MODE_BOOT);
+    step_n(&plain, &in, &o_plain, 5);
+    step_n(&flagged, &in, &o_flagged, 5);
+    CHECK_EQ_U(o_flagged.mode, MRS_MODE_ARMED);
+    CHECK_EQ_U(o_flagged.faults, MRS_FAULT_STORE | MRS_FAULT_RESET);
+    for (k = 0; k < 600; k++) {
+        in = stroking_input(&d, &o_plain);
+        mrs_step(&plain, &in, &o_plain);
+        mrs_step(&flagged, &in, &o_flagged);
+        same = same && o_plain.mode == o_flagged.mode && o_plain.duty == o_flagged.duty &&
+               o_plain.current_cmd_A == o_flagged.current_cmd_A;
+        settled = settled || o_flagged.mode == MRS_MODE_SETTLED;
+    }
+    CHECK(same);
+    CHECK(settled);
+    CHECK_EQ_U(o_flagged.faults, MRS_FAULT_STORE | MRS_FAULT_RESET);
+    CHECK_EQ_U(MRS_FAULTS_CRITICAL & (MRS_FAULT_STORE | MRS_FAULT_RESET | MRS_FAULT_SUPPLY | MRS_FAULT_VEHICLE), 0u);
+    CHECK_EQ_U(MRS_FAULTS_CRITICAL & (MRS_FAULT_COIL_OPEN | MRS_FAULT_OVERCURRENT),
+               MRS_FAULT_COIL_OPEN | MRS_FAULT_OVERCURRENT);
+    mrs_flag_faults(&plain, MRS_FAULT_LOAD);
+    CHECK_EQ_U(plain.mode, MRS_MODE_SETTLED); /* flagging alone does not step */
+    in = rest_input();
+    mrs_step(&plain, &in, &o_plain);
+    CHECK_EQ_U(o_plain.mode, MRS_MODE_FAULT);
+}
+
 int main(void)
 {
     RUN(test_generated_defaults_valid);
@@ -974,5 +1324,12 @@ int main(void)
     RUN(test_fault_open_loop_when_current_sensor_bad);
     RUN(test_vehicle_out_of_range_only_sets_vehicle_bit);
     RUN(test_duty_always_bounded);
+    RUN(test_open_coil_after_fs_open_ticks_and_not_before);
+    RUN(test_healthy_coil_never_trips_open);
+    RUN(test_overcurrent_on_one_reading);
+    RUN(test_supply_low_nan_and_range);
+    RUN(test_feedforward_and_reach_follow_the_bus);
+    RUN(test_supply_replans_ttc_on_the_closed_loop_law);
+    RUN(test_port_bits_do_not_change_the_mode);
     return mrs_test_summary();
 }

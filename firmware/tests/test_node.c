@@ -50,13 +50,16 @@ static mrs_frame_t sensors_rest(uint8_t counter)
                        counter);
 }
 
-static mrs_frame_t aux_raw(int16_t current_raw, uint8_t counter)
+#define VBUS_RAW_NOMINAL 1400u /* 70 V at 0.05 V per bit */
+
+static mrs_frame_t aux_raw_vbus(int16_t current_raw, uint16_t vbus_raw, uint8_t counter)
 {
     struct mrs_can_sensors_aux_t m;
     mrs_frame_t f;
     memset(&m, 0, sizeof m);
     memset(&f, 0, sizeof f);
     m.coil_current_a = current_raw;
+    m.bus_voltage_v = vbus_raw;
     m.status = 0x3Fu;
     m.counter = counter;
     f.id = MRS_CAN_SENSORS_AUX_FRAME_ID;
@@ -64,6 +67,11 @@ static mrs_frame_t aux_raw(int16_t current_raw, uint8_t counter)
     (void)mrs_can_sensors_aux_pack(f.data, &m, sizeof f.data);
     mrs_can_seal(f.data);
     return f;
+}
+
+static mrs_frame_t aux_raw(int16_t current_raw, uint8_t counter)
+{
+    return aux_raw_vbus(current_raw, VBUS_RAW_NOMINAL, counter);
 }
 
 static mrs_frame_t vehicle_raw(int16_t sink_raw, uint16_t mass_raw, uint8_t sink_valid, uint8_t mass_valid,
@@ -371,6 +379,23 @@ static void test_not_available_decodes_to_nan_and_faults(void)
     f = vehicle_raw(1000, 65534u, 0u, 0u, 1u); /* one below is a value (out of the core's range) */
     (void)mrs_node_receive(&node, &f);
     CHECK(node.inputs.vehicle_mass_kg == mrs_can_vehicle_occupant_mass_kg_decode(65534u));
+
+    /* bus voltage: raw 4095 is not available (NaN): SUPPLY, not critical; 1400 is 70 V exactly; 4094 a value */
+    init_node(&node);
+    f = sensors_rest(0u);
+    (void)mrs_node_receive(&node, &f);
+    f = aux_raw_vbus(0, 4095u, 0u);
+    (void)mrs_node_receive(&node, &f);
+    CHECK(is_nan(node.inputs.bus_voltage_V));
+    (void)mrs_node_step(&node, out, 2u);
+    CHECK_EQ_U(node.core.faults, MRS_FAULT_SUPPLY);
+    CHECK_EQ_U(node.core.mode, MRS_MODE_ARMED);
+    f = aux_raw_vbus(0, VBUS_RAW_NOMINAL, 1u);
+    (void)mrs_node_receive(&node, &f);
+    CHECK(node.inputs.bus_voltage_V == 70.0f);
+    f = aux_raw_vbus(0, 4094u, 2u);
+    (void)mrs_node_receive(&node, &f);
+    CHECK(node.inputs.bus_voltage_V == mrs_can_sensors_aux_bus_voltage_v_decode(4094u));
 }
 
 static void test_sync_returns_one(void)
@@ -406,6 +431,7 @@ static void test_step_writes_command(void)
     in.load_N = mrs_can_sensors_load_n_decode(mrs_can_sensors_load_n_encode(REST_LOAD_N));
     in.seat_accel_ms2 = mrs_can_sensors_seat_accel_ms2_decode(mrs_can_sensors_seat_accel_ms2_encode(MRS_G_MS2));
     in.coil_current_A = 0.0f;
+    in.bus_voltage_V = mrs_can_sensors_aux_bus_voltage_v_decode(VBUS_RAW_NOMINAL);
     for (k = 0u; k < 40u; k++) {
         struct mrs_can_command_t cmd;
         const uint32_t count = rest_tick(&node, k, out, 2u);
@@ -467,7 +493,7 @@ static void test_status_schedule(void)
     /* a change (a sensor fault: mode and faults) is sent at once, and the period restarts from there */
     for (k = 61u; k < 61u + 21u; k++) {
         const uint8_t c = (uint8_t)(k & 0xFu);
-        f = aux_raw(0, c);
+        f = aux_raw(2000, c); /* the coil carries the 2 A fallback (reading 0 A under it would be an open coil) */
         (void)mrs_node_receive(&node, &f);
         f = sensors_raw(-65536, 0, 0, c); /* load not available, every tick */
         (void)mrs_node_receive(&node, &f);

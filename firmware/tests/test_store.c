@@ -247,7 +247,8 @@ static int lut_equal(const mrs_lut_t *a, const mrs_lut_t *b)
     return 1;
 }
 
-/* A status other than OK and EMPTY: defaults, their CRC inverted, MRS_LUT, and mrs_init faults on PARAM only. */
+/* A status other than OK and EMPTY: the whole image refused, the defaults with their CRC and MRS_LUT, on which
+ * mrs_init runs without a fault (the port flags MRS_FAULT_STORE). */
 static void check_corrupt(const uint8_t *p, uint32_t size, mrs_store_status_t expected)
 {
     mrs_params_t params;
@@ -263,11 +264,11 @@ static void check_corrupt(const uint8_t *p, uint32_t size, mrs_store_status_t ex
     CHECK(status == expected);
     mrs_params_defaults(&defaults);
     CHECK(memcmp(&params, &defaults, sizeof params) == 0);
-    CHECK_EQ_U(crc, mrs_params_crc(&defaults) ^ 0xFFFFFFFFu);
+    CHECK_EQ_U(crc, mrs_params_crc(&defaults));
     CHECK(memcmp(&lut_out, &MRS_LUT, sizeof lut_out) == 0);
     mrs_init(&s, &params, crc, &lut_out);
-    CHECK_EQ_U(s.faults, MRS_FAULT_PARAM);
-    CHECK(s.mode == (uint8_t)MRS_MODE_FAULT);
+    CHECK_EQ_U(s.faults, 0u);
+    CHECK(s.mode == (uint8_t)MRS_MODE_BOOT);
 }
 
 static uint32_t build_default_image(void)
@@ -540,7 +541,7 @@ static void test_bad_lut_values(void)
 }
 
 /* A value may be anything its C type holds: the ranges are mrs_init's business (it faults). */
-static void test_ranges_are_left_to_init(void)
+static void test_ranges_refused(void)
 {
     const struct {
         const char *name;
@@ -552,8 +553,7 @@ static void test_ranges_are_left_to_init(void)
         mrs_params_t params;
         uint32_t crc;
         uint32_t size;
-        mrs_state_t s;
-        float got = 0.0f;
+        uint16_t bad = 0u;
         const int index = mrs_param_find(cases[k].name);
         float values[VALUES_MAX];
         CHECK(index >= 0);
@@ -564,48 +564,41 @@ static void test_ranges_are_left_to_init(void)
         make_lut(&lut_in);
         values_of(&p, values);
         values[index] = cases[k].value;
-        /* stored with the CRC of what is stored, as a writer that does not check ranges would */
         size = build_raw(image, values, 0u, &lut_in, 1u, MRS_PARAM_COUNT, names_crc());
-        scribble(&params, &crc, &lut_out);
-        CHECK(mrs_store_load(image, size, &params, &crc, &lut_out) == MRS_STORE_OK);
-        CHECK(mrs_param_get(&params, (uint16_t)index, &got) == 0);
-        CHECK(f32_bits(got) == f32_bits(cases[k].value));
-        put_u32(image, off_params_crc(), mrs_params_crc(&params));
-        reseal(image, size);
-        CHECK(mrs_store_load(image, size, &params, &crc, &lut_out) == MRS_STORE_OK);
-        CHECK_EQ_U(crc, mrs_params_crc(&params));
-        mrs_init(&s, &params, crc, &lut_out);
-        CHECK_EQ_U(s.faults, MRS_FAULT_PARAM);
+        /* the range is checked before the stored params_crc (0 here): BAD_RANGE names the parameter */
+        check_corrupt(image, size, MRS_STORE_BAD_RANGE);
+        (void)memcpy(&params, &p, sizeof params);
+        CHECK(mrs_param_set(&params, (uint16_t)index, cases[k].value) != 0); /* the setter refuses it too */
+        CHECK(mrs_store_load_why(image, size, &params, &crc, &lut_out, &bad) == MRS_STORE_BAD_RANGE);
+        CHECK_EQ_U(bad, (uint32_t)index + 1u);
     }
 }
 
-/* The two CRCs an intact image carries are handed on as stored: mrs_init checks them. */
-static void test_stored_crcs_checked_by_init(void)
+/* The two CRCs an intact image carries are checked as mrs_init would: a mismatch refuses the whole image. */
+static void test_stored_crcs_refused(void)
 {
-    mrs_params_t params;
-    uint32_t crc;
-    mrs_state_t s;
+    char reason[40];
     uint32_t size = build_default_image();
     put_u32(image, off_params_crc(), get_u32(image, off_params_crc()) ^ 4u);
     reseal(image, size);
-    CHECK(mrs_store_load(image, size, &params, &crc, &lut_out) == MRS_STORE_OK);
-    mrs_init(&s, &params, crc, &lut_out);
-    CHECK_EQ_U(s.faults, MRS_FAULT_PARAM);
+    check_corrupt(image, size, MRS_STORE_BAD_PARAMS_CRC);
 
     size = build_default_image();
     put_u32(image, size - 8u, lut_in.crc ^ 1u);
     reseal(image, size);
-    CHECK(mrs_store_load(image, size, &params, &crc, &lut_out) == MRS_STORE_OK);
-    CHECK_EQ_U(lut_out.crc, lut_in.crc ^ 1u);
-    mrs_init(&s, &params, crc, &lut_out);
-    CHECK_EQ_U(s.faults, MRS_FAULT_LUT);
+    check_corrupt(image, size, MRS_STORE_BAD_LUT);
 
     size = build_default_image();
     put_f32(image, off_current(0u), 7.0f); /* above the 6 A of mrs_lut_valid */
     reseal(image, size);
-    CHECK(mrs_store_load(image, size, &params, &crc, &lut_out) == MRS_STORE_OK);
-    mrs_init(&s, &params, crc, &lut_out);
-    CHECK_EQ_U(s.faults, MRS_FAULT_LUT);
+    check_corrupt(image, size, MRS_STORE_BAD_LUT);
+
+    CHECK_EQ_U(mrs_store_reason(reason, (uint32_t)sizeof reason, MRS_STORE_BAD_LUT, 0u), 7u);
+    CHECK(strcmp(reason, "BAD_LUT") == 0);
+    (void)mrs_store_reason(reason, (uint32_t)sizeof reason, MRS_STORE_BAD_RANGE, 1u);
+    CHECK(strncmp(reason, "BAD_RANGE ", 10u) == 0 && strcmp(reason + 10, MRS_PARAM_META[0].name) == 0);
+    CHECK_EQ_U(mrs_store_reason(reason, 5u, MRS_STORE_BAD_RANGE, 1u), 4u); /* cut, terminated */
+    CHECK(strcmp(reason, "BAD_") == 0);
 }
 
 static void test_null_safety(void)
@@ -621,12 +614,12 @@ static void test_null_safety(void)
     scribble(&params, &crc, &lut_out);
     CHECK(mrs_store_load(NULL, size, &params, &crc, &lut_out) == MRS_STORE_BAD_ARG);
     CHECK(memcmp(&params, &defaults, sizeof params) == 0);
-    CHECK_EQ_U(crc, mrs_params_crc(&defaults) ^ 0xFFFFFFFFu);
+    CHECK_EQ_U(crc, mrs_params_crc(&defaults));
     CHECK(memcmp(&lut_out, &MRS_LUT, sizeof lut_out) == 0);
 
     scribble(&params, &crc, &lut_out);
     CHECK(mrs_store_load(image, size, NULL, &crc, &lut_out) == MRS_STORE_BAD_ARG);
-    CHECK_EQ_U(crc, mrs_params_crc(&defaults) ^ 0xFFFFFFFFu);
+    CHECK_EQ_U(crc, mrs_params_crc(&defaults));
     CHECK(memcmp(&lut_out, &MRS_LUT, sizeof lut_out) == 0);
 
     scribble(&params, &crc, &lut_out);
@@ -636,7 +629,7 @@ static void test_null_safety(void)
     scribble(&params, &crc, &lut_out);
     CHECK(mrs_store_load(image, size, &params, &crc, NULL) == MRS_STORE_BAD_ARG);
     CHECK(memcmp(&params, &defaults, sizeof params) == 0);
-    CHECK_EQ_U(crc, mrs_params_crc(&defaults) ^ 0xFFFFFFFFu);
+    CHECK_EQ_U(crc, mrs_params_crc(&defaults));
 }
 
 static void test_status_names(void)
@@ -650,6 +643,9 @@ static void test_status_names(void)
     CHECK(strcmp(mrs_store_status_name(MRS_STORE_BAD_CRC), "BAD_CRC") == 0);
     CHECK(strcmp(mrs_store_status_name(MRS_STORE_BAD_VALUE), "BAD_VALUE") == 0);
     CHECK(strcmp(mrs_store_status_name(MRS_STORE_BAD_ARG), "BAD_ARG") == 0);
+    CHECK(strcmp(mrs_store_status_name(MRS_STORE_BAD_RANGE), "BAD_RANGE") == 0);
+    CHECK(strcmp(mrs_store_status_name(MRS_STORE_BAD_PARAMS_CRC), "BAD_PARAMS_CRC") == 0);
+    CHECK(strcmp(mrs_store_status_name(MRS_STORE_BAD_LUT), "BAD_LUT") == 0);
     CHECK(strcmp(mrs_store_status_name((mrs_store_status_t)99), "UNKNOWN") == 0);
 }
 
@@ -689,8 +685,8 @@ int main(void)
     RUN(test_bad_image_crc);
     RUN(test_bad_values);
     RUN(test_bad_lut_values);
-    RUN(test_ranges_are_left_to_init);
-    RUN(test_stored_crcs_checked_by_init);
+    RUN(test_ranges_refused);
+    RUN(test_stored_crcs_refused);
     RUN(test_null_safety);
     RUN(test_status_names);
     RUN(test_every_bit_flip_refused);

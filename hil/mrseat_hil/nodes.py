@@ -63,6 +63,71 @@ class InProcessNode:
         self.bus.shutdown()
 
 
+class ResettingNode(InProcessNode):
+    """An in-process node that resets mid-run (the `controller-reset` fault): from the tick `first_tick` it is
+    silent for `dead_ticks` ticks (what reaches it is lost, it sends nothing: the plant holds the last COMMAND,
+    then coasts), then it starts again as a board does after a watchdog reset: a fresh node from its store
+    (`restart()`: the store image of the run's set and table read back by the firmware's reader mirror, so the
+    same parameters and table), with MRS_FAULT_RESET flagged after init. Ticks are counted by the SYNCs that
+    reach it (one per tick, the last frame of the tick)."""
+
+    def __init__(self, node: Any, bus: can.BusABC, wait_s: float, first_tick: int, dead_ticks: int, restart):
+        super().__init__(node, bus, wait_s)
+        self.first_tick = int(first_tick)
+        self.end_tick = int(first_tick) + max(1, int(dead_ticks))
+        self.restart = restart
+        self.tick = 0  # the tick whose frames arrive now (SYNCs seen so far)
+        self.restarted_at: int | None = None
+        self.frames_lost_in_reset = 0
+
+    def service(self) -> None:
+        from mrseat.canmsg import SYNC
+        from mrseat.control.core import FAULT_RESET
+
+        deadline = time.perf_counter() + self.wait_s
+        while True:
+            msg = self.bus.recv(timeout=max(0.0, deadline - time.perf_counter()))
+            if msg is None:
+                return
+            if msg.is_error_frame or msg.is_remote_frame:
+                continue
+            is_sync = msg.arbitration_id == SYNC and not msg.is_extended_id
+            if self.first_tick <= self.tick < self.end_tick:
+                self.frames_lost_in_reset += 1  # the controller is rebooting: nobody reads the bus
+                if is_sync:
+                    self.tick += 1
+                    return
+                continue
+            if self.tick >= self.end_tick and self.restarted_at is None:
+                self.node = self.restart()  # booted: mrs_init from the store, then the port's RESET bit
+                self.node.flag_faults(FAULT_RESET)
+                self.restarted_at = self.tick
+            stepped = self.node.receive(msg.arbitration_id | (0x80000000 if msg.is_extended_id else 0),
+                                        bytes(msg.data))
+            if is_sync:
+                self.tick += 1
+            if stepped:
+                for frame_id, data in self.node.step():
+                    self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+                return
+
+    def stats(self) -> dict[str, Any]:
+        return {**self.node.stats(), "reset_at_tick": self.first_tick, "restarted_at_tick": self.restarted_at,
+                "frames_lost_in_reset": self.frames_lost_in_reset}
+
+
+def restart_from_store(impl: str, params: Params, lut: Lut, config: Path | None = None):
+    """A factory of fresh nodes as a board boots them: the run's set and table written as the store image and
+    read back by the reader mirror (mrseat.link.store), whose refusal would run the defaults, as the board would."""
+    image = store.store_image(params, lut, config)
+
+    def restart():
+        loaded = store.load_store_image(image, config)
+        return make_node(impl, loaded.params, loaded.lut, config)
+
+    return restart
+
+
 def make_node(impl: str, params: Params, lut: Lut, config: Path | None = None):
     """The node object of an in-process implementation."""
     if impl == "python":

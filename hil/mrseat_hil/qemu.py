@@ -89,9 +89,10 @@ class QemuNode:
 
     def __init__(self, params: Params, lut: Lut, workdir: Path, ready_timeout_s: float = 10.0,
                  image: Path | None = None, store: bytes | None = None, extra_args: tuple[str, ...] = (),
-                 icount_shift: int | None = None):
+                 icount_shift: int | None = None, reboot: bool = False):
         """icount_shift: run with -icount (each instruction advances the virtual clock 2**shift ns) and a
-        monitor on TCP, so read_profile() can turn the image's SysTick step timings into instructions."""
+        monitor on TCP, so read_profile() can turn the image's SysTick step timings into instructions.
+        reboot: a reset (the monitor's system_reset) reboots the image instead of ending QEMU (-no-reboot)."""
         from mrseat.link.store import store_image
 
         workdir.mkdir(parents=True, exist_ok=True)
@@ -106,7 +107,7 @@ class QemuNode:
         if icount_shift is not None:
             timing = ["-icount", f"shift={int(icount_shift)},align=off,sleep=off",
                       "-chardev", chardev.format("mon", listeners[2].fileno()), "-mon", "chardev=mon,mode=readline"]
-        self.command = [QEMU, "-M", MACHINE, "-display", "none", *timing, "-no-reboot",
+        self.command = [QEMU, "-M", MACHINE, "-display", "none", *timing, *(() if reboot else ("-no-reboot",)),
                         "-kernel", str(self.image),
                         "-device", f"loader,file={self.store_file},addr={STORE_ADDRESS:#x},force-raw=on",
                         "-chardev", chardev.format("can", listeners[0].fileno()), "-serial", "chardev:can",
@@ -147,15 +148,19 @@ class QemuNode:
         self.stop()
         raise QemuUnavailable(f"the image under {QEMU} did not answer SLCAN 'V' within {self.ready_timeout_s:g} s")
 
-    def read_memory(self, address: int, words: int) -> list[int]:
-        """32-bit words of the guest's memory, through the QEMU monitor (HMP `xp`)."""
+    def monitor(self, command: str) -> str:
+        """One HMP command through the QEMU monitor (opened with icount_shift); its answer."""
         if self.icount_shift is None:
             raise QemuUnavailable("the monitor is only opened with icount_shift")
         with socket.create_connection(("127.0.0.1", self.monitor_port), timeout=5.0) as mon:
             mon.settimeout(5.0)
             _read_until(mon, b"(qemu) ")  # the banner
-            mon.sendall(f"xp /{words}wx {address:#x}\n".encode())
-            text = _read_until(mon, b"(qemu) ").decode(errors="replace")
+            mon.sendall(f"{command}\n".encode())
+            return _read_until(mon, b"(qemu) ").decode(errors="replace")
+
+    def read_memory(self, address: int, words: int) -> list[int]:
+        """32-bit words of the guest's memory, through the QEMU monitor (HMP `xp`)."""
+        text = self.monitor(f"xp /{words}wx {address:#x}")
         values = []
         for line in text.splitlines():
             if ":" in line and line.strip().startswith(("0", "1", "2", "3", "4", "5", "6", "7", "8", "9")):
@@ -196,6 +201,26 @@ class QemuNode:
                 "resolution_instructions": per_count, "overflow": overflow,
                 "method": f"qemu -icount shift={self.icount_shift}: SysTick counts of {CPU_HZ / 1e6:g} MHz read around "
                           "each mrs_node_step"}
+
+    def read_boot(self) -> dict[str, Any]:
+        """How the image came up (main.c): RCC_CSR, the STORE/RESET bits it flags, the store status, and its boot
+        timed by SysTick from the reset vector (mrs_boot_counts) in instructions: under -icount shift=s one
+        SysTick count of CPU_HZ is 1e9 / (CPU_HZ 2**s) instructions, and nothing idles during the boot, so the
+        virtual clock advances by instructions only. Phases: clocks, store (load + CRC + checks), bxCAN (under
+        QEMU its whole INAK timeout: no controller), main loop; first_step: from the loop to the first COMMAND,
+        which includes waiting for the bench's first SYNC (idle time, warped by -icount sleep=off)."""
+        image = self.image
+        names = ("clocks", "store", "bxcan", "loop", "first_command")
+        counts = self.read_memory(symbol_address(image, "mrs_boot_counts"), len(names))
+        csr = self.read_memory(symbol_address(image, "mrs_reset_csr"), 1)[0]
+        flags = self.read_memory(symbol_address(image, "mrs_boot_faults"), 1)[0]
+        status = self.read_memory(symbol_address(image, "mrs_store_status"), 1)[0]
+        shift = self.icount_shift if self.icount_shift is not None else 0
+        per_count = 1e9 / (CPU_HZ * 2 ** shift)
+        return {"reset_csr": csr, "boot_faults": flags, "store_status": status, "counts": dict(zip(names, counts, strict=True)),
+                "instructions": {k: c * per_count for k, c in zip(names, counts, strict=True)},
+                "instructions_per_count": per_count,
+                "method": f"qemu -icount shift={shift}: SysTick ({CPU_HZ / 1e6:g} MHz) started in Reset_Handler"}
 
     def service(self) -> None:  # the image steps by itself on each SYNC
         return None

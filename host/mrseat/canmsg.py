@@ -40,7 +40,8 @@ SYNC, SENSORS, SENSORS_AUX, VEHICLE, COMMAND, STATUS = 0x080, 0x100, 0x101, 0x11
 
 # signals whose lowest (signed) or highest (unsigned) raw value means "not available" (DBC comments)
 NOT_AVAILABLE = {("SENSORS", "load_N"), ("SENSORS", "stroke_m"), ("SENSORS", "seat_accel_ms2"),
-                 ("SENSORS_AUX", "coil_current_A"), ("VEHICLE", "sink_rate_m_s"), ("VEHICLE", "occupant_mass_kg")}
+                 ("SENSORS_AUX", "coil_current_A"), ("SENSORS_AUX", "bus_voltage_V"), ("VEHICLE", "sink_rate_m_s"),
+                 ("VEHICLE", "occupant_mass_kg")}
 
 
 def crc_table() -> tuple[int, ...]:

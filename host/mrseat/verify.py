@@ -5,7 +5,9 @@ sequences are identical at every tick.
 Two kinds of input:
   generated sequences  random drops (quiet, optional free fall, impact at a random tick, stroke, settle)
                        with random parameter sets and injected NaN, out-of-range, stale, frozen and
-                       VEHICLE values, from a seeded generator (repeatable)
+                       VEHICLE values, from a seeded generator (repeatable); and hardware faults: a random
+                       bus voltage that may sag, go NaN or out of range, open-like (about 0 A) and
+                       short-like (above FS_OC_A) current readings
   closed-loop drops    the firmware-mode loop with the C controller driving the plant and the mirror
                        shadowing it on the same inputs
 """
@@ -80,7 +82,8 @@ class Comparison:
 
 def _plain(obj) -> dict:
     out = {}
-    for name in ("load_N", "stroke_m", "seat_accel_ms2", "coil_current_A", "sink_rate_m_s", "vehicle_mass_kg",
+    for name in ("load_N", "stroke_m", "seat_accel_ms2", "coil_current_A", "bus_voltage_V", "sink_rate_m_s",
+                 "vehicle_mass_kg",
                  "fresh", "vehicle_flags", "duty", "current_cmd_A", "yield_cmd_N", "force_target_N", "v0_est_m_s",
                  "mass_est_kg", "faults", "mode", "v0_source", "scheme"):
         if hasattr(obj, name):
@@ -145,6 +148,16 @@ def generated_sequence(rng: np.random.Generator, ticks: int, dt: float = 5e-4, m
             events[int(rng.integers(0, ticks))] = kind
     frozen_until, stale_until, aux_stale_until = -1, -1, -1
     frozen_value = None
+    # hardware faults from a generator of their own, seeded from the drop, so the sequence above stays as it was
+    hw = np.random.default_rng([ticks, impact, int(v0 * 1e6), int(decel * 1e3)])
+    bus_V = 70.0 if hw.random() < 0.6 else float(hw.uniform(20.0, 150.0))
+    sag = (int(hw.integers(0, ticks)), int(hw.integers(10, 200)), float(hw.uniform(0.2, 0.9))) \
+        if hw.random() < 0.3 else None
+    bus_bad = {int(hw.integers(0, ticks)): (math.nan if hw.random() < 0.5 else 180.0)} if hw.random() < 0.2 else {}
+    short_from = int(hw.integers(impact, ticks)) if hw.random() < 0.25 else ticks
+    short_until = short_from + int(hw.integers(1, 6))
+    open_from = min(impact + int(hw.integers(0, 40)), ticks) if hw.random() < 0.3 else ticks
+    open_until = open_from + int(hw.integers(20, 100))
     for k in range(ticks):
         if k >= impact and v > 0.0:
             stroke += v * dt
@@ -154,9 +167,18 @@ def generated_sequence(rng: np.random.Generator, ticks: int, dt: float = 5e-4, m
             accel = decel + g
         load = load_level if (k >= impact and v > 0.0) else 100.0
         current = 0.9 * current + 0.1 * float(rng.uniform(0.0, 5.0))
+        reading = current
+        if short_from <= k < short_until:
+            reading = float(hw.uniform(6.6, 12.0))
+        elif open_from <= k < open_until:
+            reading = float(hw.uniform(-0.05, 0.05))
+        vbus = bus_V
+        if sag is not None and k >= sag[0]:
+            vbus = bus_V * (1.0 - (1.0 - sag[2]) * min((k - sag[0]) / sag[1], 1.0))
+        vbus = bus_bad.get(k, vbus)
         inputs = core.Inputs(load_N=load + float(rng.normal(0.0, 30.0)), stroke_m=round(stroke, 4),
-                             seat_accel_ms2=accel + float(rng.normal(0.0, 0.5)), coil_current_A=current,
-                             fresh=core.FRESH_SENSORS | core.FRESH_AUX)
+                             seat_accel_ms2=accel + float(rng.normal(0.0, 0.5)), coil_current_A=reading,
+                             fresh=core.FRESH_SENSORS | core.FRESH_AUX, bus_voltage_V=vbus)
         if vehicle and k < impact and k % 20 == 0:
             inputs = replace(inputs, sink_rate_m_s=v0, vehicle_mass_kg=float(rng.uniform(40.0, 150.0)),
                              fresh=inputs.fresh | core.FRESH_VEHICLE,

@@ -122,10 +122,14 @@ class Plant:
         return {"load_N": 1068 + noise, "stroke_m": self.stroke_raw, "seat_accel_ms2": 196}
 
 
-def inputs_from(raw: dict, current_raw: int, fresh: int) -> core.Inputs:
+VBUS_RAW = 1400  # 70 V at 0.05 V per bit: the nominal supply
+
+
+def inputs_from(raw: dict, current_raw: int, fresh: int, vbus_raw: int = VBUS_RAW) -> core.Inputs:
     return core.Inputs(load_N=decode_f32(raw["load_N"], 1.0), stroke_m=decode_f32(raw["stroke_m"], 0.0001),
                        seat_accel_ms2=decode_f32(raw["seat_accel_ms2"], 0.05),
-                       coil_current_A=decode_f32(current_raw, 0.001), fresh=fresh)
+                       coil_current_A=decode_f32(current_raw, 0.001), fresh=fresh,
+                       bus_voltage_V=F32(np.nan) if vbus_raw == 4095 else decode_f32(vbus_raw, 0.05))
 
 
 def command_expected(out: core.Outputs) -> dict:
@@ -171,7 +175,7 @@ def test_round_trip_matches_the_core_driven_directly(library, scheme):
         fresh = core.FRESH_SENSORS
         if k % 2 == 0:  # the node keeps the last value between frames: so does aux_raw
             aux_raw = current_raw
-            frame = pack("SENSORS_AUX", {"coil_current_A": aux_raw, "status": 0x3F}, k // 2)
+            frame = pack("SENSORS_AUX", {"coil_current_A": aux_raw, "status": 0x3F, "bus_voltage_V": VBUS_RAW}, k // 2)
             assert node.receive(SENSORS_AUX, frame) is False
             fresh |= core.FRESH_AUX
         assert node.receive(SENSORS, pack("SENSORS", raw, k)) is False
@@ -325,7 +329,8 @@ def test_executable_over_udp_matches_cnode_tick_for_tick(node_exe, library, tmp_
         for k in range(200):
             frames_in = []
             if k % 2 == 0:
-                frames_in.append((SENSORS_AUX, pack("SENSORS_AUX", {"coil_current_A": current_raw}, k // 2)))
+                frames_in.append((SENSORS_AUX, pack("SENSORS_AUX", {"coil_current_A": current_raw, "bus_voltage_V": VBUS_RAW},
+                                                      k // 2)))
             frames_in.append((SENSORS, pack("SENSORS", plant.sensors(k), k)))
             if k in (50, 51):  # every rejection path, on both
                 frames_in += [(SENSORS, b"\xff" * 8), (SENSORS, b"\0" * 7), (SENSORS | CAN_EFF_FLAG, frames_in[-1][1]),
@@ -348,6 +353,10 @@ def test_executable_over_udp_matches_cnode_tick_for_tick(node_exe, library, tmp_
         start = time.monotonic()
         stats, err = node.finish()  # idle timeout: 1 s without a frame
         assert 0.5 <= time.monotonic() - start < TIMEOUT_S
+        # what the node runs on (issue 18: the store it accepted, the CRCs in force), then the counters
+        store = {key: stats.pop(key) for key in ("store", "store_reason", "params_crc", "lut_crc") if key in stats}
+        assert store.get("store", "OK") == "OK" and store.get("store_reason", "") == "", store
+        assert store.get("params_crc", ref.params_crc) == ref.params_crc, store
         assert stats == {**ref.stats(), "bad_datagrams": 1, "exit": "idle"}, err
         assert stats["steps"] == 200 and stats["rx_crc_errors"] == 2 and stats["rx_bad_length"] == 4
         assert stats["rx_ignored"] == 2 and stats["rx_lost"] == 0
@@ -400,7 +409,9 @@ def run_node(exe: Path, *args: str) -> subprocess.CompletedProcess:
 
 
 def test_bad_store_file_exits_2_naming_file_and_status(node_exe, tmp_path):
-    """Whatever mrs_store_load refuses (the board's own decoder) is refused, naming the file and the status."""
+    """Whatever mrs_store_load refuses (the board's own decoder) is refused whole, naming the file and the status:
+    the node runs on the defaults with STORE (issue 18; tests/hil/test_store_boot.py); a file that is not a store
+    image at all (larger than the sector, missing) exits 2."""
     image = store.store_image(load_defaults(), Lut.from_toml())
     ctl_scheme = store.HEADER_SIZE + 4 * [row.name for row in load_metadata()].index("CTL_SCHEME")
     big_table = bytearray(image)
@@ -417,9 +428,12 @@ def test_bad_store_file_exits_2_naming_file_and_status(node_exe, tmp_path):
                          (image + b"\xff" * (store.SECTOR_SIZE + 1 - len(image)), "larger than the store sector")):
         path.write_bytes(body)
         proc = run_node(node_exe, "--store", str(path))
-        assert proc.returncode == 2, (reason, proc.stderr)
         assert f"{path}: " in proc.stderr and reason in proc.stderr, (reason, proc.stderr)
-        assert proc.stdout == ""
+        if reason.startswith("larger"):
+            assert proc.returncode == 2 and proc.stdout == "", (reason, proc.stderr)
+        else:
+            assert proc.returncode == 0, (reason, proc.stderr)
+            assert json.loads(proc.stdout.splitlines()[-1])["store"] == reason
     proc = run_node(node_exe, "--store", str(tmp_path / "missing.bin"))
     assert proc.returncode == 2 and f"{tmp_path / 'missing.bin'}: cannot open" in proc.stderr
     # the text formats are gone: --params and --lut are unknown options now
@@ -444,11 +458,11 @@ def first_status(node_exe: Path, path: Path) -> tuple[dict, str]:
     return unpack("STATUS", frames[0][1]), err
 
 
-def test_out_of_range_param_warns_and_the_core_faults(node_exe, tmp_path):
-    path = write_store(tmp_path / "range.bin", {"CTL_SCHEME": 9})  # the writer keeps ranges to mrs_init
+def test_out_of_range_param_refuses_the_store(node_exe, tmp_path):
+    path = write_store(tmp_path / "range.bin", {"CTL_SCHEME": 9})  # the writer does not check ranges
     status, err = first_status(node_exe, path)
-    assert f"{path}: CTL_SCHEME=9 outside [0, 5]: the core will fault" in err
-    assert status["faults"] == core.FAULT_PARAM
+    assert f"{path}: store image refused by mrs_store_load: BAD_RANGE CTL_SCHEME" in err
+    assert status["faults"] == core.FAULT_STORE and status["mode"] != core.MODE_FAULT
 
 
 def test_stored_crcs_and_an_erased_store(node_exe, library, tmp_path):
@@ -457,16 +471,16 @@ def test_stored_crcs_and_an_erased_store(node_exe, library, tmp_path):
     path = tmp_path / "case.bin"
     # the stored params_crc is what the set is checked against: a wrong one faults, as on the board
     stored_crc = struct.unpack_from("<I", image, OFF_PARAMS_CRC)[0]
-    for body, faults in ((image, 0), (resealed(image, OFF_PARAMS_CRC, "I", stored_crc ^ 0xDEADBEEF), core.FAULT_PARAM)):
+    for body, faults in ((image, 0), (resealed(image, OFF_PARAMS_CRC, "I", stored_crc ^ 0xDEADBEEF), core.FAULT_STORE)):
         path.write_bytes(body)
         status, _ = first_status(node_exe, path)
-        assert status["faults"] & (core.FAULT_PARAM | core.FAULT_LUT) == faults
-    # a wrong table CRC in an intact image is taken as stored: the core refuses the table
+        assert status["faults"] & (core.FAULT_PARAM | core.FAULT_LUT | core.FAULT_STORE) == faults
+    # a wrong table CRC in an intact image refuses the store: the defaults and the generated table, STORE
     wrong = Lut.build(lut.v0_min_m_s, lut.v0_step_m_s, lut.mass_min_kg, lut.mass_step_kg, lut.grid(), crc=lut.crc ^ 1)
     path = write_store(tmp_path / "lut.bin", {"CTL_SCHEME": 4}, wrong)
     status, err = first_status(node_exe, path)
-    assert status["faults"] == core.FAULT_LUT
-    assert f"{path}: the lookup table is invalid" in err
+    assert status["faults"] == core.FAULT_STORE
+    assert f"{path}: store image refused by mrs_store_load: BAD_LUT" in err
     # an erased sector: the generated defaults and table, as a fresh board
     path.write_bytes(b"\xff" * 64)
     status, err = first_status(node_exe, path)

@@ -94,12 +94,32 @@ def drop(n=900, v0=6.0, ff_ticks=300, accel_spike=True, stroke_max=0.15, vehicle
         if vehicle is not None and k % 20 == 0:
             fresh |= core.FRESH_VEHICLE
             sink, mass, flags = vehicle
-        rows.append(Inputs(load, stroke, accel, 0.0, sink, mass, fresh, flags))
+        rows.append(Inputs(load, stroke, accel, 0.0, sink, mass, fresh, flags, bus_voltage_V=70.0))
     return rows
 
 
-def run(state: core.State, rows) -> list[Outputs]:
-    return [core.step(state, r) for r in rows]
+COIL_L_H, COIL_R_OHM, VBUS_V = 0.1, 12.0, 70.0  # the coil of config/ (tau = L/R = 8.3 ms) on the nominal bus
+
+
+def coil_step(current_A: float, duty: float, dt_s: float = 1.0 / 2000.0, vbus_V: float = VBUS_V) -> float:
+    """One tick of a healthy coil, L di/dt = duty V - R i, solved exactly over the tick (duty held)."""
+    steady = float(duty) * vbus_V / COIL_R_OHM
+    return steady + (current_A - steady) * float(np.exp(-dt_s * COIL_R_OHM / COIL_L_H))
+
+
+def run(state: core.State, rows, coil: bool = True) -> list[Outputs]:
+    """Step through rows. With coil, a row whose coil current is 0.0 reads what a healthy coil driven by the
+    duties so far carries (a row given another value, NaN included, is sent as it is): an open loop on a coil
+    current of 0 would be an open coil (COIL_OPEN)."""
+    outs = []
+    current = 0.0
+    for r in rows:
+        if coil and r.coil_current_A == 0.0:
+            r = dataclasses.replace(r, coil_current_A=current)
+        out = core.step(state, r)
+        outs.append(out)
+        current = coil_step(current, out.duty)
+    return outs
 
 
 def modes(outs) -> list[int]:
@@ -298,7 +318,7 @@ def test_helpers():
     assert core.clampf(F32(2.0), F32(0.0), F32(1.0)) == F32(1.0)
     assert core.clampf(F32(-2.0), F32(0.0), F32(1.0)) == F32(0.0)
     assert core.clampf(F32(np.nan), F32(0.0), F32(1.0)) == F32(0.0)  # as in C: NaN goes to the lower bound
-    assert core.FAULTS_CRITICAL == 0xFDFF
+    assert core.FAULTS_CRITICAL == 0x8DFF  # all but VEHICLE, SUPPLY, STORE and RESET
 
 
 # ----------------------------------------------------------------------------------------------
@@ -427,7 +447,8 @@ def run_with(params, rows, tick, **changes):
     ("seat_accel_ms2", -np.inf, core.FAULT_ACCEL),
     ("seat_accel_ms2", 2000.0, core.FAULT_ACCEL),
     ("coil_current_A", np.nan, core.FAULT_CURRENT),
-    ("coil_current_A", -9.0, core.FAULT_CURRENT),
+    ("coil_current_A", -9.0, core.FAULT_CURRENT | core.FAULT_OVERCURRENT),  # beyond the sensor and FS_OC_A
+    ("coil_current_A", 7.0, core.FAULT_OVERCURRENT),  # within the sensor's range, above FS_OC_A
 ])
 def test_bad_input_faults_and_fallback(base, field, value, bit):
     tick = 350  # mid-stroke (the stroke runs from tick 300 to about 400)
@@ -437,6 +458,10 @@ def test_bad_input_faults_and_fallback(base, field, value, bit):
         assert outs[tick - 1].mode == core.MODE_STROKING and outs[tick - 1].faults == 0
         assert outs[tick].faults == bit and outs[tick].mode == core.MODE_FAULT
         assert modes(outs)[-1] == core.MODE_FAULT and outs[-1].faults == bit
+        if bit & core.FAULT_OVERCURRENT:  # the H-bridge off from that tick: no fallback current
+            assert all(o.duty == 0.0 and o.current_cmd_A == 0.0 for o in outs[tick:])
+            assert s.current_integral == 0.0
+            continue
         expected = lut_current_A(LUT, s.v0_m_s, s.mass_kg) if fs_mode == 1 else p.fs_fallback_a
         assert outs[-1].current_cmd_A == expected
         if bit == core.FAULT_CURRENT:  # open loop on the feedforward
@@ -514,15 +539,15 @@ def test_force_feedback_and_closed_loop_ttc_take_off_the_preload(base):
     s = start(p)
     s.mode, s.rate_m_s, s.mass_kg = core.MODE_STROKING, F32(3.0), F32(100.0)
     out = Outputs()
-    _ff(s, Inputs(load_N=9000.0, stroke_m=0.05), p.ff_limit_n, out)
+    _ff(s, Inputs(load_N=9000.0, stroke_m=0.05, bus_voltage_V=70.0), p.ff_limit_n, out)
     assert out.yield_cmd_N == p.ff_limit_n - core.viscous_force_N(p, F32(3.0)) - p.mr_preload_n
     s.ttc_yield_N = F32(0.0)
     s0 = start(base)
     s0.mode, s0.rate_m_s, s0.mass_kg, s0.ttc_yield_N = s.mode, s.rate_m_s, s.mass_kg, F32(0.0)
     out0 = Outputs()
     for _ in range(200):  # let the rate limit settle
-        _cttc(s, Inputs(stroke_m=0.05), out)
-        _cttc(s0, Inputs(stroke_m=0.05), out0)
+        _cttc(s, Inputs(stroke_m=0.05, bus_voltage_V=70.0), out)
+        _cttc(s0, Inputs(stroke_m=0.05, bus_voltage_V=70.0), out0)
     assert float(out0.yield_cmd_N) - float(out.yield_cmd_N) == pytest.approx(1500.0, abs=0.01)
 
 
@@ -532,17 +557,17 @@ def test_force_feedback_anti_windup(base):
     s.mode = core.MODE_STROKING
     out = Outputs()
     # load far below the target: raw above CUR_MAX_A, the error pushes further: no integration
-    low = Inputs(load_N=0.0, fresh=SENSORS_AUX)
+    low = Inputs(load_N=0.0, fresh=SENSORS_AUX, bus_voltage_V=70.0)
     for _ in range(50):
         current = _ff(s, low, p.ff_limit_n, out)
         assert current == p.cur_max_a and s.integral_kN_s == F32(0.0)
     # within range: integrates the error
-    near = Inputs(load_N=float(p.ff_limit_n) - 100.0, fresh=SENSORS_AUX)
+    near = Inputs(load_N=float(p.ff_limit_n) - 100.0, fresh=SENSORS_AUX, bus_voltage_V=70.0)
     _ff(s, near, p.ff_limit_n, out)
     assert s.integral_kN_s == F32(0.0) + F32(100.0) * F32(0.001) * s.dt_s
     # clamped high but the error would bring it back: integrates
     s.integral_kN_s = F32(100.0)
-    high = Inputs(load_N=float(p.ff_limit_n) + 500.0, fresh=SENSORS_AUX)
+    high = Inputs(load_N=float(p.ff_limit_n) + 500.0, fresh=SENSORS_AUX, bus_voltage_V=70.0)
     before = s.integral_kN_s
     assert _ff(s, high, p.ff_limit_n, out) == p.cur_max_a
     assert s.integral_kN_s < before
@@ -587,7 +612,7 @@ LEGAL_NEXT = {
     core.MODE_SETTLED: {core.MODE_SETTLED, core.MODE_FAULT},
     core.MODE_FAULT: {core.MODE_FAULT},
 }
-ALL_FAULTS = 0x03FF
+ALL_FAULTS = 0x1FFF  # every bit the core sets itself (STORE and RESET come from the port)
 BASE = load_defaults()
 DROP = drop(n=700, ff_ticks=250)
 
@@ -617,7 +642,8 @@ def test_invariants_on_a_glitched_drop(scheme, fs_mode, glitches, dropouts):
             load_N=r.load_N if sensors else held.load_N,
             stroke_m=r.stroke_m if sensors else held.stroke_m,
             seat_accel_ms2=r.seat_accel_ms2 if sensors else held.seat_accel_ms2,
-            coil_current_A=r.coil_current_A if aux else held.coil_current_A)
+            coil_current_A=r.coil_current_A if aux else held.coil_current_A,
+            bus_voltage_V=r.bus_voltage_V if aux else held.bus_voltage_V)
         out = core.step(s, held)
         assert F32(-1.0) <= out.duty <= F32(1.0)
         assert F32(0.0) <= out.current_cmd_A <= p.cur_max_a
@@ -629,12 +655,12 @@ def test_invariants_on_a_glitched_drop(scheme, fs_mode, glitches, dropouts):
 
 @settings(max_examples=100, deadline=None)
 @given(rows=st.lists(st.tuples(anything, anything, anything, anything, anything, anything,
-                               st.integers(0, 255), st.integers(0, 255)), min_size=1, max_size=40),
+                               st.integers(0, 255), st.integers(0, 255), anything), min_size=1, max_size=40),
        scheme=st.integers(0, 5))
 def test_any_float_inputs_never_raise(rows, scheme):
     s = start(BASE.replace(ctl_scheme=scheme))
     for row in rows:
-        out = core.step(s, Inputs(*row))
+        out = core.step(s, Inputs(*row[:8], bus_voltage_V=row[8]))
         assert out.mode in LEGAL_NEXT
         assert out.faults & ~ALL_FAULTS == 0
         assert isinstance(out.duty, np.float32)
@@ -646,3 +672,24 @@ def test_lut_current_bounded_for_finite_inputs(v0, mass):
     value = lut_current_A(LUT, v0, mass)
     if np.isfinite(v0) and np.isfinite(mass):
         assert LUT.current_A.min() - 1e-6 <= value <= LUT.current_A.max() + 1e-6
+
+
+@settings(max_examples=60, deadline=None)
+@given(levels=st.lists(st.floats(0.0, 6.0), min_size=1, max_size=6), hold=st.integers(1, 200),
+       bus_V=st.floats(20.0, 150.0), slew=st.floats(100.0, 100000.0), kp=st.floats(0.0, 5.0),
+       ki=st.floats(0.0, 2000.0), aux_every=st.integers(1, 3))
+def test_a_healthy_coil_never_looks_open(levels, hold, bus_V, slew, kp, ki, aux_every):
+    """Whatever current is asked (standby levels switched every `hold` ticks, steps from and to 0 A included),
+    on any supply, slew and loop gains, a healthy coil (L = 0.1 H, R = 12 ohm) read every aux_every ticks follows
+    the drive fast enough that COIL_OPEN is never set (FS_OPEN_TICKS is twice the worst-case rise time)."""
+    p = BASE.replace(cur_slew_a_s=F32(slew), cur_kp=F32(kp), cur_ki=F32(ki))
+    s = start(p)
+    current = 0.0
+    for k in range(len(levels) * hold * 2):
+        level = levels[k // hold % len(levels)] if (k // hold) % 2 == 0 else 0.0
+        s.p = s.p.replace(ctl_armed_a=F32(level))
+        fresh = core.FRESH_SENSORS | (core.FRESH_AUX if k % aux_every == 0 else 0)
+        out = core.step(s, Inputs(load_N=1068.0 + k % 2, seat_accel_ms2=9.81, coil_current_A=current, fresh=fresh,
+                                  bus_voltage_V=bus_V))
+        current = coil_step(current, out.duty, vbus_V=bus_V)
+        assert out.faults & core.FAULT_COIL_OPEN == 0, (k, out)  # (stiff gains may overshoot: OVERCURRENT is real)

@@ -22,7 +22,8 @@ F32 = np.float32
 METADATA = load_metadata()
 N_PARAMS = len(METADATA)
 INDEX = {row.name.lower(): k for k, row in enumerate(METADATA)}
-REST = core.Inputs(load_N=1068.0, stroke_m=0.0, seat_accel_ms2=9.81, coil_current_A=0.0, fresh=3)
+REST = core.Inputs(load_N=1068.0, stroke_m=0.0, seat_accel_ms2=9.81, coil_current_A=0.0, fresh=3,
+                   bus_voltage_V=70.0)
 
 
 @pytest.fixture(scope="module")
@@ -181,21 +182,25 @@ def test_writer_refuses_what_the_reader_refuses():
         store.store_image(params, Lut.build(1.0, 0.5, 40.0, 10.0, np.zeros((33, 2))))
 
 
-def test_ranges_and_stored_crcs_left_to_init(library):
-    """Out-of-range values and wrong stored CRCs load (OK) and make mrs_init fault."""
+def test_ranges_and_stored_crcs_refused(library):
+    """Out-of-range values and wrong stored CRCs refuse the whole image (issue 18): the defaults, no fault."""
     lut = custom_lut()
     data = store.store_image(custom_params().replace(ctl_scheme=200), lut)
     c = cimpl.store_load(data, library)
-    assert c.name == "OK" and c.params.ctl_scheme == 200
-    assert c_faults(library, c) & core.FAULT_PARAM
+    assert c.name == "BAD_RANGE" and c.params.ctl_scheme == load_defaults().ctl_scheme
+    assert store.load_store_image(data).bad_param == INDEX["ctl_scheme"] + 1
+    assert c_faults(library, c) == 0
     bad_lut = Lut(lut.n_v, lut.n_m, lut.v0_min_m_s, lut.v0_step_m_s, lut.mass_min_kg, lut.mass_step_kg,
                   lut.current_A, lut_crc(lut) ^ 1)
     c = cimpl.store_load(store.store_image(custom_params(), bad_lut), library)
-    assert c.name == "OK" and c.lut.crc == lut.crc ^ 1
-    assert c_faults(library, c) & core.FAULT_LUT
+    assert c.name == "BAD_LUT" and c.lut.crc == Lut.from_toml().crc
+    assert c_faults(library, c) == 0
     c = cimpl.store_load(patched(data, OFF_PARAMS_CRC, "I", params_crc(custom_params()) ^ 2), library)
-    assert c.name == "OK"
-    assert c_faults(library, c) & core.FAULT_PARAM
+    assert c.name == "BAD_RANGE"  # the range is checked before the stored CRC
+    good = store.store_image(custom_params(), lut)
+    c = cimpl.store_load(patched(good, OFF_PARAMS_CRC, "I", params_crc(custom_params()) ^ 2), library)
+    assert c.name == "BAD_PARAMS_CRC"
+    assert c_faults(library, c) == 0
 
 
 # ---------------------------------------------------------------------------------------- statuses
@@ -237,8 +242,9 @@ def corruptions(image: bytes) -> list[tuple[str, bytes, str]]:
         ("100.5 u16", with_value(image, "veh_timeout", 100.5), "BAD_VALUE"),
         ("NaN current", patched(image, OFF_CURRENTS + 20, "f", float("nan")), "BAD_VALUE"),
         ("inf axis", patched(image, OFF_AXES + 4, "f", float("inf")), "BAD_VALUE"),
-        ("255 u8 (range left to init)", with_value(image, "ctl_scheme", 255.0), "OK"),
-        ("65535 u16 (range left to init)", with_value(image, "set_ticks", 65535.0), "OK"),
+        ("255 u8 (out of range)", with_value(image, "ctl_scheme", 255.0), "BAD_RANGE"),
+        ("65535 u16 (out of range)", with_value(image, "set_ticks", 65535.0), "BAD_RANGE"),
+        ("current above 6 A", patched(image, OFF_CURRENTS + 20, "f", 7.0), "BAD_LUT"),
     ]
     return cases
 
@@ -256,9 +262,8 @@ def test_reader_agrees_with_c(library, image, what):
         assert c.params_crc == params_crc(load_defaults())
         assert faults == 0  # a fresh board runs on its defaults
     elif expected != "OK":
-        assert c.params_crc == params_crc(load_defaults()) ^ 0xFFFFFFFF
-        assert faults & core.FAULT_PARAM  # a corrupt store is a fault
-        assert not faults & core.FAULT_LUT  # on the generated table
+        assert c.params_crc == params_crc(load_defaults())
+        assert faults == 0  # refused whole: the defaults and the generated table (the port flags STORE)
 
 
 def test_every_truncation_is_bad_size(library, image):
@@ -308,12 +313,15 @@ finite_f32 = st.floats(width=32, allow_nan=False, allow_infinity=False)
                                  HealthCheck.data_too_large])
 @given(n_v=st.integers(2, 32), n_m=st.integers(2, 32), data=st.data())
 def test_any_table_round_trips(library, n_v, n_m, data):
-    axes = [data.draw(finite_f32) for _ in range(4)]
-    grid = np.array(data.draw(st.lists(finite_f32, min_size=n_v * n_m, max_size=n_v * n_m)),
+    # what mrs_lut_valid and mrs_params_check accept (anything else is refused: test_reader_agrees_with_c)
+    step = st.floats(2.0 ** -10, 1024.0, width=32)
+    axes = [data.draw(finite_f32), data.draw(step), data.draw(finite_f32), data.draw(step)]
+    grid = np.array(data.draw(st.lists(st.floats(0.0, 6.0, width=32), min_size=n_v * n_m, max_size=n_v * n_m)),
                     dtype=np.float32).reshape(n_v, n_m)
     lut = Lut.build(*axes, grid)
-    params = custom_params().replace(ff_g2=data.draw(finite_f32), fs_stale_ticks=data.draw(st.integers(0, 65535)),
-                                     fs_mode=data.draw(st.integers(0, 255)))
+    params = custom_params().replace(ff_g2=data.draw(st.floats(0.0, 1000.0, width=32)),
+                                     fs_stale_ticks=data.draw(st.integers(1, 10000)),
+                                     fs_mode=data.draw(st.integers(0, 1)))
     image = store.store_image(params, lut)
     c = cimpl.store_load(image, library)
     assert c.name == "OK"

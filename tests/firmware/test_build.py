@@ -111,7 +111,7 @@ def test_ctypes_layouts_match_the_compiled_c(host_build):
 def test_c_controller_steps_through_ctypes(host_build):
     ctl = cimpl.CController(None, library=host_build.library)
     rest = core.Inputs(load_N=1068.0, stroke_m=0.0, seat_accel_ms2=9.81, coil_current_A=0.0,
-                       fresh=core.FRESH_SENSORS | core.FRESH_AUX)
+                       fresh=core.FRESH_SENSORS | core.FRESH_AUX, bus_voltage_V=70.0)
     out = ctl.step(rest)
     assert isinstance(out, core.Outputs)
     assert (out.mode, out.faults) == (core.MODE_ARMED, 0)

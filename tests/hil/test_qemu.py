@@ -1,5 +1,5 @@
 """The real Cortex-M4 image under QEMU (netduinoplus2) in the loop over SLCAN: it reproduces the host C
-tick for tick, and a corrupt store sector puts it in the FAULT state (issue 5, first part)."""
+tick for tick, and a corrupt store sector is refused: the defaults with STORE (issue 5, first part; issue 18)."""
 from __future__ import annotations
 
 import numpy as np
@@ -44,7 +44,8 @@ def test_image_under_qemu_reproduces_the_host_c_tick_for_tick(drop, settings, tm
     assert int(image.ticks["mode"][-1]) == core.MODE_STROKING
 
 
-def test_corrupt_store_sector_is_a_param_fault(drop, tmp_path):
+def test_corrupt_store_sector_is_refused_on_defaults(drop, tmp_path):
+    """Issue 18: a corrupt sector is refused whole: the defaults, STORE (not critical), never FAULT on PARAM."""
     _, params, lut, _ = drop
     store = bytearray(store_image(params, lut))
     store[20] ^= 0x01  # a parameter value: the image CRC no longer matches
@@ -64,7 +65,7 @@ def test_corrupt_store_sector_is_a_param_fault(drop, tmp_path):
     finally:
         node.stop()
     status = ms["STATUS"].unpack(frames[canmsg.STATUS])
-    assert status["faults"] & core.FAULT_PARAM and status["mode"] == core.MODE_FAULT
+    assert status["faults"] == core.FAULT_STORE and status["mode"] != core.MODE_FAULT
 
 
 def test_verify_pil_contract(capsys):
@@ -151,8 +152,9 @@ def test_lockstep_drives_the_pwm_and_latches_sync(drop, settings, tmp_path):
 
 def test_without_sync_the_tick_timer_steps_the_image(drop, tmp_path):
     """A seat's bus has SENSORS but no SYNC: after 200 SENSORS frames the image steps on its own TIM2 tick,
-    reads its coil current from its ADC (which never converts under QEMU: NaN) and so reports
-    FAULT_CURRENT in FAULT mode, holding the fallback current open loop: a defined safe state."""
+    reads its coil current and bus voltage from its ADC (which never converts under QEMU: NaN) and so reports
+    FAULT_CURRENT in FAULT mode, holding the fallback current open loop: a defined safe state; SUPPLY says the bus
+    voltage is not measured (CUR_VBUS_V is assumed in the feedforward)."""
     import can
 
     _, params, lut, _ = drop
@@ -183,7 +185,8 @@ def test_without_sync_the_tick_timer_steps_the_image(drop, tmp_path):
     finally:
         node.stop()
     assert len(commands) >= 20, "the image did not step without SYNC"
-    assert statuses and statuses[-1]["faults"] & core.FAULT_CURRENT
+    assert statuses and statuses[-1]["faults"] & core.FAULT_CURRENT and statuses[-1]["faults"] & core.FAULT_SUPPLY
+    assert not statuses[-1]["faults"] & (core.FAULT_COIL_OPEN | core.FAULT_OVERCURRENT)  # no reading: no verdict
     assert statuses[-1]["mode"] == core.MODE_FAULT
     # the fault fallback: FS_FALLBACK_A held open loop (duty = R I / V_bus) since the current cannot be measured
     signals = ms["COMMAND"].signals

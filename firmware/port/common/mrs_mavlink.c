@@ -602,6 +602,10 @@ void mrs_mav_feed(mrs_mav_t *m, uint8_t byte)
     m->stats.rx_parse_errors += seen.packet_rx_drop_count;
     if (framing == MAVLINK_FRAMING_OK) {
         m->stats.rx_messages++;
+        if (m->notice_pending != 0u) {
+            m->notice_pending = 0u; /* a ground station is there: the notice first, then the answer */
+            queue_message(m, m->notice_severity, m->notice);
+        }
         handle(m, &m->rx_done);
     } else if (framing == MAVLINK_FRAMING_BAD_CRC || framing == MAVLINK_FRAMING_BAD_SIGNATURE) {
         /* as mavlink_parse_char: drop the frame, and let a start byte begin the next one at once */
@@ -821,6 +825,21 @@ uint32_t mrs_mav_poll(mrs_mav_t *m, uint32_t now_ms, const mrs_node_t *node, uin
 }
 
 /* ------------------------------------------------------------------ the port's side */
+
+void mrs_mav_notice(mrs_mav_t *m, uint8_t severity, const char *text)
+{
+    text_t t;
+    if (m == NULL || text == NULL) {
+        return;
+    }
+    t.buf = m->notice;
+    t.size = (uint32_t)sizeof m->notice;
+    t.len = 0u;
+    m->notice[0] = '\0';
+    put_str(&t, text, MRS_MAV_TEXT_MAX);
+    m->notice_severity = severity;
+    m->notice_pending = 1u;
+}
 
 void mrs_mav_note_frames(mrs_mav_t *m, const mrs_frame_t *frames, uint32_t count)
 {

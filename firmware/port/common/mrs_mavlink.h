@@ -42,6 +42,9 @@
  * Telemetry: HEARTBEAT every MRS_MAV_HEARTBEAT_MS and MRSEAT_STATUS every MRS_MAV_STATUS_MS of the now_ms given
  * to mrs_mav_poll (the first of each at the first poll).
  *
+ * Boot notices (mrs_mav_notice): a STATUSTEXT the port leaves for the first ground station that talks to it; the
+ * image reports a refused store so (severity CRITICAL), and MRSEAT_STATUS.faults carries MRS_FAULT_STORE.
+ *
  * Messages addressed to another system or component (target not 0 and not ours) are ignored. */
 #ifndef MRS_MAVLINK_H
 #define MRS_MAVLINK_H
@@ -145,6 +148,11 @@ typedef struct {
     uint8_t params_changed; /* the live set changed: re-initialise the node when not STROKING */
     uint8_t save_requested; /* write the store sector, then mrs_mav_store_done */
     uint8_t load_requested; /* reload the live set from the store, then mrs_mav_load_done */
+    /* a boot notice (mrs_mav_notice): queued at the first good frame received, i.e. once a ground station is
+     * there to read it */
+    uint8_t notice_pending;
+    uint8_t notice_severity;
+    char notice[MRS_MAV_TEXT_MAX + 1u];
 } mrs_mav_t;
 
 /* A fresh endpoint on the live set params. build_id: the image's GNU build id (at least
@@ -165,6 +173,12 @@ void mrs_mav_store_done(mrs_mav_t *m, mrs_mav_stored_t how);
 /* The port's answer to load_requested (clears it): ok 1: ACCEPTED (the port has replaced the live set and
  * raised params_changed); 0: FAILED, with a STATUSTEXT "store not loaded: " and what (e.g. "BAD_CRC"). */
 void mrs_mav_load_done(mrs_mav_t *m, int ok, const char *what);
+
+/* A STATUSTEXT (text cut at MRS_MAV_TEXT_MAX characters) for whoever connects: the port's report of how it
+ * booted (main.c: "store refused: BAD_CRC; on defaults"). Sent once, when the link is up: queued at the first
+ * frame with a good checksum received after this call (before the reply to that frame), since bytes sent
+ * before a ground station listens are lost. A later call replaces a notice not yet sent. */
+void mrs_mav_notice(mrs_mav_t *m, uint8_t severity, const char *text);
 
 /* The descriptor of a GNU build-id note (ELF note: namesz, descsz, type NT_GNU_BUILD_ID = 3, "GNU\0", then
  * the descriptor; little-endian words), read within size bytes: its length with *desc pointing at it, or 0

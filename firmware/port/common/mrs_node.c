@@ -11,10 +11,11 @@
 #define MRS_NODE_STD_ID_MAX 0x7FFu
 
 /* "Not available" raw codes (DBC comments): the lowest raw value of a signed sensor signal, the highest
- * of the unsigned occupant mass. They decode to NaN, which the core faults on (or ignores, for VEHICLE). */
+ * of the unsigned occupant mass and bus voltage. They decode to NaN, which the core faults on (or ignores, for VEHICLE). */
 #define MRS_NA_LOAD (-65536)
 #define MRS_NA_I16 (-32768)
 #define MRS_NA_MASS 65535u
+#define MRS_NA_VBUS 4095u
 
 /* Transmit ranges: the DBC design range of each signal (config/can/mrseat.dbc). */
 #define MRS_DUTY_MAX 1.0f
@@ -82,6 +83,8 @@ static void decode_aux(mrs_node_t *n, const uint8_t *data)
     (void)mrs_can_sensors_aux_unpack(&raw, data, MRS_CAN_FRAME_LENGTH);
     n->inputs.coil_current_A =
         (raw.coil_current_a == MRS_NA_I16) ? NAN : mrs_can_sensors_aux_coil_current_a_decode(raw.coil_current_a);
+    n->inputs.bus_voltage_V =
+        (raw.bus_voltage_v == MRS_NA_VBUS) ? NAN : mrs_can_sensors_aux_bus_voltage_v_decode(raw.bus_voltage_v);
     n->inputs.fresh = (uint8_t)(n->inputs.fresh | MRS_FRESH_AUX);
 }
 

@@ -4,6 +4,8 @@
 
 #include <string.h>
 
+#include "mrs_core.h" /* mrs_lut_valid: the store is refused on whatever mrs_init would fault on */
+
 /* A name of MRS_PARAM_META is at most 16 characters (mrs_params.h); the scan of the table CRC stops here. */
 #define MRS_STORE_NAME_SCAN 64u
 
@@ -86,13 +88,19 @@ const char *mrs_store_status_name(mrs_store_status_t status)
         return "BAD_VALUE";
     case MRS_STORE_BAD_ARG:
         return "BAD_ARG";
+    case MRS_STORE_BAD_RANGE:
+        return "BAD_RANGE";
+    case MRS_STORE_BAD_PARAMS_CRC:
+        return "BAD_PARAMS_CRC";
+    case MRS_STORE_BAD_LUT:
+        return "BAD_LUT";
     default:
         return "UNKNOWN";
     }
 }
 
-/* Every status but OK: the generated defaults, MRS_LUT, and their CRC (inverted unless the store is empty),
- * into whichever outputs are not NULL. */
+/* Every status but OK: the generated defaults, MRS_LUT, and their CRC, into whichever outputs are not NULL:
+ * nothing of a refused image is ever used. */
 static mrs_store_status_t store_fail(mrs_store_status_t status, mrs_params_t *params, uint32_t *params_crc,
                                      mrs_lut_t *lut)
 {
@@ -103,9 +111,6 @@ static mrs_store_status_t store_fail(mrs_store_status_t status, mrs_params_t *pa
     }
     if (params_crc != NULL) {
         *params_crc = mrs_params_crc(&defaults);
-        if (status != MRS_STORE_EMPTY) {
-            *params_crc ^= 0xFFFFFFFFu;
-        }
     }
     if (lut != NULL) {
         *lut = MRS_LUT;
@@ -165,6 +170,12 @@ static int set_param(mrs_params_t *params, const mrs_param_meta_t *meta, uint32_
 mrs_store_status_t mrs_store_load(const uint8_t *image, uint32_t size, mrs_params_t *params, uint32_t *params_crc,
                                   mrs_lut_t *lut)
 {
+    return mrs_store_load_why(image, size, params, params_crc, lut, NULL);
+}
+
+mrs_store_status_t mrs_store_load_why(const uint8_t *image, uint32_t size, mrs_params_t *params,
+                                      uint32_t *params_crc, mrs_lut_t *lut, uint16_t *bad_param)
+{
     uint32_t n_params;
     uint32_t off_dims;
     uint32_t off_axes;
@@ -176,8 +187,12 @@ mrs_store_status_t mrs_store_load(const uint8_t *image, uint32_t size, mrs_param
     uint16_t n_v;
     uint16_t n_m;
     uint16_t i;
+    uint16_t bad;
     uint32_t bits;
 
+    if (bad_param != NULL) {
+        *bad_param = 0u;
+    }
     if (image == NULL || params == NULL || params_crc == NULL || lut == NULL) {
         return store_fail(MRS_STORE_BAD_ARG, params, params_crc, lut);
     }
@@ -236,6 +251,9 @@ mrs_store_status_t mrs_store_load(const uint8_t *image, uint32_t size, mrs_param
             return store_fail(MRS_STORE_BAD_TABLE, params, params_crc, lut);
         }
         if (result == 0) {
+            if (bad_param != NULL) {
+                *bad_param = (uint16_t)(i + 1u);
+            }
             return store_fail(MRS_STORE_BAD_VALUE, params, params_crc, lut);
         }
     }
@@ -266,7 +284,49 @@ mrs_store_status_t mrs_store_load(const uint8_t *image, uint32_t size, mrs_param
     }
     lut->crc = rd_u32(image, off_lut_crc);
     *params_crc = rd_u32(image, MRS_STORE_HEADER_SIZE + 4u * n_params);
+    /* what mrs_init would fault on refuses the whole store here: the port then runs on the defaults (STORE),
+     * not in FAULT on a set it should never have taken */
+    bad = mrs_params_check(params);
+    if (bad != 0u) {
+        if (bad_param != NULL) {
+            *bad_param = bad;
+        }
+        return store_fail(MRS_STORE_BAD_RANGE, params, params_crc, lut);
+    }
+    if (*params_crc != mrs_params_crc(params)) {
+        return store_fail(MRS_STORE_BAD_PARAMS_CRC, params, params_crc, lut);
+    }
+    if (mrs_lut_valid(lut) == 0) {
+        return store_fail(MRS_STORE_BAD_LUT, params, params_crc, lut);
+    }
     return MRS_STORE_OK;
+}
+
+uint32_t mrs_store_reason(char *buf, uint32_t size, mrs_store_status_t status, uint16_t bad_param)
+{
+    const char *parts[3];
+    uint32_t used = 0u;
+    uint32_t k;
+    if (buf == NULL || size == 0u) {
+        return 0u;
+    }
+    parts[0] = mrs_store_status_name(status);
+    parts[1] = NULL;
+    parts[2] = NULL;
+    if (bad_param != 0u && bad_param <= MRS_PARAM_COUNT && MRS_PARAM_META[bad_param - 1u].name != NULL) {
+        parts[1] = " ";
+        parts[2] = MRS_PARAM_META[bad_param - 1u].name;
+    }
+    for (k = 0u; k < 3u; k++) {
+        const char *text = parts[k];
+        uint32_t j;
+        for (j = 0u; text != NULL && j < MRS_STORE_NAME_SCAN && text[j] != '\0' && used + 1u < size; j++) {
+            buf[used] = text[j];
+            used++;
+        }
+    }
+    buf[used] = '\0';
+    return used;
 }
 
 /* ------------------------------------------------------------------ write */

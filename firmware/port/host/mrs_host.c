@@ -43,6 +43,7 @@ static const mrs_host_field_t LAYOUT[] = {
     MRS_FIELD(mrs_inputs_t, stroke_m),
     MRS_FIELD(mrs_inputs_t, seat_accel_ms2),
     MRS_FIELD(mrs_inputs_t, coil_current_A),
+    MRS_FIELD(mrs_inputs_t, bus_voltage_V),
     MRS_FIELD(mrs_inputs_t, sink_rate_m_s),
     MRS_FIELD(mrs_inputs_t, vehicle_mass_kg),
     MRS_FIELD(mrs_inputs_t, fresh),

@@ -6,10 +6,13 @@
  *               [--free-run] [--idle-timeout S] [--max-ticks N]
  *
  * --store FILE: the parameter set and TTC table as the board keeps them in flash, the store image of
- * port/common/mrs_store.h (written by host/mrseat/link/store.py), read by the board's own mrs_store_load. An
- * erased image (0xFF) runs on the generated defaults and MRS_LUT, as a fresh board does; any other image
- * mrs_store_load refuses is refused here. Values out of range are kept with a warning: mrs_init then starts in
- * FAULT, the defined safe state.
+ * port/common/mrs_store.h (written by host/mrseat/link/store.py), read by the board's own mrs_store_load_why. An
+ * erased image (0xFF) runs on the generated defaults and MRS_LUT, as a fresh board does. An image it refuses (a
+ * bad CRC, magic, version, table CRC, value, range, params CRC or table) is refused whole, as the board does:
+ * the node runs on the generated defaults and MRS_LUT with MRS_FAULT_STORE set after mrs_init (not critical:
+ * it is in STATUS, the mode is not FAULT), says why on stderr, and its JSON line carries "store" (the status
+ * name), "store_reason" and the CRCs of the set and table in force. A file that cannot be read, or is larger
+ * than a sector, is not a store image: exit 2.
  *
  * Exits 0 with one JSON line of counters on stdout after --idle-timeout seconds without a frame, after
  * --max-ticks steps, or on SIGTERM/SIGINT; 2 on a bad command line or store file; 1 when the bus cannot be
@@ -80,6 +83,8 @@ static mrs_params_t params;
 static uint8_t store_image[MRS_STORE_SECTOR_SIZE]; /* the file, at most one flash sector */
 static uint8_t rx_buffer[RECV_BUFFER_SIZE];
 static volatile sig_atomic_t stop_requested;
+static mrs_store_status_t store_status; /* of --store */
+static char store_reason[48];           /* mrs_store_reason of a refusal ("" when OK or EMPTY) */
 
 static void on_signal(int signo)
 {
@@ -138,14 +143,15 @@ static int parse_seconds(const char *text, int64_t *out_ns)
 
 /* ------------------------------------------------------------------ --store FILE */
 
-/* The file into store_image, then mrs_store_load into params, *params_crc and lut. 0, or -1 after the message. */
-static int load_store(const char *path, uint32_t *params_crc)
+/* The file into store_image, then mrs_store_load_why into params, *params_crc and lut (the defaults when it
+ * refuses the image: *refused = 1). 0, or -1 after the message when the file is not a store image at all. */
+static int load_store(const char *path, uint32_t *params_crc, int *refused)
 {
     size_t size;
     int extra;
-    mrs_store_status_t status;
-    uint16_t bad;
+    uint16_t bad = 0u;
     FILE *f = fopen(path, "rb");
+    *refused = 0;
     if (f == NULL) {
         fprintf(stderr, "%s: cannot open: %s\n", path, strerror(errno));
         return -1;
@@ -163,24 +169,16 @@ static int load_store(const char *path, uint32_t *params_crc)
                 (unsigned int)MRS_STORE_SECTOR_SIZE);
         return -1;
     }
-    status = mrs_store_load(store_image, (uint32_t)size, &params, params_crc, &lut);
-    if (status == MRS_STORE_EMPTY) {
+    store_status = mrs_store_load_why(store_image, (uint32_t)size, &params, params_crc, &lut, &bad);
+    if (store_status == MRS_STORE_EMPTY) {
         fprintf(stderr, "%s: erased store image: running on the generated defaults and table\n", path);
-    } else if (status != MRS_STORE_OK) {
-        fprintf(stderr, "%s: store image refused by mrs_store_load: %s (write it with mrseat.link.store)\n", path,
-                mrs_store_status_name(status));
-        return -1;
-    }
-    bad = mrs_params_check(&params);
-    if (bad != 0u) {
-        const mrs_param_meta_t *meta = &MRS_PARAM_META[bad - 1u];
-        float value = 0.0f;
-        (void)mrs_param_get(&params, (uint16_t)(bad - 1u), &value);
-        fprintf(stderr, "%s: %s=%g outside [%g, %g]: the core will fault\n", path, meta->name, (double)value,
-                (double)meta->min, (double)meta->max);
-    }
-    if (mrs_lut_valid(&lut) == 0) {
-        fprintf(stderr, "%s: the lookup table is invalid (size, value or CRC): the core will fault\n", path);
+    } else if (store_status != MRS_STORE_OK) {
+        (void)mrs_store_reason(store_reason, (uint32_t)sizeof store_reason, store_status, bad);
+        *refused = 1;
+        fprintf(stderr,
+                "%s: store image refused by mrs_store_load: %s: running on the generated defaults and table, "
+                "STORE flagged (write it with mrseat.link.store)\n",
+                path, store_reason);
     }
     return 0;
 }
@@ -557,6 +555,7 @@ int main(int argc, char **argv)
     struct sigaction action;
     uint32_t params_crc = 0u;
     uint32_t bad_datagrams = 0u;
+    int refused = 0;
     exit_reason_t reason;
     mrs_node_stats_t st;
 
@@ -564,10 +563,13 @@ int main(int argc, char **argv)
         usage();
         return EXIT_USAGE;
     }
-    if (load_store(opt.store_file, &params_crc) != 0) {
+    if (load_store(opt.store_file, &params_crc, &refused) != 0) {
         return EXIT_USAGE;
     }
     mrs_node_init(&node, &params, params_crc, &lut);
+    if (refused) {
+        mrs_flag_faults(&node.core, MRS_FAULT_STORE); /* after init: in the first STATUS */
+    }
 
     memset(&bus, 0, sizeof bus);
     bus.fd = -1;
@@ -603,9 +605,11 @@ int main(int argc, char **argv)
     mrs_node_stats(&node, &st);
     printf("{\"steps\":%" PRIu32 ",\"rx_frames\":%" PRIu32 ",\"rx_crc_errors\":%" PRIu32 ",\"rx_bad_length\":%" PRIu32
            ",\"rx_ignored\":%" PRIu32 ",\"rx_lost\":%" PRIu32 ",\"tx_command\":%" PRIu32 ",\"tx_status\":%" PRIu32
-           ",\"bad_datagrams\":%" PRIu32 ",\"exit\":\"%s\"}\n",
+           ",\"bad_datagrams\":%" PRIu32 ",\"exit\":\"%s\",\"store\":\"%s\",\"store_reason\":\"%s\""
+           ",\"params_crc\":%" PRIu32 ",\"lut_crc\":%" PRIu32 "}\n",
            st.steps, st.rx_frames, st.rx_crc_errors, st.rx_bad_length, st.rx_ignored, st.rx_lost, st.tx_command,
-           st.tx_status, bad_datagrams, reasons[reason]);
+           st.tx_status, bad_datagrams, reasons[reason], mrs_store_status_name(store_status), store_reason,
+           mrs_params_crc(&node.core.p), node.core.lut != NULL ? node.core.lut->crc : 0u);
     (void)fflush(stdout);
     return (reason == EXIT_ERROR) ? EXIT_BUS : 0;
 }

@@ -8,7 +8,14 @@
  * first SYNC latches this, and stops TIM2). A seat has no SYNC: after MRS_FREE_RUN_AFTER_FRAMES SENSORS frames
  * without one, TIM2's tick at the control rate steps the node (free-running, latched), with the coil current
  * from the board's own ADC. Before either, nothing steps: no sensors, nothing to control.
- * After every step the PWM takes the step's duty. Nothing allocates; everything is static. */
+ * After every step the PWM takes the step's duty. Nothing allocates; everything is static.
+ *
+ * How it came up is part of its state. A store sector mrs_store_load_why refuses (any status but OK and EMPTY)
+ * is refused whole: the node runs on the compiled-in defaults and MRS_LUT with MRS_FAULT_STORE; a watchdog or
+ * brown-out reset (RCC_CSR) sets MRS_FAULT_RESET. Both are flagged after every mrs_node_init (mrs_flag_faults,
+ * so they are in STATUS on CAN and MRSEAT_STATUS on MAVLink) and told in one STATUSTEXT to the first ground
+ * station that talks (mrs_mav_notice); STORE is dropped once a save or a reload gives the sector a valid image.
+ * The boot is timed with SysTick from the reset vector (mrs_boot_counts, for a debugger or QEMU's monitor). */
 #include <stddef.h>
 #include <stdint.h>
 
@@ -65,6 +72,12 @@ volatile uint32_t mrs_bxcan_status;   /* mrs_bxcan_status_t of the start-up (QEM
 volatile uint32_t mrs_step_source;    /* step_source_t */
 volatile uint32_t mrs_tick_count;     /* TIM2 control ticks (written by its interrupt only) */
 volatile uint32_t mrs_tick_overruns;  /* ticks not served: another came first (written by the main loop only) */
+volatile uint32_t mrs_reset_csr;      /* RCC_CSR at boot (QEMU: 0, it has no RCC model) */
+volatile uint32_t mrs_boot_faults;    /* MRS_FAULT_STORE / MRS_FAULT_RESET flagged after each mrs_node_init */
+/* SysTick counts (core clock) from the reset vector to: the clocks set, the store loaded (its CRC and checks),
+ * bxCAN started (QEMU: its full INAK timeout), the main loop entered; then of the first step (to its COMMAND
+ * sent) since the main loop was entered, which includes waiting for the first SYNC. 0 until reached. */
+volatile uint32_t mrs_boot_counts[5];
 static uint32_t ticks_served;         /* mrs_tick_count when the main loop last looked */
 static uint32_t sensors_without_sync; /* SENSORS frames while undecided (no SYNC yet) */
 
@@ -115,6 +128,10 @@ static void step_node(void)
     mrs_profile_record(before, MRS_SYST_CVR, MRS_SYST_RVR + 1u);
     mrs_pwm_set(MRS_TIM3, node.duty);
     send_frames(out, count);
+    if (mrs_boot_counts[4] == 0u) {
+        /* the first COMMAND of this boot is on the wire: ms since the loop began (SysTick), in counts */
+        mrs_boot_counts[4] = mrs_board_ms() * (MRS_SYST_RVR + 1u) + (MRS_SYST_RVR - MRS_SYST_CVR) + 1u;
+    }
     for (i = 0u; i < count; i++) {
         (void)mrs_bxcan_send(&can_bus, &out[i]); /* nothing when bxCAN is not up */
     }
@@ -153,7 +170,8 @@ static void serve_tick(void)
     ticks_served = count;
     if (mrs_step_source == (uint32_t)STEP_ON_TICK) {
         node.inputs.coil_current_A = mrs_adc_read_coil_current_A(MRS_ADC1, MRS_ADC_WAIT_SPINS);
-        node.inputs.fresh |= MRS_FRESH_AUX; /* a failed conversion is NaN: MRS_FAULT_CURRENT */
+        node.inputs.bus_voltage_V = mrs_adc_read_bus_voltage_V(MRS_ADC1, MRS_ADC_WAIT_SPINS);
+        node.inputs.fresh |= MRS_FRESH_AUX; /* a failed conversion is NaN: MRS_FAULT_CURRENT, MRS_FAULT_SUPPLY */
         step_node();
     }
 }
@@ -170,6 +188,9 @@ static void service_bus(void)
 static void start_control(uint32_t crc)
 {
     mrs_node_init(&node, &params, crc, &lut);
+    if (mrs_boot_faults != 0u) {
+        mrs_flag_faults(&node.core, (uint16_t)mrs_boot_faults);
+    }
     if (mrs_step_source != (uint32_t)STEP_ON_SYNC) {
         (void)mrs_tick_start(MRS_TIM2, clocks.apb1_timer_hz, (uint32_t)(params.ctl_rate_hz + 0.5f));
     }
@@ -212,6 +233,7 @@ static void save_store(void)
             how = MRS_MAV_STORED_RAM;
             store_ram_length = length;
         }
+        mrs_boot_faults &= ~(uint32_t)MRS_FAULT_STORE; /* the store holds a valid image again (from the next init) */
     }
     mrs_store_saved = (uint32_t)how + 1u;
     mrs_mav_store_done(&mav, how);
@@ -233,6 +255,7 @@ static void load_store(void)
     }
     params = loaded;
     lut = lut_loaded;
+    mrs_boot_faults &= ~(uint32_t)MRS_FAULT_STORE;
     start_control(crc);
     mav.params_changed = 0u;
     mrs_mav_load_done(&mav, 1, NULL);
@@ -272,26 +295,73 @@ static void service_mav(void)
     }
 }
 
+/* The STATUSTEXT of how the board came up ("" when there is nothing to tell): the reset cause, the store's
+ * refusal. */
+static void boot_notice(char *text, uint32_t size, uint32_t cause, mrs_store_status_t status, uint16_t bad)
+{
+    static const char *const causes[3] = {"", "watchdog reset; ", "brown-out reset; "};
+    char reason[40];
+    const char *parts[4] = {NULL, NULL, NULL, NULL};
+    uint32_t used = 0u;
+    uint32_t k;
+    parts[0] = causes[cause < 3u ? cause : 0u];
+    if (status != MRS_STORE_OK && status != MRS_STORE_EMPTY) {
+        (void)mrs_store_reason(reason, (uint32_t)sizeof reason, status, bad);
+        parts[1] = "store refused: ";
+        parts[2] = reason;
+        parts[3] = "; on defaults";
+    }
+    for (k = 0u; k < 4u; k++) {
+        const char *p = parts[k];
+        while (p != NULL && *p != '\0' && used + 1u < size) {
+            text[used] = *p;
+            used++;
+            p++;
+        }
+    }
+    text[used] = '\0';
+}
+
 int main(void)
 {
     const uint8_t *build_id = NULL;
     uint32_t build_id_length;
     uint32_t crc = 0u;
+    uint32_t cause;
+    uint16_t bad_param = 0u;
+    char notice[MRS_MAV_TEXT_MAX + 1u];
     const uint32_t store_size = (uint32_t)((uintptr_t)_mrs_store_end - (uintptr_t)_mrs_store_start);
+    mrs_reset_csr = mrs_board_reset_flags();
+    cause = mrs_board_reset_cause(mrs_reset_csr);
     mrs_board_clocks(&clocks);
     mrs_profile_init();
     mrs_board_pins();
-    mrs_store_status = (uint32_t)mrs_store_load(_mrs_store_start, store_size, &params, &crc, &lut);
+    mrs_boot_counts[0] = mrs_board_boot_counts();
+    mrs_store_status =
+        (uint32_t)mrs_store_load_why(_mrs_store_start, store_size, &params, &crc, &lut, &bad_param);
+    mrs_boot_counts[1] = mrs_board_boot_counts();
+    if (mrs_store_status != (uint32_t)MRS_STORE_OK && mrs_store_status != (uint32_t)MRS_STORE_EMPTY) {
+        mrs_boot_faults |= MRS_FAULT_STORE; /* refused whole: params and lut are the defaults and MRS_LUT */
+    }
+    if (cause != 0u) {
+        mrs_boot_faults |= MRS_FAULT_RESET;
+    }
     (void)mrs_pwm_start(MRS_TIM3, clocks.apb1_timer_hz); /* both bridge inputs low until the first step */
     mrs_adc_start(MRS_ADC1);
     mrs_bxcan_status =
         (uint32_t)mrs_bxcan_init(&can_bus, MRS_CAN1, clocks.apb1_hz, MRS_CAN_BITRATE, MRS_BXCAN_WAIT_SPINS);
+    mrs_boot_counts[2] = mrs_board_boot_counts();
     start_control(crc);
     mrs_slcan_init(&slcan);
     build_id_length = mrs_mav_build_id_note(_mrs_build_id, MRS_BUILD_ID_NOTE_SIZE, &build_id);
     mrs_mav_init(&mav, &params, build_id, build_id_length);
+    boot_notice(notice, (uint32_t)sizeof notice, cause, (mrs_store_status_t)mrs_store_status, bad_param);
+    if (notice[0] != '\0') {
+        mrs_mav_notice(&mav, MAV_SEVERITY_CRITICAL, notice);
+    }
     mrs_usart_init(&can_link, MRS_USART1_BASE, MRS_USART1_IRQN, clocks.apb2_hz, MRS_BAUD);
     mrs_usart_init(&mav_link, MRS_USART2_BASE, MRS_USART2_IRQN, clocks.apb1_hz, MRS_BAUD);
+    mrs_boot_counts[3] = mrs_board_boot_counts(); /* the loop is next: from here SysTick counts milliseconds */
     mrs_board_systick(clocks.sysclk_hz);
     mrs_board_irq(MRS_TIM2_IRQN, 2u);
     if (can_bus.up != 0u) {

@@ -113,6 +113,43 @@ uint32_t mrs_board_ms(void)
     return ms_count;
 }
 
+uint32_t mrs_board_reset_flags(void)
+{
+    const uint32_t csr = MRS_RCC_CSR;
+    MRS_RCC_CSR = csr | MRS_RCC_CSR_RMVF;
+    return csr;
+}
+
+uint32_t mrs_board_reset_cause(uint32_t csr)
+{
+    if ((csr & (MRS_RCC_CSR_IWDGRSTF | MRS_RCC_CSR_WWDGRSTF)) != 0u) {
+        return MRS_BOARD_RESET_WATCHDOG;
+    }
+    if ((csr & MRS_RCC_CSR_BORRSTF) != 0u && (csr & MRS_RCC_CSR_PORRSTF) == 0u) {
+        return MRS_BOARD_RESET_BROWNOUT;
+    }
+    return 0u;
+}
+
+#define SYST_COUNTFLAG (1u << 16)
+#define SYST_TOP 0x00FFFFFFu
+
+void mrs_board_boot_timer_start(void)
+{
+    MRS_SYST_RVR = SYST_TOP;
+    MRS_SYST_CVR = 0u;   /* any write clears it: the count starts from the reload */
+    MRS_SYST_CSR = 0x5u; /* processor clock, no interrupt, enable */
+}
+
+uint32_t mrs_board_boot_counts(void)
+{
+    const uint32_t now = MRS_SYST_CVR;
+    if ((MRS_SYST_CSR & SYST_COUNTFLAG) != 0u) {
+        return 0xFFFFFFFFu;
+    }
+    return SYST_TOP - now;
+}
+
 void mrs_board_watchdog_start(void)
 {
     MRS_IWDG_KR = MRS_IWDG_KEY_START;

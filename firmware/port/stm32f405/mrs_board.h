@@ -26,6 +26,21 @@ uint32_t mrs_board_ms(void);
 void mrs_board_watchdog_start(void);
 void mrs_board_watchdog_kick(void);
 void mrs_board_fault_led(int on);
+/* The reset cause: RCC_CSR as it reads at boot, then its flags cleared (RMVF) so the next boot sees only its own.
+ * QEMU 7.2's netduinoplus2 has no RCC model (the block reads 0): every boot there reads 0, a "power-on". */
+uint32_t mrs_board_reset_flags(void);
+/* What a reset cause means to the controller: MRS_BOARD_RESET_WATCHDOG for IWDGRSTF or WWDGRSTF,
+ * MRS_BOARD_RESET_BROWNOUT for BORRSTF without PORRSTF (a power-on sets both), else 0 (power-on, pin, software
+ * reset, or no flags at all). Pure: csr is the value mrs_board_reset_flags returned. */
+#define MRS_BOARD_RESET_WATCHDOG 1u
+#define MRS_BOARD_RESET_BROWNOUT 2u
+uint32_t mrs_board_reset_cause(uint32_t csr);
+/* SysTick free-running over its 24 bits at the core clock, no interrupt: started first thing in Reset_Handler so
+ * main can time its own boot (mrs_board_boot_counts) until mrs_board_systick takes SysTick over. */
+void mrs_board_boot_timer_start(void);
+/* SysTick counts since mrs_board_boot_timer_start (valid below 2^24 counts: 99.9 ms at 168 MHz; 0xFFFFFFFF once
+ * it has wrapped). */
+uint32_t mrs_board_boot_counts(void);
 /* Enable an interrupt line of the NVIC at a priority (0 highest .. 15). */
 void mrs_board_irq(uint32_t irqn, uint32_t priority);
 

@@ -5,6 +5,7 @@
 #include <stddef.h>
 #include <stdint.h>
 
+#include "mrs_board.h"
 #include "mrs_image.h"
 
 /* Linker script symbols: only their addresses mean anything. */
@@ -106,6 +107,7 @@ void Reset_Handler(void)
     const size_t data_words = ((uintptr_t)_edata - (uintptr_t)_sdata) / sizeof(uint32_t);
     const size_t bss_words = ((uintptr_t)_ebss - (uintptr_t)_sbss) / sizeof(uint32_t);
     size_t i;
+    mrs_board_boot_timer_start(); /* first: main times its boot from the reset vector (register writes only) */
     for (i = 0u; i < data_words; i++) {
         _sdata[i] = _sidata[i];
     }

@@ -16,6 +16,15 @@
 #define MRS_RCC_AHB1ENR MRS_REG(MRS_RCC_BASE + 0x30u)
 #define MRS_RCC_APB1ENR MRS_REG(MRS_RCC_BASE + 0x40u)
 #define MRS_RCC_APB2ENR MRS_REG(MRS_RCC_BASE + 0x44u)
+#define MRS_RCC_CSR MRS_REG(MRS_RCC_BASE + 0x74u) /* reset flags (RM0090 7.3.21) */
+#define MRS_RCC_CSR_RMVF (1u << 24)               /* write 1: clear the reset flags */
+#define MRS_RCC_CSR_BORRSTF (1u << 25)            /* brown-out (also set with PORRSTF on a power-on) */
+#define MRS_RCC_CSR_PINRSTF (1u << 26)
+#define MRS_RCC_CSR_PORRSTF (1u << 27)
+#define MRS_RCC_CSR_SFTRSTF (1u << 28)
+#define MRS_RCC_CSR_IWDGRSTF (1u << 29)
+#define MRS_RCC_CSR_WWDGRSTF (1u << 30)
+#define MRS_RCC_CSR_LPWRRSTF (1u << 31)
 #define MRS_RCC_CR_HSIRDY (1u << 1)
 #define MRS_RCC_CR_HSEON (1u << 16)
 #define MRS_RCC_CR_HSERDY (1u << 17)

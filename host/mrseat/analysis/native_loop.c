@@ -4,7 +4,8 @@
  * Per control tick, as run_loop does with `--impl c`:
  *   the plant's record row at the present state (physics/native/plant.c: mrs_plant_outputs, or the end row of
  *   the last tick) -> the true sensor values -> plus the noise numpy drew for this tick -> the raw CAN codes as
- *   the plant encodes them (canmsg.SignalCodec.raw_of, float64) -> SENSORS / SENSORS_AUX / VEHICLE frames packed
+ *   the plant encodes them (canmsg.SignalCodec.raw_of, float64; SENSORS_AUX also carries the H-bridge bus voltage,
+ *   without noise) -> SENSORS / SENSORS_AUX / VEHICLE frames packed
  *   with the generated codec (firmware/gen/mrs_can_gen.c), counted and sealed -> mrs_node_receive, which checks
  *   and decodes them as on the board -> mrs_node_step (the core) -> COMMAND (and STATUS when due) decoded as the
  *   plant decodes them (canmsg.SignalCodec.value_of, float64) -> the duty held over the tick (mrs_plant_tick).
@@ -106,6 +107,8 @@ typedef struct {
     mrs_fil_signal_t sensor[FIL_SIGNALS];
     mrs_fil_signal_t duty, current_cmd, yield_cmd, v0_est, mass_est;
     double noise_scale[FIL_SIGNALS];
+    mrs_fil_signal_t bus_voltage;
+    double bus_voltage_V; /* the coil's bus voltage the plant sends in SENSORS_AUX (unless ticks give one per tick) */
 } mrs_fil_setup_t;
 
 /* Per-tick inputs and faults of a run (arrays of max_ticks; a NULL fault array: no such fault). */
@@ -117,6 +120,7 @@ typedef struct {
     const uint8_t *corrupt;  /* FIL_LOST_* bits: the frame is sent with a broken CRC (the node drops it) */
     const uint8_t *sink_set; /* 1: a VEHICLE frame of this tick carries sink_raw[k] instead */
     const int32_t *sink_raw;
+    const double *bus_voltage_V; /* the bus voltage of each tick (NULL: setup's bus_voltage_V throughout) */
 } mrs_fil_ticks_t;
 
 typedef struct {
@@ -223,13 +227,14 @@ static void send_sensors(mrs_node_t *node, const int32_t *raw, uint8_t *counter,
     (void)mrs_node_receive(node, &f);
 }
 
-static void send_aux(mrs_node_t *node, int32_t raw_current, uint8_t *counter, int corrupt)
+static void send_aux(mrs_node_t *node, int32_t raw_current, int32_t raw_bus_voltage, uint8_t *counter, int corrupt)
 {
     struct mrs_can_sensors_aux_t m;
     mrs_frame_t f;
     memset(&m, 0, sizeof m);
     memset(&f, 0, sizeof f);
     m.coil_current_a = (int16_t)raw_current;
+    m.bus_voltage_v = (uint16_t)raw_bus_voltage;
     m.counter = *counter;
     (void)mrs_can_sensors_aux_pack(f.data, &m, sizeof f.data);
     finish_frame(&f, MRS_CAN_SENSORS_AUX_FRAME_ID, counter, corrupt);
@@ -276,7 +281,8 @@ static int valid_setup(const mrs_fil_setup_t *s)
         }
     }
     return valid_signal(&s->duty) && valid_signal(&s->current_cmd) && valid_signal(&s->yield_cmd) &&
-           valid_signal(&s->v0_est) && valid_signal(&s->mass_est);
+           valid_signal(&s->v0_est) && valid_signal(&s->mass_est) && valid_signal(&s->bus_voltage) &&
+           !s->bus_voltage.no_na && s->bus_voltage.lo >= 0;
 }
 
 /* One drop. y: the plant's initial state (n_state + 2: seat system, coil current, field), the final state out.
@@ -360,7 +366,8 @@ int32_t mrs_fil_run(const mrs_fil_setup_t *s, const mrs_params_t *params, uint32
             send_sensors(&node, tx, &counter_sensors, (corrupt & FIL_LOST_SENSORS) != 0u);
         }
         if (k % s->aux_every == 0 && (lost & FIL_LOST_AUX) == 0u) {
-            send_aux(&node, tx[3], &counter_aux, (corrupt & FIL_LOST_AUX) != 0u);
+            const double bus_V = in->bus_voltage_V != NULL ? in->bus_voltage_V[k] : s->bus_voltage_V;
+            send_aux(&node, tx[3], raw_of(&s->bus_voltage, bus_V), &counter_aux, (corrupt & FIL_LOST_AUX) != 0u);
         }
         if (s->send_vehicle && k < s->impact_tick && k % s->vehicle_every == 0 && (lost & FIL_LOST_VEHICLE) == 0u) {
             const int32_t sink =

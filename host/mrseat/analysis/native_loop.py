@@ -147,6 +147,7 @@ class CSetup(ctypes.Structure):
         ("vehicle_sink_raw", _I), ("vehicle_mass_raw", _I), ("vehicle_flags", _I),
         ("sensor", CSignal * 4), ("duty", CSignal), ("current_cmd", CSignal), ("yield_cmd", CSignal),
         ("v0_est", CSignal), ("mass_est", CSignal), ("noise_scale", _D * 4),
+        ("bus_voltage", CSignal), ("bus_voltage_V", _D),
     ]
 
 
@@ -154,7 +155,7 @@ class CTicks(ctypes.Structure):
     """mrs_fil_ticks_t"""
 
     _fields_ = [("noise", _VP), ("stuck", _VP), ("nan", _VP), ("lost", _VP), ("corrupt", _VP), ("sink_set", _VP),
-                ("sink_raw", _VP)]
+                ("sink_raw", _VP), ("bus_voltage_V", _VP)]
 
 
 class CResult(ctypes.Structure):
@@ -338,9 +339,12 @@ def impact_change(fw, phase) -> tuple[bool, float | None, float | None]:
 
 
 def run(fw, params, lut, settings: StepSettings, tick_s: float, max_after_impact_s: float | None = None,
-        faults: TickFaults | None = None, config: Path | None = None):
+        faults: TickFaults | None = None, config: Path | None = None,
+        bus_voltage_V: float | Sequence[float] | np.ndarray | None = None):
     """run_loop of analysis/firmware.py with the C core behind the CAN node, in one C call: the same
-    FirmwareTrace, tick for tick. params: control.params.Params; lut: control.lut.Lut."""
+    FirmwareTrace, tick for tick. params: control.params.Params; lut: control.lut.Lut. bus_voltage_V: what
+    SENSORS_AUX carries as the H-bridge supply, one value or one per tick (at least as many as the run may take);
+    None = the coil's nominal bus voltage (SeatSystem.device.coil.bus_voltage_V), as run_loop sends it."""
     from .firmware import FirmwareTrace, _Phase, plant_signals
 
     lib = library()
@@ -397,11 +401,24 @@ def run(fw, params, lut, settings: StepSettings, tick_s: float, max_after_impact
     scales = (sensors.load_noise_N, sensors.stroke_noise_m, sensors.accel_noise_ms2, sensors.current_noise_A)
     for i, scale in enumerate(scales):
         setup.noise_scale[i] = scale
+    setup.bus_voltage = _signal(messages.signal("SENSORS_AUX", "bus_voltage_V"))
+    per_tick_V: np.ndarray | None = None
+    if bus_voltage_V is None:
+        setup.bus_voltage_V = float(phase.systems[0].device.coil.bus_voltage_V)
+    elif np.ndim(bus_voltage_V) == 0:
+        setup.bus_voltage_V = float(bus_voltage_V)  # type: ignore[arg-type]
+    else:
+        per_tick_V = np.ascontiguousarray(bus_voltage_V, dtype=np.float64).ravel()
+        if per_tick_V.size < n_max:
+            raise NativeLoopError(f"bus_voltage_V has {per_tick_V.size} ticks, the run may take {n_max}")
     # the noise of every tick the run may take, as SensorReader draws it (one Generator, rows of 4, whole blocks)
     blocks = -(-n_max // SensorReader.BLOCK)
     noise = np.ascontiguousarray(sensors.generator().standard_normal((blocks * SensorReader.BLOCK, 4)))
     ticks = CTicks(noise.ctypes.data)
     keep: list[np.ndarray] = [noise]
+    if per_tick_V is not None:
+        keep.append(per_tick_V)
+        ticks.bus_voltage_V = per_tick_V.ctypes.data
     if faults is not None and faults.any():
         sink_raw = np.zeros(faults.n_ticks, np.int32)
         for k in np.nonzero(faults.sink_set)[0]:

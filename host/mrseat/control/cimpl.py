@@ -57,6 +57,7 @@ class MrsInputs(ctypes.Structure):
         ("stroke_m", ctypes.c_float),
         ("seat_accel_ms2", ctypes.c_float),
         ("coil_current_A", ctypes.c_float),
+        ("bus_voltage_V", ctypes.c_float),
         ("sink_rate_m_s", ctypes.c_float),
         ("vehicle_mass_kg", ctypes.c_float),
         ("fresh", ctypes.c_uint8),
@@ -240,6 +241,8 @@ def _declare(lib: ctypes.CDLL) -> None:
     lib.mrs_init.restype = None
     lib.mrs_step.argtypes = [ctypes.c_void_p, ctypes.POINTER(MrsInputs), ctypes.POINTER(MrsOutputs)]
     lib.mrs_step.restype = None
+    lib.mrs_flag_faults.argtypes = [ctypes.c_void_p, ctypes.c_uint16]
+    lib.mrs_flag_faults.restype = None
     lib.mrs_lut_valid.argtypes = [ctypes.POINTER(MrsLut)]
     lib.mrs_lut_valid.restype = ctypes.c_int
     lib.mrs_lut_current_A.argtypes = [ctypes.POINTER(MrsLut), ctypes.c_float, ctypes.c_float]
@@ -422,6 +425,8 @@ class CController:
         """One tick. inputs: a core.Inputs (or any object or mapping with the mrs_inputs_t field names)."""
         c_in = self._in
         if isinstance(inputs, Mapping):
+            if "bus_voltage_V" not in inputs:  # as core.Inputs: no default for what the supply reads
+                raise KeyError("CController.step: the inputs need bus_voltage_V (NaN = not available)")
             for name in _INPUT_NAMES:
                 setattr(c_in, name, inputs.get(name, 0))
         else:
@@ -429,6 +434,10 @@ class CController:
                 setattr(c_in, name, getattr(inputs, name))
         self._lib.mrs_step(self._state, self._in_p, self._out_p)
         return self.outputs()
+
+    def flag_faults(self, bits: int) -> None:
+        """mrs_flag_faults: latch fault bits the port sets (MRS_FAULT_STORE, MRS_FAULT_RESET)."""
+        self._lib.mrs_flag_faults(self._state, int(bits) & 0xFFFF)
 
     def outputs(self) -> core.Outputs:
         """The outputs of the last step, as the mirror's Outputs (float32 and int fields)."""

@@ -65,6 +65,11 @@ class CNode:
         count = int(self._lib.mrs_node_step(self._node, self._out, min(int(max_out), MAX_OUT)))
         return [(int(f.id), bytes(f.data[: f.len])) for f in self._out[:count]]
 
+    def flag_faults(self, bits: int) -> None:
+        """mrs_flag_faults(&node->core, bits): the port's STORE / RESET bits after init. core is the first member
+        of mrs_node_t, so the node's address is the core's (C99 6.7.2.1: no padding before the first member)."""
+        self._lib.mrs_flag_faults(self._node, int(bits) & 0xFFFF)
+
     def stats(self) -> dict[str, int]:
         """mrs_node_stats: rx_frames, rx_crc_errors, rx_bad_length, rx_ignored, rx_lost, steps, tx_command,
         tx_status."""

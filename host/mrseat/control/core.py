@@ -9,7 +9,7 @@ should be able to read this file and mrs_core.c side by side.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any, Sequence
 
 import numpy as np
@@ -53,10 +53,16 @@ FAULT_STALE = 0x0040
 FAULT_STALE_AUX = 0x0080
 FAULT_FROZEN = 0x0100
 FAULT_VEHICLE = 0x0200
-FAULTS_CRITICAL = 0xFFFF & ~FAULT_VEHICLE
+FAULT_COIL_OPEN = 0x0400
+FAULT_OVERCURRENT = 0x0800
+FAULT_SUPPLY = 0x1000
+FAULT_STORE = 0x2000
+FAULT_RESET = 0x4000
+FAULTS_CRITICAL = 0xFFFF & ~(FAULT_VEHICLE | FAULT_SUPPLY | FAULT_STORE | FAULT_RESET)
 FAULT_BITS = {"PARAM": FAULT_PARAM, "LUT": FAULT_LUT, "LOAD": FAULT_LOAD, "STROKE": FAULT_STROKE,
               "ACCEL": FAULT_ACCEL, "CURRENT": FAULT_CURRENT, "STALE": FAULT_STALE, "STALE_AUX": FAULT_STALE_AUX,
-              "FROZEN": FAULT_FROZEN, "VEHICLE": FAULT_VEHICLE}
+              "FROZEN": FAULT_FROZEN, "VEHICLE": FAULT_VEHICLE, "COIL_OPEN": FAULT_COIL_OPEN,
+              "OVERCURRENT": FAULT_OVERCURRENT, "SUPPLY": FAULT_SUPPLY, "STORE": FAULT_STORE, "RESET": FAULT_RESET}
 
 
 def fault_names(bits: int) -> list[str]:
@@ -89,7 +95,8 @@ _VEH_MASS_MAX = F32(500.0)
 _U16_MAX = 0xFFFF
 _U8_MAX = 0xFF
 
-INPUT_F32_FIELDS = ("load_N", "stroke_m", "seat_accel_ms2", "coil_current_A", "sink_rate_m_s", "vehicle_mass_kg")
+INPUT_F32_FIELDS = ("load_N", "stroke_m", "seat_accel_ms2", "coil_current_A", "sink_rate_m_s", "vehicle_mass_kg",
+                    "bus_voltage_V")
 
 
 Real32 = Any  # a float32 field: any real number on construction, np.float32 after __post_init__
@@ -98,7 +105,10 @@ Real32 = Any  # a float32 field: any real number on construction, np.float32 aft
 @dataclass
 class Inputs:
     """mrs_inputs_t. Floats are converted to float32, fresh and vehicle_flags to uint8 (so a field is given as any
-    real number and read as np.float32: typed Real32, whose reads are float32 at run time)."""
+    real number and read as np.float32: typed Real32, whose reads are float32 at run time).
+
+    bus_voltage_V (after coil_current_A in the C struct) comes last here and has no default: a caller that does not
+    say what the supply reads fails at construction (pass it by keyword; NaN = not available)."""
 
     load_N: Real32 = _0
     stroke_m: Real32 = _0
@@ -108,6 +118,7 @@ class Inputs:
     vehicle_mass_kg: Real32 = _0
     fresh: int = 0
     vehicle_flags: int = 0
+    bus_voltage_V: Real32 = field(kw_only=True)  # measured H-bridge supply (SENSORS_AUX); NaN = not available
 
     def __post_init__(self):
         for name in INPUT_F32_FIELDS:
@@ -169,6 +180,10 @@ class State:
     # current loop
     current_cmd_A: np.float32 = _0
     current_integral: np.float32 = _0
+    prev_duty: np.float32 = _0  # the duty of the last tick: what drove the coil since the last reading
+    vbus_use_V: np.float32 = _0  # the last valid measured bus voltage, else CUR_VBUS_V
+    i_reach_A: np.float32 = _0  # min(CUR_MAX_A, vbus_use_V / CUR_R_OHM): the current the supply can reach
+    open_count: int = 0  # consecutive fresh readings below FS_OPEN_A under a drive of >= 4 FS_OPEN_A
     # supervision
     sensors_age: int = 0
     aux_age: int = 0
@@ -245,6 +260,8 @@ def init(params: Params, params_crc: int, lut: Lut | None, metadata: Sequence[An
         s.faults |= FAULT_LUT
     s.dt_s = _1 / s.p.ctl_rate_hz
     s.scheme = s.p.ctl_scheme
+    s.vbus_use_V = s.p.cur_vbus_v
+    s.i_reach_A = s.p.cur_max_a
     if s.faults != 0:
         s.mode = MODE_FAULT
     return s
@@ -267,8 +284,19 @@ def supervise(s: State, inp: Inputs) -> None:
             s.faults |= FAULT_STROKE
         if not is_finite(inp.seat_accel_ms2) or abs(inp.seat_accel_ms2) > p.sns_acc_max_ms2:
             s.faults |= FAULT_ACCEL
-    if (inp.fresh & FRESH_AUX) and (not is_finite(inp.coil_current_A) or abs(inp.coil_current_A) > p.sns_cur_max_a):
-        s.faults |= FAULT_CURRENT
+    if inp.fresh & FRESH_AUX:
+        v = inp.bus_voltage_V
+        if not is_finite(inp.coil_current_A) or abs(inp.coil_current_A) > p.sns_cur_max_a:
+            s.faults |= FAULT_CURRENT
+        # a short (coil, lead or bridge) reads high: also beyond the sensor's range, where CURRENT is set too
+        if is_finite(inp.coil_current_A) and abs(inp.coil_current_A) > p.fs_oc_a:
+            s.faults |= FAULT_OVERCURRENT
+        if is_finite(v) and v >= _0 and v <= p.sns_vbus_max_v:
+            s.vbus_use_V = v
+            if v < p.fs_vbus_low * p.cur_vbus_v:
+                s.faults |= FAULT_SUPPLY
+        else:
+            s.faults |= FAULT_SUPPLY  # no usable reading: the last valid one (or CUR_VBUS_V) stands
     if inp.fresh & FRESH_VEHICLE:
         sink = (inp.vehicle_flags & VEH_SINK_VALID) != 0
         mass = (inp.vehicle_flags & VEH_MASS_VALID) != 0
@@ -356,6 +384,21 @@ def latch_impact(s: State) -> None:
     s.settle_ref_m = s.stroke_ok_m
 
 
+def watch_coil(s: State) -> None:
+    """Open coil: on each fresh, valid current reading, the drive of the last tick (its duty on the bus voltage,
+    over the coil resistance) would have pushed >= 4 FS_OPEN_A while the reading stays below FS_OPEN_A. A healthy
+    coil driven so passes FS_OPEN_A within L/R ln(4/3) (2.4 ms); FS_OPEN_TICKS such readings in a row cannot be
+    one."""
+    p = s.p
+    drive_A = s.prev_duty * s.vbus_use_V / p.cur_r_ohm
+    if drive_A >= _4 * p.fs_open_a and abs(s.current_ok_A) < p.fs_open_a:
+        s.open_count = age_step(s.open_count)
+        if s.open_count >= p.fs_open_ticks:
+            s.faults |= FAULT_COIL_OPEN
+    else:
+        s.open_count = 0
+
+
 def advance_mode(s: State, inp: Inputs, sensors_ok: bool) -> None:
     p = s.p
     if (s.faults & FAULTS_CRITICAL) != 0:
@@ -390,7 +433,7 @@ def force_feedback_A(s: State, target_N, out: Outputs) -> np.float32:
     pre = current_for_yield_A(p, yield_ff)
     error_kN = (target_N - s.load_ok_N) * _MILLI
     raw = pre + p.ff_g1 * error_kN + p.ff_g2 * s.integral_kN_s
-    current = clampf(raw, _0, p.cur_max_a)
+    current = clampf(raw, _0, s.i_reach_A)
     if raw == current or (raw > current and error_kN < _0) or (raw < current and error_kN > _0):
         s.integral_kN_s = s.integral_kN_s + error_kN * s.dt_s
     out.force_target_N = target_N
@@ -401,9 +444,9 @@ def force_feedback_A(s: State, target_N, out: Outputs) -> np.float32:
 def closed_loop_ttc_A(s: State, out: Outputs) -> np.float32:
     """Closed-loop TTC: the constant yield force that stops the seat, moving at the measured rate, in
     the stroke that is left (mean viscous force a v^2/2 + 2 b v/3) and the accumulator pre-charge,
-    rate limited."""
+    rate limited; at most the yield of the current the supply can reach."""
     p = s.p
-    max_yield = yield_force_N(p, p.cur_max_a)
+    max_yield = yield_force_N(p, s.i_reach_A)
     left = p.ctl_stroke_m - s.stroke_ok_m
     v = s.rate_m_s
     if left < p.ttc_min_left_m:
@@ -459,6 +502,9 @@ def scheme_current_A(s: State, out: Outputs) -> np.float32:
         target = (_0_5 * m * s.v0_m_s * s.v0_m_s + m * G_MS2 * p.ctl_stroke_m) / p.ctl_stroke_m
         return force_feedback_A(s, target, out)
     if s.scheme == SCHEME_TTC:
+        if (s.faults & FAULT_SUPPLY) != 0:
+            # the table's current may be out of reach: re-plan on the measured stroke with what is left
+            return closed_loop_ttc_A(s, out)
         current = lut_current_A(_table(s), s.v0_m_s, s.mass_kg)
         out.yield_cmd_N = yield_force_N(p, current)
         return current
@@ -468,13 +514,16 @@ def scheme_current_A(s: State, out: Outputs) -> np.float32:
 
 
 def current_loop_duty(s: State, target_A) -> np.float32:
-    """Coil current loop: slew-limited command, feedforward R I / V_bus plus PI on the current error;
-    open loop on the feedforward alone when the current sensor cannot be trusted."""
+    """Coil current loop: slew-limited command up to the reachable current, feedforward R I / V_bus on the
+    measured bus voltage plus PI on the current error; open loop on the feedforward alone when the current
+    sensor cannot be trusted."""
     p = s.p
     step = p.cur_slew_a_s * s.dt_s
-    target = clampf(target_A, _0, p.cur_max_a)
+    target = clampf(target_A, _0, s.i_reach_A)
+    feedforward = _0  # a dead bus (0 V) moves no current whatever the duty
     s.current_cmd_A = s.current_cmd_A + clampf(target - s.current_cmd_A, -step, step)
-    feedforward = p.cur_r_ohm * s.current_cmd_A / p.cur_vbus_v
+    if s.vbus_use_V > _0:
+        feedforward = p.cur_r_ohm * s.current_cmd_A / s.vbus_use_V
     if (s.faults & (FAULT_CURRENT | FAULT_STALE_AUX)) == 0:
         error = s.current_cmd_A - s.current_ok_A
         raw = feedforward + p.cur_kp * error + p.cur_ki * s.current_integral
@@ -485,11 +534,19 @@ def current_loop_duty(s: State, target_A) -> np.float32:
     return clampf(feedforward, -_1, _1)
 
 
+def flag_faults(s: State, bits: int) -> None:
+    """mrs_flag_faults: latch fault bits the port detects outside the core (STORE, RESET after init); a critical
+    bit puts the core in FAULT at the next step."""
+    s.faults = (s.faults | int(bits)) & _U16_MAX
+
+
 def step(s: State, inp: Inputs) -> Outputs:
     """mrs_step: one control tick."""
     out = Outputs()
     with np.errstate(all="ignore"):  # inf - inf, overflow: IEEE results as in C, without warnings
         supervise(s, inp)
+        reach_A = s.vbus_use_V / s.p.cur_r_ohm
+        s.i_reach_A = reach_A if reach_A < s.p.cur_max_a else s.p.cur_max_a
         sensors_ok = ((inp.fresh & FRESH_SENSORS) != 0
                       and (s.faults & (FAULT_LOAD | FAULT_STROKE | FAULT_ACCEL)) == 0)
         if sensors_ok:
@@ -499,11 +556,18 @@ def step(s: State, inp: Inputs) -> Outputs:
             estimate(s, inp)
         if (inp.fresh & FRESH_AUX) != 0 and (s.faults & FAULT_CURRENT) == 0:
             s.current_ok_A = inp.coil_current_A
+            watch_coil(s)
         advance_mode(s, inp, sensors_ok)
         out.force_target_N = _0
         out.yield_cmd_N = _0
-        target_A = scheme_current_A(s, out)
-        out.duty = current_loop_duty(s, target_A)
+        if (s.faults & (FAULT_COIL_OPEN | FAULT_OVERCURRENT)) != 0:
+            # the driver's safe state: H-bridge off (an open coil takes no current, a short must get none)
+            s.current_cmd_A = _0
+            s.current_integral = _0
+            out.duty = _0
+        else:
+            out.duty = current_loop_duty(s, scheme_current_A(s, out))
+        s.prev_duty = out.duty
     out.current_cmd_A = s.current_cmd_A
     out.v0_est_m_s = s.v0_m_s
     out.mass_est_kg = s.mass_kg

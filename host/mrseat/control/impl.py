@@ -36,6 +36,10 @@ class PythonController:
     def step(self, inputs: core.Inputs) -> core.Outputs:
         return core.step(self.state, inputs)
 
+    def flag_faults(self, bits: int) -> None:
+        """core.flag_faults (mrs_flag_faults): the port's STORE / RESET bits."""
+        core.flag_faults(self.state, bits)
+
 
 def make_controller(impl: str, params: Params, lut: Lut, config: Path | None = None):
     if impl == "python":

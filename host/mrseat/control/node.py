@@ -29,7 +29,7 @@ class Node:
         metadata = load_metadata(config)
         self.core = core.init(params, params_crc(params, metadata) if crc is None else crc, lut, metadata)
         self.messages = canmsg.message_set(config)
-        self.inputs = core.Inputs()
+        self.inputs = core.Inputs(bus_voltage_V=0.0)  # the C node's memset: 0 until the first SENSORS_AUX
         self.fresh = 0
         self.duty = np.float32(0.0)
         self.last_counter: dict[int, int] = {}
@@ -66,7 +66,8 @@ class Node:
             inp.load_N, inp.stroke_m, inp.seat_accel_ms2 = v["load_N"], v["stroke_m"], v["seat_accel_ms2"]
             self.fresh |= core.FRESH_SENSORS
         elif frame_id == SENSORS_AUX:
-            inp.coil_current_A = self._decode("SENSORS_AUX", data)["coil_current_A"]
+            v = self._decode("SENSORS_AUX", data)
+            inp.coil_current_A, inp.bus_voltage_V = v["coil_current_A"], v["bus_voltage_V"]
             self.fresh |= core.FRESH_AUX
         elif frame_id == VEHICLE:
             v = self._decode("VEHICLE", data)
@@ -99,6 +100,10 @@ class Node:
         frames.append((COMMAND, self.messages["COMMAND"].pack(raw, self._next(COMMAND))))
         self.counts["tx_command"] += 1
         return frames
+
+    def flag_faults(self, bits: int) -> None:
+        """mrs_flag_faults(&node.core, bits): the port's STORE / RESET bits after init."""
+        core.flag_faults(self.core, bits)
 
     def stats(self) -> dict[str, int]:
         return dict(self.counts)

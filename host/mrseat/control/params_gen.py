@@ -95,6 +95,14 @@ META: tuple[Param, ...] = (
           "while STROKING, a load or stroke value repeated bit-for-bit this many ticks is frozen"),
     Param("FS_MOVING_N", "f32", 2000.0, 100.0, 50000.0, "N",
           "a stroke value repeated FS_FROZEN_TICKS while the load exceeds MR_PRELOAD_N by this much is frozen"),
+    Param("FS_OC_A", "f32", 6.5, 1.0, 20.0, "A",
+          "over-current: a fresh, finite coil-current reading with |I| above this latches OVERCURRENT (coil or lead short, H-bridge fault); the H-bridge is then switched off"),
+    Param("FS_OPEN_A", "f32", 0.2, 0.01, 5.0, "A",
+          "open coil: the current reading stays below this while the drive (duty x bus voltage / CUR_R_OHM) would push at least 4 x this"),
+    Param("FS_OPEN_TICKS", "u16", 10, 1, 10000, "ticks",
+          "open coil after this many consecutive such ticks (COIL_OPEN, H-bridge off). A healthy coil (tau = L/R = 0.1 H / 12 ohm = 8.3 ms) driven at >= 4 FS_OPEN_A from 0 A passes FS_OPEN_A within tau ln(4/3) = 2.4 ms = 4.8 ticks at 2 kHz; 10 ticks is twice that"),
+    Param("FS_VBUS_LOW", "f32", 0.85, 0.1, 1.0, "",
+          "supply low: a bus voltage below this share of CUR_VBUS_V latches SUPPLY (not critical: the schemes re-plan with the current the supply can reach)"),
     Param("SNS_LOAD_MAX_N", "f32", 60000.0, 1000.0, 200000.0, "N",
           "load cell range: |load| above this is out of range"),
     Param("SNS_STROKE_MAX_M", "f32", 0.3, 0.01, 2.0, "m",
@@ -103,6 +111,8 @@ META: tuple[Param, ...] = (
           "accelerometer range"),
     Param("SNS_CUR_MAX_A", "f32", 8.0, 1.0, 20.0, "A",
           "coil current sensor range"),
+    Param("SNS_VBUS_MAX_V", "f32", 150.0, 1.0, 200.0, "V",
+          "bus-voltage sense range: a reading outside [0, this] (or not available) latches SUPPLY and CUR_VBUS_V is assumed"),
     Param("VEH_SINK_MAX_MS", "f32", 20.0, 1.0, 50.0, "m/s",
           "a VEHICLE sink rate outside [0, this] is out of range"),
     Param("VEH_TIMEOUT", "u16", 100, 1, 60000, "ticks",
@@ -151,10 +161,15 @@ FIELDS: tuple[tuple[str, str], ...] = (
     ("fs_stale_ticks", "u16"),
     ("fs_frozen_ticks", "u16"),
     ("fs_moving_n", "f32"),
+    ("fs_oc_a", "f32"),
+    ("fs_open_a", "f32"),
+    ("fs_open_ticks", "u16"),
+    ("fs_vbus_low", "f32"),
     ("sns_load_max_n", "f32"),
     ("sns_stroke_max_m", "f32"),
     ("sns_acc_max_ms2", "f32"),
     ("sns_cur_max_a", "f32"),
+    ("sns_vbus_max_v", "f32"),
     ("veh_sink_max_ms", "f32"),
     ("veh_timeout", "u16"),
 )
@@ -204,9 +219,14 @@ class ParamsFields:
     fs_stale_ticks: int  # ticks
     fs_frozen_ticks: int  # ticks
     fs_moving_n: np.float32  # N
+    fs_oc_a: np.float32  # A
+    fs_open_a: np.float32  # A
+    fs_open_ticks: int  # ticks
+    fs_vbus_low: np.float32
     sns_load_max_n: np.float32  # N
     sns_stroke_max_m: np.float32  # m
     sns_acc_max_ms2: np.float32  # m/s2
     sns_cur_max_a: np.float32  # A
+    sns_vbus_max_v: np.float32  # V
     veh_sink_max_ms: np.float32  # m/s
     veh_timeout: int  # ticks

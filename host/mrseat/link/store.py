@@ -38,8 +38,8 @@ from typing import Any
 
 import numpy as np
 
-from ..control.lut import MAX_M, MAX_V, Lut
-from ..control.params import ParamMeta, Params, crc32, defaults_from, load_metadata, params_crc
+from ..control.lut import MAX_M, MAX_V, Lut, lut_valid
+from ..control.params import ParamMeta, Params, check as params_check, crc32, defaults_from, load_metadata, params_crc
 
 SECTOR_ADDR = 0x080E0000  # MRS_STORE_SECTOR_ADDR: STM32F405 flash sector 11
 SECTOR_SIZE = 0x20000  # MRS_STORE_SECTOR_SIZE: 128 KB
@@ -50,7 +50,9 @@ ERASED = 0xFF  # the value of an erased flash byte
 
 # mrs_store_status_t, in its order (the value of a status is its index).
 STATUS_NAMES: tuple[str, ...] = ("OK", "EMPTY", "BAD_MAGIC", "BAD_VERSION", "BAD_SIZE", "BAD_TABLE", "BAD_CRC",
-                                 "BAD_VALUE", "BAD_ARG")
+                                 "BAD_VALUE", "BAD_ARG", "BAD_RANGE", "BAD_PARAMS_CRC", "BAD_LUT")
+# What a port flags with FAULT_STORE: every status but OK and EMPTY (a fresh board runs on its defaults).
+REFUSED = tuple(name for name in STATUS_NAMES if name not in ("OK", "EMPTY"))
 STATUS = {name: code for code, name in enumerate(STATUS_NAMES)}
 
 _INT_MAX = {"u8": 255.0, "u16": 65535.0}
@@ -68,14 +70,20 @@ class StoreError(ValueError):
 
 @dataclass(frozen=True)
 class StoreLoad:
-    """What mrs_store_load gives: the status name, the parameter set, the CRC it is to be checked against, and
-    the lookup table. For every status but OK these are the defaults, their CRC (inverted unless EMPTY, so that
-    mrs_init faults) and the generated table."""
+    """What mrs_store_load_why gives: the status name, the parameter set, the CRC it is to be checked against,
+    the lookup table, and bad_param (1 + the table index of a refused parameter, else 0). For every status but
+    OK these are the defaults, their CRC and the generated table (never a part of the image): mrs_init runs on
+    them without a fault, and the port flags FAULT_STORE for the statuses of REFUSED."""
 
     status: str
     params: Params
     params_crc: int
     lut: Lut
+    bad_param: int = 0
+
+    @property
+    def refused(self) -> bool:
+        return self.status in REFUSED
 
     @property
     def ok(self) -> bool:
@@ -139,8 +147,9 @@ def store_image(params: Params, lut: Lut, config: str | Path | None = None) -> b
     """The store image (content only, no padding; see pad) of a parameter set and a lookup table.
 
     params_crc is computed (mrseat.control.params.params_crc in table order); the lut's crc is written as it
-    is (Lut.build computes it; a Lut carrying a wrong one yields an image mrs_init faults on, with
-    MRS_FAULT_LUT). Ranges are not checked (mrs_init does, and faults). What the reader would refuse raises
+    is (Lut.build computes it; a Lut carrying a wrong one yields an image the reader refuses as BAD_LUT).
+    Ranges are not checked (the reader refuses them as BAD_RANGE: a fault-injection test can write one).
+    What the format cannot hold raises
     ValueError instead of being written: a non-finite value, a table axis out of 2..32 points, fewer
     entries than n_v * n_m, or a table parameter that is not a field of Params."""
     metadata = _metadata(config)
@@ -191,81 +200,113 @@ def _u32(data: bytes, off: int) -> int:
 
 def _check(data: bytes, metadata: Sequence[ParamMeta]) -> tuple[str, dict[str, Any] | None, int, Lut | None]:
     """The checks of mrs_store_load in its order: (status, values, stored params_crc, lut)."""
+    status, values, stored_crc, lut, _ = _check_why(data, metadata)
+    return status, values, stored_crc, lut
+
+
+def _check_why(data: bytes, metadata: Sequence[ParamMeta]
+               ) -> tuple[str, dict[str, Any] | None, int, Lut | None, int]:
+    """mrs_store_load_why: (status, values, stored params_crc, lut, bad_param); values and lut None unless OK."""
+    status, values, stored_crc, lut, bad = _parse(data, metadata)
+    if status != "OK":
+        return status, None, 0, None, bad
+    assert values is not None and lut is not None
+    # what mrs_init would fault on refuses the whole image (mrs_store.c, in its order)
+    params = defaults_from(metadata).replace(**{name.lower(): v for name, v in values.items()})
+    bad = params_check(params, metadata)
+    if bad:
+        return "BAD_RANGE", None, 0, None, bad
+    if stored_crc != params_crc(params, metadata):
+        return "BAD_PARAMS_CRC", None, 0, None, 0
+    if not lut_valid(lut):
+        return "BAD_LUT", None, 0, None, 0
+    return "OK", values, stored_crc, lut, 0
+
+
+def _parse(data: bytes, metadata: Sequence[ParamMeta]) -> tuple[str, dict[str, Any] | None, int, Lut | None, int]:
+    """The format checks of mrs_store_load_why, up to the values: (status, values, stored params_crc, lut,
+    bad_param)."""
     size = len(data)
     if size < 4:
-        return "BAD_SIZE", None, 0, None
+        return "BAD_SIZE", None, 0, None, 0
     if data[:4] == bytes([ERASED]) * 4:
-        return "EMPTY", None, 0, None
+        return "EMPTY", None, 0, None, 0
     if data[:4] != MAGIC:
-        return "BAD_MAGIC", None, 0, None
+        return "BAD_MAGIC", None, 0, None, 0
     if size < 6:
-        return "BAD_SIZE", None, 0, None
+        return "BAD_SIZE", None, 0, None, 0
     if _u16(data, 4) != VERSION:
-        return "BAD_VERSION", None, 0, None
+        return "BAD_VERSION", None, 0, None, 0
     if size < 8:
-        return "BAD_SIZE", None, 0, None
+        return "BAD_SIZE", None, 0, None, 0
     n_params = _u16(data, 6)
     if n_params != len(metadata):
-        return "BAD_SIZE", None, 0, None
+        return "BAD_SIZE", None, 0, None, 0
     off_dims = HEADER_SIZE + 4 * n_params + 4
     if size < off_dims + 4:
-        return "BAD_SIZE", None, 0, None
+        return "BAD_SIZE", None, 0, None, 0
     n_v, n_m = _u16(data, off_dims), _u16(data, off_dims + 2)
     if not (2 <= n_v <= MAX_V and 2 <= n_m <= MAX_M):
-        return "BAD_SIZE", None, 0, None
+        return "BAD_SIZE", None, 0, None, 0
     n = n_v * n_m
     off_axes = off_dims + 4
     off_currents = off_axes + 16
     off_lut_crc = off_currents + 4 * n
     off_image_crc = off_lut_crc + 4
     if size < off_image_crc + 4:
-        return "BAD_SIZE", None, 0, None
+        return "BAD_SIZE", None, 0, None, 0
     if crc32(data[:off_image_crc]) != _u32(data, off_image_crc):
-        return "BAD_CRC", None, 0, None
+        return "BAD_CRC", None, 0, None, 0
     if _u32(data, 8) != table_crc(metadata):
-        return "BAD_TABLE", None, 0, None
+        return "BAD_TABLE", None, 0, None, 0
     values: dict[str, Any] = {}
     for index, row in enumerate(metadata):
         if row.type not in _TYPES:
-            return "BAD_TABLE", None, 0, None
+            return "BAD_TABLE", None, 0, None, 0
         bits = _u32(data, HEADER_SIZE + 4 * index)
         if not _finite_bits(bits):
-            return "BAD_VALUE", None, 0, None
+            return "BAD_VALUE", None, 0, None, index + 1
         value = float(struct.unpack("<f", struct.pack("<I", bits))[0])
         if row.type == "f32":
             values[row.name] = np.float32(value)
             continue
         if not (0.0 <= value <= _INT_MAX[row.type]) or not value.is_integer():
-            return "BAD_VALUE", None, 0, None
+            return "BAD_VALUE", None, 0, None, index + 1
         values[row.name] = int(value)
     floats = []
     for k in range(4 + n):
         bits = _u32(data, off_axes + 4 * k)
         if not _finite_bits(bits):
-            return "BAD_VALUE", None, 0, None
+            return "BAD_VALUE", None, 0, None, 0
         floats.append(bits)
     as_f32 = np.array(floats, dtype="<u4").view("<f4").astype(np.float32)
     lut = Lut(n_v, n_m, as_f32[0], as_f32[1], as_f32[2], as_f32[3], as_f32[4:], _u32(data, off_lut_crc))
-    return "OK", values, _u32(data, HEADER_SIZE + 4 * n_params), lut
+    return "OK", values, _u32(data, HEADER_SIZE + 4 * n_params), lut, 0
 
 
 def load_store_image(data: bytes | bytearray | memoryview | None, config: str | Path | None = None) -> StoreLoad:
-    """mrs_store_load: never raises on a bad image; the status says what was wrong and the outputs are the
+    """mrs_store_load_why: never raises on a bad image; the status says what was wrong and the outputs are the
     firmware's fallback (see StoreLoad). data None is BAD_ARG (the C's NULL image)."""
     metadata = _metadata(config)
     defaults = defaults_from(metadata)
     if data is None:
-        status, values, stored_crc, lut = "BAD_ARG", None, 0, None
+        status, values, stored_crc, lut, bad = "BAD_ARG", None, 0, None, 0
     else:
-        status, values, stored_crc, lut = _check(bytes(data), metadata)
+        status, values, stored_crc, lut, bad = _check_why(bytes(data), metadata)
     if status == "OK":
         assert values is not None and lut is not None
         return StoreLoad(status, defaults.replace(**{name.lower(): v for name, v in values.items()}), stored_crc,
                          lut)
-    crc = params_crc(defaults, metadata)
-    if status != "EMPTY":
-        crc ^= 0xFFFFFFFF
-    return StoreLoad(status, defaults, crc, _default_lut(config))
+    return StoreLoad(status, defaults, params_crc(defaults, metadata), _default_lut(config), bad)
+
+
+def reason(status: str, bad_param: int = 0, config: str | Path | None = None) -> str:
+    """mrs_store_reason: the status name, and the refused parameter's name when there is one ("BAD_RANGE FF_G1")."""
+    if bad_param:
+        metadata = _metadata(config)
+        if 1 <= bad_param <= len(metadata):
+            return f"{status} {metadata[bad_param - 1].name}"
+    return status
 
 
 def read_store_image(data: bytes | bytearray | memoryview, config: str | Path | None = None
@@ -275,9 +316,9 @@ def read_store_image(data: bytes | bytearray | memoryview, config: str | Path | 
     if data is None:
         raise StoreError("BAD_ARG", "no image")
     metadata = _metadata(config)
-    status, values, stored_crc, lut = _check(bytes(data), metadata)
+    status, values, stored_crc, lut, bad = _check_why(bytes(data), metadata)
     if status != "OK":
-        raise StoreError(status)
+        raise StoreError(status, reason(status, bad, config) if bad else "")
     assert values is not None and lut is not None
     params = defaults_from(metadata).replace(**{name.lower(): v for name, v in values.items()})
     return params, stored_crc, lut

@@ -244,7 +244,7 @@ typedef enum MRSEAT_MODE
    MRSEAT_MODE_ARMED=1, /* Armed, waiting for an impact. | */
    MRSEAT_MODE_STROKING=2, /* Impact: the absorber strokes under control. | */
    MRSEAT_MODE_SETTLED=3, /* The stroke has stopped. | */
-   MRSEAT_MODE_FAULT=4, /* A critical fault: the fallback current is commanded. | */
+   MRSEAT_MODE_FAULT=4, /* A critical fault: the fallback current is commanded (the H-bridge is off after COIL_OPEN or OVERCURRENT). | */
    MRSEAT_MODE_ENUM_END=5, /*  | */
 } MRSEAT_MODE;
 #endif
@@ -292,7 +292,12 @@ typedef enum MRSEAT_FAULT
    MRSEAT_FAULT_STALE_AUX=128, /* SENSORS_AUX not refreshed. | */
    MRSEAT_FAULT_FROZEN=256, /* Load, or stroke under load, frozen while stroking. | */
    MRSEAT_FAULT_VEHICLE=512, /* VEHICLE message out of range (its data is ignored). | */
-   MRSEAT_FAULT_ENUM_END=513, /*  | */
+   MRSEAT_FAULT_COIL_OPEN=1024, /* The coil current does not follow the drive (open coil or lead): H-bridge off. | */
+   MRSEAT_FAULT_OVERCURRENT=2048, /* Coil current above FS_OC_A (a short of the coil, its leads or the bridge): H-bridge off. | */
+   MRSEAT_FAULT_SUPPLY=4096, /* Bus voltage low or not measured: the controller re-plans with the current it can reach (not critical). | */
+   MRSEAT_FAULT_STORE=8192, /* The parameter store was refused at boot: running on the compiled-in defaults (not critical). | */
+   MRSEAT_FAULT_RESET=16384, /* Started after a watchdog or brown-out reset (not critical). | */
+   MRSEAT_FAULT_ENUM_END=16385, /*  | */
 } MRSEAT_FAULT;
 #endif
 
