@@ -280,6 +280,12 @@ static void estimate(mrs_state_t *s, const mrs_inputs_t *in)
     }
 }
 
+/* The table's current for the latched drop, scaled by TTC_SCALE (x 1.0f is exact: the table as it is). */
+static float table_current_A(const mrs_state_t *s)
+{
+    return mrs_lut_current_A(s->lut, s->v0_m_s, s->mass_kg) * s->p.ttc_scale;
+}
+
 /* The drop velocity and mass are latched at impact. */
 static void latch_impact(mrs_state_t *s)
 {
@@ -308,7 +314,7 @@ static void latch_impact(mrs_state_t *s)
     }
     s->integral_kN_s = 0.0f;
     s->mass_meas_kg = s->mass_kg;
-    s->ttc_yield_N = yield_force_N(p, mrs_lut_current_A(s->lut, s->v0_m_s, s->mass_kg));
+    s->ttc_yield_N = yield_force_N(p, table_current_A(s));
     s->settle_count = 0u;
     s->settle_ref_m = s->stroke_ok_m;
 }
@@ -430,7 +436,7 @@ static float closed_loop_ttc_A(mrs_state_t *s, mrs_outputs_t *out)
 static float fallback_A(const mrs_state_t *s)
 {
     if (s->p.fs_mode == 1u && s->v0_source != (uint8_t)MRS_V0_NONE && (s->faults & MRS_FAULT_LUT) == 0u) {
-        return mrs_lut_current_A(s->lut, s->v0_m_s, s->mass_kg);
+        return table_current_A(s);
     }
     return s->p.fs_fallback_a;
 }
@@ -465,7 +471,7 @@ static float scheme_current_A(mrs_state_t *s, mrs_outputs_t *out)
             /* the table's current may be out of reach: re-plan on the measured stroke with what is left */
             return closed_loop_ttc_A(s, out);
         }
-        current = mrs_lut_current_A(s->lut, s->v0_m_s, s->mass_kg);
+        current = table_current_A(s);
         out->yield_cmd_N = yield_force_N(p, current);
         return current;
     }

@@ -10,7 +10,7 @@
 
 #include <stdint.h>
 
-#define MRS_GEN_PARAM_COUNT 51u
+#define MRS_GEN_PARAM_COUNT 52u
 #define MRS_GEN_PARAM_NAME_MAX 16u
 
 typedef struct {
@@ -41,6 +41,7 @@ typedef struct {
     float ttc_rate_n_s; /* N/s */
     uint8_t ttc_mass_meas;
     float ttc_min_left_m; /* m */
+    float ttc_scale;
     float cur_kp; /* 1/A */
     float cur_ki; /* 1/(A s) */
     float cur_max_a; /* A */

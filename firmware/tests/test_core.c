@@ -1252,6 +1252,40 @@ static void test_supply_replans_ttc_on_the_closed_loop_law(void)
     }
 }
 
+/* TTC_SCALE scales the table's current wherever the table is read: the same drop commands scale x the table's
+ * current while stroking (within the float32 rounding of the product), exactly the table at 1. */
+static void test_ttc_scale_scales_the_table_current(void)
+{
+    const float scales[3] = {1.0f, 1.2f, 0.8f};
+    float base_A = 0.0f;
+    int i;
+    for (i = 0; i < 3; i++) {
+        mrs_params_t p = defaults();
+        mrs_state_t s;
+        mrs_outputs_t out;
+        mrs_inputs_t in = rest_input();
+        drop_t d = {6.0f, 0.0f, 10.0f * MRS_G_MS2, 0, 0};
+        int k;
+        p.ctl_scheme = (uint8_t)MRS_SCHEME_TTC;
+        p.cur_slew_a_s = 1e5f; /* its maximum: the command reaches the target in one tick (50 A per tick) */
+        p.ttc_scale = scales[i];
+        init_with(&s, &p, &MRS_LUT);
+        step_n(&s, &in, &out, 5);
+        for (k = 0; k < 40; k++) {
+            in = stroking_input(&d, &out);
+            mrs_step(&s, &in, &out);
+        }
+        CHECK_EQ_U(out.faults, 0u);
+        CHECK_EQ_U(out.mode, MRS_MODE_STROKING);
+        if (i == 0) {
+            base_A = mrs_lut_current_A(&MRS_LUT, s.v0_m_s, s.mass_kg);
+            CHECK(out.current_cmd_A == base_A);
+        } else {
+            CHECK(out.current_cmd_A == base_A * scales[i]);
+        }
+    }
+}
+
 /* The port's STORE and RESET bits are reported and change nothing else: the device arms, strokes and settles
  * exactly as without them. A critical bit flagged by the port puts it in FAULT at the next step. */
 static void test_port_bits_do_not_change_the_mode(void)
@@ -1330,6 +1364,7 @@ int main(void)
     RUN(test_supply_low_nan_and_range);
     RUN(test_feedforward_and_reach_follow_the_bus);
     RUN(test_supply_replans_ttc_on_the_closed_loop_law);
+    RUN(test_ttc_scale_scales_the_table_current);
     RUN(test_port_bits_do_not_change_the_mode);
     return mrs_test_summary();
 }

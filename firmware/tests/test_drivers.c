@@ -269,6 +269,19 @@ static void test_adc(void)
     CHECK_NEAR(mrs_adc_coil_current_A(2048u), 0.0, 0.01);
     CHECK_NEAR(mrs_adc_coil_current_A(0u), -8.25, 1e-5);
     CHECK_NEAR(mrs_adc_coil_current_A(4095u), 8.25, 1e-5);
+    CHECK_EQ_U(adc.SQR3, MRS_ADC_CH_COIL);
+    /* the bus voltage: channel 1 through the 50:1 divider, then back to channel 0 for the coil */
+    adc.DR = 1737u; /* 1.400 V at the pin */
+    CHECK_NEAR(mrs_adc_read_bus_voltage_V(&adc, 10u), 69.98, 0.01);
+    CHECK_EQ_U(adc.SQR3, MRS_ADC_CH_VBUS);
+    CHECK_NEAR(mrs_adc_bus_voltage_V(4095u), 165.0, 1e-3);
+    CHECK_NEAR(mrs_adc_bus_voltage_V(0u), 0.0, 1e-6);
+    (void)mrs_adc_read_coil_current_A(&adc, 10u);
+    CHECK_EQ_U(adc.SQR3, MRS_ADC_CH_COIL);
+    adc.SR = 0u; /* no conversion finishes: NaN, which the core flags as MRS_FAULT_SUPPLY */
+    CHECK(isnan(mrs_adc_read_bus_voltage_V(&adc, 10u)));
+    CHECK(isnan(mrs_adc_read_bus_voltage_V(NULL, 10u)));
+    mrs_adc_select(NULL, MRS_ADC_CH_VBUS);
     CHECK(mrs_adc_convert(NULL, 10u, &raw) == 0);
     CHECK(mrs_adc_convert(&adc, 10u, NULL) == 0);
     mrs_adc_start(NULL);

@@ -118,6 +118,7 @@ def random_params(rng: np.random.Generator, config: Path | None = None) -> dict:
         "CUR_KI": uniform("CUR_KI", 0.0, 1000.0), "CUR_SLEW_A_S": uniform("CUR_SLEW_A_S", 100.0, 10000.0),
         "FS_MODE": int(rng.integers(0, 2)), "IMP_HOLD": int(rng.integers(1, 8)), "TTC_MASS_MEAS": int(rng.integers(0, 2)),
         "FS_STALE_TICKS": int(rng.integers(2, 30)), "FS_FROZEN_TICKS": int(rng.integers(5, 60)),
+        "TTC_SCALE": uniform("TTC_SCALE"),
     }
 
 

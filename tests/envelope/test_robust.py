@@ -25,6 +25,7 @@ def test_robust_tuning_on_a_tiny_envelope_writes_a_temp_config(small_envelope, t
     assert status == 0
     result = json.loads(captured.out)
     assert result["baseline"]["params"]["FF_G1"] == 0.75  # the drop-tower profile's G1
+    assert result["baseline"]["params"]["TTC_SCALE"] == 1.0  # controller ttc: the table's scale is tuned too
     assert result["evaluated"] == 3 and result["pareto"]
     for point in result["pareto"]:
         assert set(point["objectives"]) == {"worst_lumbar_N", "worst_pelvis_g", "p_end_stop", "mean_stroke_margin_m"}

@@ -173,8 +173,8 @@ mrs_store_status_t mrs_store_load(const uint8_t *image, uint32_t size, mrs_param
     return mrs_store_load_why(image, size, params, params_crc, lut, NULL);
 }
 
-mrs_store_status_t mrs_store_load_why(const uint8_t *image, uint32_t size, mrs_params_t *params,
-                                      uint32_t *params_crc, mrs_lut_t *lut, uint16_t *bad_param)
+mrs_store_status_t mrs_store_load_why(const uint8_t *image, uint32_t size, mrs_params_t *params, uint32_t *params_crc,
+                                      mrs_lut_t *lut, uint16_t *bad_param)
 {
     uint32_t n_params;
     uint32_t off_dims;

@@ -36,19 +36,19 @@
  * (host/mrseat/link/store.py, STATUS_NAMES): append only. */
 typedef enum {
     MRS_STORE_OK = 0,
-    MRS_STORE_EMPTY = 1,       /* the first 4 bytes are 0xFF: an erased sector */
-    MRS_STORE_BAD_MAGIC = 2,   /* not "MRS1" */
-    MRS_STORE_BAD_VERSION = 3, /* a format version other than MRS_STORE_VERSION */
-    MRS_STORE_BAD_SIZE = 4,    /* n_params != MRS_PARAM_COUNT, n_v or n_m out of 2..MAX, or the image is
+    MRS_STORE_EMPTY = 1,           /* the first 4 bytes are 0xFF: an erased sector */
+    MRS_STORE_BAD_MAGIC = 2,       /* not "MRS1" */
+    MRS_STORE_BAD_VERSION = 3,     /* a format version other than MRS_STORE_VERSION */
+    MRS_STORE_BAD_SIZE = 4,        /* n_params != MRS_PARAM_COUNT, n_v or n_m out of 2..MAX, or the image is
                                 * shorter than its content */
-    MRS_STORE_BAD_TABLE = 5,   /* the table CRC is not that of this firmware's parameter table */
-    MRS_STORE_BAD_CRC = 6,     /* the image CRC does not match */
-    MRS_STORE_BAD_VALUE = 7,   /* a non-finite float32 (parameter or table), or an integer parameter whose value
+    MRS_STORE_BAD_TABLE = 5,       /* the table CRC is not that of this firmware's parameter table */
+    MRS_STORE_BAD_CRC = 6,         /* the image CRC does not match */
+    MRS_STORE_BAD_VALUE = 7,       /* a non-finite float32 (parameter or table), or an integer parameter whose value
                                 * is not an integer or does not fit its C type */
-    MRS_STORE_BAD_ARG = 8,     /* a NULL pointer argument */
-    MRS_STORE_BAD_RANGE = 9,   /* a parameter outside [min, max] of MRS_PARAM_META (mrs_params_check) */
+    MRS_STORE_BAD_ARG = 8,         /* a NULL pointer argument */
+    MRS_STORE_BAD_RANGE = 9,       /* a parameter outside [min, max] of MRS_PARAM_META (mrs_params_check) */
     MRS_STORE_BAD_PARAMS_CRC = 10, /* the stored params_crc is not mrs_params_crc of the stored values */
-    MRS_STORE_BAD_LUT = 11     /* the table fails mrs_lut_valid (its crc, axes or a current out of 0..6 A) */
+    MRS_STORE_BAD_LUT = 11         /* the table fails mrs_lut_valid (its crc, axes or a current out of 0..6 A) */
 } mrs_store_status_t;
 
 /* Parse a store image of size bytes, and refuse it whole unless everything in it is what mrs_init accepts.
@@ -73,8 +73,8 @@ mrs_store_status_t mrs_store_load(const uint8_t *image, uint32_t size, mrs_param
 
 /* mrs_store_load, and which parameter was refused: *bad_param (when not NULL) = 1 + the MRS_PARAM_META index of
  * the parameter for BAD_VALUE (a parameter's value) and BAD_RANGE, else 0. */
-mrs_store_status_t mrs_store_load_why(const uint8_t *image, uint32_t size, mrs_params_t *params,
-                                      uint32_t *params_crc, mrs_lut_t *lut, uint16_t *bad_param);
+mrs_store_status_t mrs_store_load_why(const uint8_t *image, uint32_t size, mrs_params_t *params, uint32_t *params_crc,
+                                      mrs_lut_t *lut, uint16_t *bad_param);
 
 /* A refusal in words for a report (STATUSTEXT, stderr): the status name, and for a bad_param from
  * mrs_store_load_why the parameter's name ("BAD_RANGE FF_G1"). Written into buf (size bytes, always

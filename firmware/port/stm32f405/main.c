@@ -66,14 +66,14 @@ static mrs_lut_t lut_loaded;                                /* scratch of a relo
 /* What a debugger (or QEMU's gdb stub) can read: how the board came up. */
 volatile uint32_t mrs_store_status;
 volatile uint32_t mrs_loop_count;
-volatile uint32_t mrs_store_saved;    /* last save: 0 none, 1 to flash, 2 kept in RAM, 3 failed */
-volatile uint32_t mrs_flash_status;   /* mrs_flash_status_t of the last save */
-volatile uint32_t mrs_bxcan_status;   /* mrs_bxcan_status_t of the start-up (QEMU: MRS_BXCAN_NO_INIT_ACK) */
-volatile uint32_t mrs_step_source;    /* step_source_t */
-volatile uint32_t mrs_tick_count;     /* TIM2 control ticks (written by its interrupt only) */
-volatile uint32_t mrs_tick_overruns;  /* ticks not served: another came first (written by the main loop only) */
-volatile uint32_t mrs_reset_csr;      /* RCC_CSR at boot (QEMU: 0, it has no RCC model) */
-volatile uint32_t mrs_boot_faults;    /* MRS_FAULT_STORE / MRS_FAULT_RESET flagged after each mrs_node_init */
+volatile uint32_t mrs_store_saved;   /* last save: 0 none, 1 to flash, 2 kept in RAM, 3 failed */
+volatile uint32_t mrs_flash_status;  /* mrs_flash_status_t of the last save */
+volatile uint32_t mrs_bxcan_status;  /* mrs_bxcan_status_t of the start-up (QEMU: MRS_BXCAN_NO_INIT_ACK) */
+volatile uint32_t mrs_step_source;   /* step_source_t */
+volatile uint32_t mrs_tick_count;    /* TIM2 control ticks (written by its interrupt only) */
+volatile uint32_t mrs_tick_overruns; /* ticks not served: another came first (written by the main loop only) */
+volatile uint32_t mrs_reset_csr;     /* RCC_CSR at boot (QEMU: 0, it has no RCC model) */
+volatile uint32_t mrs_boot_faults;   /* MRS_FAULT_STORE / MRS_FAULT_RESET flagged after each mrs_node_init */
 /* SysTick counts (core clock) from the reset vector to: the clocks set, the store loaded (its CRC and checks),
  * bxCAN started (QEMU: its full INAK timeout), the main loop entered; then of the first step (to its COMMAND
  * sent) since the main loop was entered, which includes waiting for the first SYNC. 0 until reached. */
@@ -337,8 +337,7 @@ int main(void)
     mrs_profile_init();
     mrs_board_pins();
     mrs_boot_counts[0] = mrs_board_boot_counts();
-    mrs_store_status =
-        (uint32_t)mrs_store_load_why(_mrs_store_start, store_size, &params, &crc, &lut, &bad_param);
+    mrs_store_status = (uint32_t)mrs_store_load_why(_mrs_store_start, store_size, &params, &crc, &lut, &bad_param);
     mrs_boot_counts[1] = mrs_board_boot_counts();
     if (mrs_store_status != (uint32_t)MRS_STORE_OK && mrs_store_status != (uint32_t)MRS_STORE_EMPTY) {
         mrs_boot_faults |= MRS_FAULT_STORE; /* refused whole: params and lut are the defaults and MRS_LUT */

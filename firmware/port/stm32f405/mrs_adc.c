@@ -13,11 +13,11 @@ void mrs_adc_start(mrs_adc_regs_t *adc)
     if (adc == NULL) {
         return;
     }
-    adc->CR1 = 0u;               /* 12 bits, no scan */
+    adc->CR1 = 0u;                                            /* 12 bits, no scan */
     adc->SMPR2 = SMP_84_CYCLES | (SMP_84_CYCLES << SMP_BITS); /* channels 0 and 1 */
-    adc->SQR1 = 0u;              /* one conversion */
-    adc->SQR3 = 0u;              /* channel 0 first */
-    adc->CR2 = MRS_ADC_CR2_ADON; /* right-aligned, single, software start */
+    adc->SQR1 = 0u;                                           /* one conversion */
+    adc->SQR3 = 0u;                                           /* channel 0 first */
+    adc->CR2 = MRS_ADC_CR2_ADON;                              /* right-aligned, single, software start */
 }
 
 void mrs_adc_select(mrs_adc_regs_t *adc, uint32_t channel)

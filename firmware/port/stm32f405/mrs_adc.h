@@ -17,7 +17,7 @@
 #define MRS_ADC_CH_COIL 0u
 #define MRS_ADC_CH_VBUS 1u
 #define MRS_ADC_VBUS_DIVIDER 50.0f /* bus volts per volt at the pin */
-#define MRS_ADC_WAIT_SPINS 2000u /* a conversion takes ~0.5 us at 21 MHz ADC clock; this is ~50 us */
+#define MRS_ADC_WAIT_SPINS 2000u   /* a conversion takes ~0.5 us at 21 MHz ADC clock; this is ~50 us */
 
 /* 12-bit right-aligned, one channel per conversion (channel 0 selected), 84-cycle sampling, ADC on. */
 void mrs_adc_start(mrs_adc_regs_t *adc);

@@ -379,7 +379,7 @@ def latch_impact(s: State) -> None:
         s.v0_source = V0_ONSET
     s.integral_kN_s = _0
     s.mass_meas_kg = s.mass_kg
-    s.ttc_yield_N = yield_force_N(p, lut_current_A(_table(s), s.v0_m_s, s.mass_kg))
+    s.ttc_yield_N = yield_force_N(p, table_current_A(s))
     s.settle_count = 0
     s.settle_ref_m = s.stroke_ok_m
 
@@ -479,9 +479,14 @@ def _table(s: State) -> Lut:
     return s.lut
 
 
+def table_current_A(s: State) -> np.float32:
+    """The table's current for the latched drop, scaled by TTC_SCALE (x 1.0 is exact: the table as it is)."""
+    return lut_current_A(_table(s), s.v0_m_s, s.mass_kg) * s.p.ttc_scale
+
+
 def fallback_A(s: State) -> np.float32:
     if s.p.fs_mode == 1 and s.v0_source != V0_NONE and (s.faults & FAULT_LUT) == 0:
-        return lut_current_A(_table(s), s.v0_m_s, s.mass_kg)
+        return table_current_A(s)
     return s.p.fs_fallback_a
 
 
@@ -505,7 +510,7 @@ def scheme_current_A(s: State, out: Outputs) -> np.float32:
         if (s.faults & FAULT_SUPPLY) != 0:
             # the table's current may be out of reach: re-plan on the measured stroke with what is left
             return closed_loop_ttc_A(s, out)
-        current = lut_current_A(_table(s), s.v0_m_s, s.mass_kg)
+        current = table_current_A(s)
         out.yield_cmd_N = yield_force_N(p, current)
         return current
     if s.scheme == SCHEME_TTC_CLOSED:

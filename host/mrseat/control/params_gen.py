@@ -69,6 +69,8 @@ META: tuple[Param, ...] = (
           "closed-loop TTC mass: 0 the latched estimate, 1 measured while stroking as load / seat specific force (valid only when seat and load move as one body, e.g. a rigid payload)"),
     Param("TTC_MIN_LEFT_M", "f32", 0.005, 0.0001, 0.1, "m",
           "closed-loop TTC: remaining stroke floor in the stopping-force formula"),
+    Param("TTC_SCALE", "f32", 1.0, 0.5, 1.5, "",
+          "scale of the TTC table's current wherever the table is read (TTC, its closed-loop start, the FAULT fallback): above 1 a stroke margin against an under-estimated drop, below 1 more of the stroke used"),
     Param("CUR_KP", "f32", 0.5, 0.0, 50.0, "1/A",
           "coil current loop: duty per ampere of error"),
     Param("CUR_KI", "f32", 200.0, 0.0, 100000.0, "1/(A s)",
@@ -148,6 +150,7 @@ FIELDS: tuple[tuple[str, str], ...] = (
     ("ttc_rate_n_s", "f32"),
     ("ttc_mass_meas", "u8"),
     ("ttc_min_left_m", "f32"),
+    ("ttc_scale", "f32"),
     ("cur_kp", "f32"),
     ("cur_ki", "f32"),
     ("cur_max_a", "f32"),
@@ -206,6 +209,7 @@ class ParamsFields:
     ttc_rate_n_s: np.float32  # N/s
     ttc_mass_meas: int
     ttc_min_left_m: np.float32  # m
+    ttc_scale: np.float32
     cur_kp: np.float32  # 1/A
     cur_ki: np.float32  # 1/(A s)
     cur_max_a: np.float32  # A

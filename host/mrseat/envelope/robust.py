@@ -11,9 +11,9 @@ The current parameters (params.toml defaults, as the scenario's profile and the 
 always a candidate, so the Pareto set is never worse on every objective than today. The chosen point: among
 the Pareto points with the lowest P(end-stop impact), the one nearest the ideal point in objectives scaled to
 [0, 1] over the Pareto set (Euclidean; ties to the lower index).
-params.toml has no TTC-table margin or scale parameter (the table is config/controller/ttc_table.toml, solved
-by `mrseat tune ttc-table`): for controller ttc-closed, TTC_MIN_LEFT_M (the remaining-stroke floor of its
-stopping force) is tuned in its place.
+The TTC table itself (config/controller/ttc/, solved by `mrseat tune ttc-table`) is tuned through TTC_SCALE, the
+scale of its current (controllers ttc, ttc-rc, ttc-cc); for controller ttc-closed, TTC_MIN_LEFT_M (the
+remaining-stroke floor of its stopping force) in its place.
 """
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ from .spec import Envelope
 
 # the search box of each tuned parameter (inside its params.toml range): a few times around today's values
 SEARCH = {"FF_G1": (0.0, 5.0), "FF_G2": (0.0, 200.0), "CUR_KP": (0.05, 5.0), "CUR_KI": (0.0, 2000.0),
-          "IMP_ACCEL_MS2": (14.7, 98.1), "TTC_MIN_LEFT_M": (0.001, 0.03)}
+          "IMP_ACCEL_MS2": (14.7, 98.1), "TTC_MIN_LEFT_M": (0.001, 0.03), "TTC_SCALE": (0.9, 1.2)}
 OBJECTIVES = ("worst_lumbar_N", "worst_pelvis_g", "p_end_stop", "mean_stroke_margin_m")
 FAILED = 1e9  # an objective value no real candidate reaches: a candidate none of whose drops ran
 DEFAULT_SAMPLES = 16
@@ -44,6 +44,8 @@ def tuned_names(env: Envelope) -> list[str]:
     names = ["FF_G1", "FF_G2", "CUR_KP", "CUR_KI", "IMP_ACCEL_MS2"]
     if env.controller == "ttc-closed":
         names.append("TTC_MIN_LEFT_M")
+    elif env.controller in ("ttc", "ttc-rc", "ttc-cc"):
+        names.append("TTC_SCALE")
     return names
 
 
