@@ -321,14 +321,14 @@ static void latch_impact(mrs_state_t *s)
 
 /* Open coil: on each fresh, valid current reading, the drive of the last tick (its duty on the bus voltage, over
  * the coil resistance) would have pushed >= 4 FS_OPEN_A while the reading stays below FS_OPEN_A. A healthy coil
- * driven so passes FS_OPEN_A within L/R ln(4/3) (2.4 ms); FS_OPEN_TICKS such readings in a row cannot be one. */
+ * driven so passes FS_OPEN_A within L/R ln(4/3) (2.4 ms); FS_OPEN_READS such readings in a row cannot be one. */
 static void watch_coil(mrs_state_t *s)
 {
     const mrs_params_t *p = &s->p;
     const float drive_A = s->prev_duty * s->vbus_use_V / p->cur_r_ohm;
     if (drive_A >= 4.0f * p->fs_open_a && fabsf(s->current_ok_A) < p->fs_open_a) {
         s->open_count = age_step(s->open_count);
-        if (s->open_count >= p->fs_open_ticks) {
+        if (s->open_count >= p->fs_open_reads) {
             s->faults |= MRS_FAULT_COIL_OPEN;
         }
     } else {

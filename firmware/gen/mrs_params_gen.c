@@ -98,8 +98,8 @@ const mrs_param_meta_t MRS_PARAM_META[MRS_GEN_PARAM_COUNT] = {
     [41] = { .name = "FS_OC_A", .offset = (uint16_t)offsetof(mrs_params_t, fs_oc_a), .type = (uint8_t)MRS_PARAM_F32, .def = 6.5f, .min = 1.0f, .max = 20.0f },
     /* open coil: the current reading stays below this while the drive (duty x bus voltage / CUR_R_OHM) would push at least 4 x this [A] */
     [42] = { .name = "FS_OPEN_A", .offset = (uint16_t)offsetof(mrs_params_t, fs_open_a), .type = (uint8_t)MRS_PARAM_F32, .def = 0.20000000298023224f, .min = 0.009999999776482582f, .max = 5.0f },
-    /* open coil after this many consecutive such ticks (COIL_OPEN, H-bridge off). A healthy coil (tau = L/R = 0.1 H / 12 ohm = 8.3 ms) driven at >= 4 FS_OPEN_A from 0 A passes FS_OPEN_A within tau ln(4/3) = 2.4 ms = 4.8 ticks at 2 kHz; 10 ticks is twice that [ticks] */
-    [43] = { .name = "FS_OPEN_TICKS", .offset = (uint16_t)offsetof(mrs_params_t, fs_open_ticks), .type = (uint8_t)MRS_PARAM_U16, .def = 10.0f, .min = 1.0f, .max = 10000.0f },
+    /* open coil after this many consecutive such coil-current readings (SENSORS_AUX: every 2nd tick at 2 kHz, 10 readings = 10 ms; COIL_OPEN, H-bridge off). A healthy coil (tau = L/R = 0.1 H / 12 ohm = 8.3 ms) driven at >= 4 FS_OPEN_A from 0 A passes FS_OPEN_A within tau ln(4/3) = 2.4 ms: 10 readings is four times that [readings] */
+    [43] = { .name = "FS_OPEN_READS", .offset = (uint16_t)offsetof(mrs_params_t, fs_open_reads), .type = (uint8_t)MRS_PARAM_U16, .def = 10.0f, .min = 1.0f, .max = 10000.0f },
     /* supply low: a bus voltage below this share of CUR_VBUS_V latches SUPPLY (not critical: the schemes re-plan with the current the supply can reach) */
     [44] = { .name = "FS_VBUS_LOW", .offset = (uint16_t)offsetof(mrs_params_t, fs_vbus_low), .type = (uint8_t)MRS_PARAM_F32, .def = 0.8500000238418579f, .min = 0.10000000149011612f, .max = 1.0f },
     /* load cell range: |load| above this is out of range [N] */
@@ -119,7 +119,7 @@ const mrs_param_meta_t MRS_PARAM_META[MRS_GEN_PARAM_COUNT] = {
 };
 
 const uint16_t MRS_PARAM_COUNT = (uint16_t)MRS_GEN_PARAM_COUNT;
-const uint32_t MRS_PARAM_META_CRC = 0xF0DF744Fu;
+const uint32_t MRS_PARAM_META_CRC = 0xDB882437u;
 
 void mrs_params_defaults(mrs_params_t *params)
 {
@@ -170,7 +170,7 @@ void mrs_params_defaults(mrs_params_t *params)
     params->fs_moving_n = 2000.0f;
     params->fs_oc_a = 6.5f;
     params->fs_open_a = 0.20000000298023224f;
-    params->fs_open_ticks = (uint16_t)10u;
+    params->fs_open_reads = (uint16_t)10u;
     params->fs_vbus_low = 0.8500000238418579f;
     params->sns_load_max_n = 60000.0f;
     params->sns_stroke_max_m = 0.30000001192092896f;
@@ -317,7 +317,7 @@ int mrs_param_get(const mrs_params_t *params, uint16_t index, float *value)
         *value = params->fs_open_a;
         break;
     case 43u:
-        *value = (float)params->fs_open_ticks;
+        *value = (float)params->fs_open_reads;
         break;
     case 44u:
         *value = params->fs_vbus_low;
@@ -515,7 +515,7 @@ int mrs_param_set(mrs_params_t *params, uint16_t index, float value)
         if ((float)(uint16_t)value != value) {
             return -2;
         }
-        params->fs_open_ticks = (uint16_t)value;
+        params->fs_open_reads = (uint16_t)value;
         break;
     case 44u:
         params->fs_vbus_low = value;

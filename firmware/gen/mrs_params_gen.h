@@ -57,7 +57,7 @@ typedef struct {
     float fs_moving_n; /* N */
     float fs_oc_a; /* A */
     float fs_open_a; /* A */
-    uint16_t fs_open_ticks; /* ticks */
+    uint16_t fs_open_reads; /* readings */
     float fs_vbus_low;
     float sns_load_max_n; /* N */
     float sns_stroke_max_m; /* m */

@@ -998,7 +998,7 @@ static void check_bridge_off(const mrs_state_t *s, const mrs_outputs_t *out)
     CHECK(s->current_integral == 0.0f);
 }
 
-static void test_open_coil_after_fs_open_ticks_and_not_before(void)
+static void test_open_coil_after_fs_open_reads_and_not_before(void)
 {
     mrs_params_t p = defaults();
     mrs_state_t s;
@@ -1009,13 +1009,13 @@ static void test_open_coil_after_fs_open_ticks_and_not_before(void)
     CHECK_EQ_U(out.faults, 0u);
     CHECK_EQ_U(out.mode, MRS_MODE_ARMED);
     open.coil_current_A = 0.0f; /* the lead is cut: the sense reads nothing */
-    for (k = 1; k < (int)p.fs_open_ticks; k++) {
+    for (k = 1; k < (int)p.fs_open_reads; k++) {
         mrs_step(&s, &open, &out);
         CHECK_EQ_U(out.faults, 0u);
         CHECK_EQ_U(out.mode, MRS_MODE_ARMED);
         CHECK(out.duty > 0.0f);
     }
-    mrs_step(&s, &open, &out); /* the FS_OPEN_TICKS-th reading */
+    mrs_step(&s, &open, &out); /* the FS_OPEN_READS-th reading */
     CHECK_EQ_U(out.faults, MRS_FAULT_COIL_OPEN);
     check_bridge_off(&s, &out);
     step_n(&s, &open, &out, 50); /* latched, and the fallback current of FAULT does not apply */
@@ -1023,7 +1023,7 @@ static void test_open_coil_after_fs_open_ticks_and_not_before(void)
     check_bridge_off(&s, &out);
     /* one reading above FS_OPEN_A restarts the count; a stale AUX tick neither counts nor restarts it */
     (void)settle_on_standby(&s, &p, &out, 2.0f);
-    for (k = 0; k < 3 * (int)p.fs_open_ticks; k++) {
+    for (k = 0; k < 3 * (int)p.fs_open_reads; k++) {
         mrs_inputs_t in = open;
         if (k % 5 == 4) {
             in.coil_current_A = 2.0f * p.fs_open_a;
@@ -1032,7 +1032,7 @@ static void test_open_coil_after_fs_open_ticks_and_not_before(void)
     }
     CHECK_EQ_U(out.faults, 0u);
     (void)settle_on_standby(&s, &p, &out, 2.0f);
-    for (k = 0; k < 2 * (int)p.fs_open_ticks - 2; k++) {
+    for (k = 0; k < 2 * (int)p.fs_open_reads - 2; k++) {
         mrs_inputs_t in = open;
         if (k % 2 == 1) {
             in.fresh = (uint8_t)MRS_FRESH_SENSORS;
@@ -1358,7 +1358,7 @@ int main(void)
     RUN(test_fault_open_loop_when_current_sensor_bad);
     RUN(test_vehicle_out_of_range_only_sets_vehicle_bit);
     RUN(test_duty_always_bounded);
-    RUN(test_open_coil_after_fs_open_ticks_and_not_before);
+    RUN(test_open_coil_after_fs_open_reads_and_not_before);
     RUN(test_healthy_coil_never_trips_open);
     RUN(test_overcurrent_on_one_reading);
     RUN(test_supply_low_nan_and_range);

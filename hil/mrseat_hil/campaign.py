@@ -14,12 +14,13 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import multiprocessing
 import sys
 import tempfile
 import time
 import uuid
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from datetime import datetime, timezone
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -27,7 +28,7 @@ from typing import TYPE_CHECKING, Any
 import can
 import numpy as np
 
-from mrseat.analysis.firmware import SCHEMES, impact_tick, prepare, record as firmware_record, run_loop
+from mrseat.analysis.firmware import SCHEMES, FirmwareTrace, impact_tick, prepare, record as firmware_record, run_loop
 from mrseat.canmsg import check_bus_load, load_schedule
 from mrseat.config import Section, load
 from mrseat.paramschema import load_params
@@ -38,9 +39,20 @@ from mrseat.physics.scenarios import ACCEPTS, COMMON, LIMITS, InputError, build
 from mrseat.results import plain, plot_run, to_json, write_csv
 
 from .bus import open_bus, parse_bus_url, with_free_ports
-from .faults import Expectation, Fault, Wire, judge, sensor_injector, window_of
-from .link import PlantLink, hold_ticks_for
-from .nodes import IMPLS, InProcessNode, ProcessNode, bus_arg_for_process, make_node
+from .faults import (
+    FAULT_BITS,
+    WIRE_KINDS,
+    Expectation,
+    Fault,
+    Wire,
+    first_fault_after_start_s,
+    hardware_fault,
+    judge,
+    sensor_injector,
+    window_of,
+)
+from .link import PlantLink, StatusTap, hold_ticks_for
+from .nodes import IMPLS, InProcessNode, ProcessNode, ResettingNode, bus_arg_for_process, make_node, restart_from_store
 
 if TYPE_CHECKING:
     from .qemu import QemuNode  # imported when used: QEMU is optional
@@ -177,6 +189,12 @@ def _check(section: Section) -> dict[str, Any]:
 def run_one(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, config: Path | None = None,
             write_files: bool = True) -> dict[str, Any]:
     """One run over CAN: plant node + controller node in lockstep. Returns the result record."""
+    return run_traced(spec, impl, bus_url, out_dir, config, write_files)[0]
+
+
+def run_traced(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, config: Path | None = None,
+               write_files: bool = True) -> tuple[dict[str, Any], FirmwareTrace]:
+    """run_one, with the run's trace (plant signals, ticks) beside its record."""
     if impl not in IMPLS:
         raise InputError("--impl", f"{impl!r} is not one of {list(IMPLS)}")
     settings = load_step_settings(config)
@@ -190,13 +208,19 @@ def run_one(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, config
     if run_dir is not None:
         run_dir.mkdir(parents=True, exist_ok=True)
     window = window_of(spec.fault, impact_tick(fw, tick_s), tick_s) if spec.fault else None
-    wire = Wire(spec.fault if spec.fault and spec.fault.kind in ("lost-frames", "corrupt-crc", "delayed-frames",
-                                                                  "lost-command-link") else None, window, tick_s)
+    wire = Wire(spec.fault if spec.fault and spec.fault.kind in WIRE_KINDS else None, window, tick_s,
+                bitrate_bps=schedule.bitrate_bps)
+    hardware = hardware_fault(spec.fault, window, tick_s)
     log = can.BLFWriter(str(run_dir / "can.blf")) if (run_dir is not None and write_files) else None
-    node = None
+    node: InProcessNode | None = None
+    tap: StatusTap | None = None
     process: ProcessNode | QemuNode | None = None
     run_bus = bus_url  # the image under QEMU: its own SLCAN port
     parsed = parse_bus_url(bus_url)
+    resetting = spec.fault is not None and spec.fault.kind == "controller-reset"
+    if resetting and impl not in ("c", "python"):
+        raise InputError("--impl", "a controller-reset run restarts the in-process node from its store: --impl c or "
+                         "python (the image's own reset is measured under QEMU: tests/hil/test_reset.py)")
     try:
         if impl == "c-process":
             plant_url, node_arg = bus_arg_for_process(bus_url)
@@ -213,14 +237,21 @@ def run_one(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, config
         else:
             url = f"virtual:mrseat-{uuid.uuid4().hex[:12]}" if parsed.scheme == "virtual" else with_free_ports(bus_url)
             plant_bus = open_bus(url, role="plant")
-            node = InProcessNode(make_node(impl, params, lut, config), open_bus(url, role="firmware"),
-                                 wait_s=0.0 if parsed.scheme == "virtual" else schedule.command_timeout_s)
+            tap = StatusTap(open_bus(url, role="firmware"), config)
+            wait_s = 0.0 if parsed.scheme == "virtual" else schedule.command_timeout_s
+            if resetting and window is not None:
+                node = ResettingNode(make_node(impl, params, lut, config), tap,  # type: ignore[arg-type]
+                                     wait_s, window.first_tick, int(window.end_tick - window.first_tick),
+                                     restart_from_store(impl, params, lut, config))
+            else:
+                node = InProcessNode(make_node(impl, params, lut, config), tap,  # type: ignore[arg-type]  # a bus proxy
+                                     wait_s=wait_s)
             pump = node.service
         timeout = schedule.command_timeout_s if pump is not None else schedule.process_command_timeout_s
         link = PlantLink(plant_bus, tick_s, timeout, pump, wire, log, hold_ticks_for(HOLD_S, tick_s), config)
         started = time.perf_counter()
         trace = run_loop(fw, link, settings, tick_s, spec.max_after_impact_s, sensor_injector(spec.fault, window),
-                         config)
+                         config, hardware)
         wall = time.perf_counter() - started
     finally:
         node_stats = process.stop() if process is not None else (node.stats() if node is not None else {})
@@ -233,8 +264,9 @@ def run_one(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, config
     rec = firmware_record(fw, trace, settings, impl)
     stats = link.stats
     n_ticks = len(trace.tick_t_s)
+    lost_on_wire = wire.counts["dropped"] + wire.counts["lost_arbitration"] + wire.counts["bus_off_dropped"]
     rec.update({"name": spec.name, "bus": run_bus, "frames_sent": stats.frames_sent,
-                "frames_lost": stats.frames_lost + wire.counts["dropped"], "frames_corrupt": stats.frames_corrupt,
+                "frames_lost": stats.frames_lost + lost_on_wire, "frames_corrupt": stats.frames_corrupt,
                 "frames_received": stats.frames_received, "commands_held": stats.commands_held,
                 "wire": dict(wire.counts), "controller_node": node_stats, "ticks": n_ticks,
                 "wall_s": wall, "ticks_per_s": n_ticks / wall if wall > 0 else None,
@@ -243,14 +275,41 @@ def run_one(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, config
     rec["frames_corrupt"] += int(node_stats.get("rx_crc_errors", 0)) if isinstance(node_stats, dict) else 0
     if spec.fault is not None:
         rec["fault"] = {"kind": spec.fault.kind, "description": spec.fault.describe()}
-    if spec.expect is not None:
-        met, outcome = judge(spec.expect, rec, trace.ticks["faults"], window, tick_s)
-        rec["expected_outcome"] = spec.expect.describe()
+    if trace.hardware is not None:
+        rec["hardware"] = trace.hardware
+        if spec.fault is not None and spec.fault.kind == "sensor-drift":
+            rec["sensor_error"] = dict(trace.hardware["sensor_error"])  # the reading against the truth, largest
+    # the fault bits per tick as the controller reported them (an in-process node: read at its transmitter, one
+    # step per tick), else as the plant received them in STATUS (they differ when a fault keeps STATUS off the bus)
+    tick_faults = trace.ticks["faults"]
+    if tap is not None and len(tap.faults_per_step) == n_ticks:
+        tick_faults = np.array(tap.faults_per_step, dtype=np.int64)
+        rec["fault_codes"] = int(np.bitwise_or.reduce(tick_faults)) | int(rec["fault_codes"])
+    expect = spec.expect
+    if expect is not None and tap is None and window is not None and wire.counts["answers_lost_arbitration"]:
+        # a node in another process: the bench sees its faults in STATUS only, which a babbling node keeps off
+        # the bus for its whole window; the bound grows by that window
+        blocked_s = (min(window.end_tick, n_ticks) - window.first_tick) * tick_s
+        expect = replace(expect, within_s=expect.within_s + blocked_s)
+        rec["within_extended_by_s"] = blocked_s
+    if expect is not None:
+        met, outcome = judge(expect, rec, tick_faults, window, tick_s, trace.ticks["duty"])
+        if window is not None and tick_faults is not trace.ticks["faults"]:
+            wanted = 0
+            for name in expect.faults:
+                wanted |= FAULT_BITS[name]
+            outcome["bench_saw_first_fault_after_start_s"] = first_fault_after_start_s(  # through STATUS on the bus
+                trace.ticks["faults"], wanted, window, tick_s)
+        rec["expected_outcome"] = expect.describe()
+        rec["expectation"] = {"faults": list(expect.faults), "final_mode": expect.final_mode,
+                              "within_s": expect.within_s if math.isfinite(expect.within_s) else None,
+                              "driver_off": expect.driver_off, "fallback": expect.fallback,
+                              "occupant": expect.occupant}
         rec["expected_outcome_met"] = met
         rec["outcome"] = outcome
     if run_dir is not None and write_files:
         _write_run_files(run_dir, spec, fw, params, lut, trace, rec)
-    return rec
+    return rec, trace
 
 
 def _write_run_files(run_dir: Path, spec: RunSpec, fw, params, lut, trace, rec: dict[str, Any]) -> None:
@@ -269,8 +328,11 @@ def _write_run_files(run_dir: Path, spec: RunSpec, fw, params, lut, trace, rec: 
 
 
 def _write_ticks_csv(path: Path, trace) -> None:
-    keys = list(trace.ticks)
-    rows = np.column_stack([trace.tick_t_s] + [trace.ticks[k] for k in keys])
+    """One row a tick: what the plant sent, what the controller commanded, then the plant's side (the bus voltage
+    it sent, the duty its coil saw)."""
+    columns = {**trace.ticks, **{k: v for k, v in trace.plant_ticks.items() if k not in trace.ticks}}
+    keys = list(columns)
+    rows = np.column_stack([trace.tick_t_s] + [columns[k] for k in keys])
     np.savetxt(path, rows, delimiter=",", header=",".join(["t_s", *keys]), comments="", fmt="%.9g")
 
 
@@ -342,6 +404,7 @@ def run_campaign(path: str | Path, impl: str = "c", bus: str = "virtual", out: P
                 bar.update(rec["name"])
     wall = time.perf_counter() - started
     runs = [records[spec.name] for spec in campaign.runs]
+    compare_with_baseline(campaign, runs)
     checks = [evaluate_check(c, campaign, runs) for c in campaign.checks]
     from mrseat.machine import machine
 
@@ -359,6 +422,36 @@ def run_campaign(path: str | Path, impl: str = "c", bus: str = "virtual", out: P
     head["report"] = str(write_report(out, results))
     (out / "results.json").write_text(to_json(results))
     return results
+
+
+CONSEQUENCE_KEYS = ("stroke_m", "peak_stroking_load_N", "lumbar_peak_N", "pelvis_peak_g")
+
+
+def baseline_of(campaign: Campaign, runs: list[dict[str, Any]], scheme: str) -> dict[str, Any] | None:
+    """The fault-free run a faulty run of `scheme` is compared with: the one named "baseline" when it has that
+    scheme, else the first run without a fault of that scheme."""
+    specs = {s.name: s for s in campaign.runs}
+    clean = [r for r in runs if "error" not in r and specs[r["name"]].fault is None and r["scheme"] == scheme]
+    named = [r for r in clean if r["name"] == "baseline"]
+    chosen = named or clean
+    return chosen[0] if chosen else None
+
+
+def compare_with_baseline(campaign: Campaign, runs: list[dict[str, Any]]) -> None:
+    """Each faulty run's consequence against the fault-free run of its scheme (rec["against_baseline"]: the
+    baseline's name, its values and the differences, faulty minus baseline)."""
+    specs = {s.name: s for s in campaign.runs}
+    for rec in runs:
+        if "error" in rec or specs[rec["name"]].fault is None:
+            continue
+        base = baseline_of(campaign, runs, rec["scheme"])
+        if base is None:
+            continue
+        values = {k: base.get(k) for k in CONSEQUENCE_KEYS}
+        delta = {k: (rec[k] - base[k]) if rec.get(k) is not None and base.get(k) is not None else None
+                 for k in CONSEQUENCE_KEYS}
+        rec["against_baseline"] = {"baseline": base["name"], "baseline_values": values, "difference": delta,
+                                   "baseline_end_stop_impact": base["end_stop_impact"]}
 
 
 def _stroke_in(rec: dict[str, Any]) -> float:

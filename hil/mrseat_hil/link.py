@@ -88,7 +88,8 @@ class PlantLink:
         frames = []
         if inputs.fresh & core.FRESH_AUX:
             frames.append(self._frame(SENSORS_AUX, "SENSORS_AUX", {"coil_current_A": float(inputs.coil_current_A),
-                                                                   "floor_accel_ms2": self.floor_accel_ms2},
+                                                                   "floor_accel_ms2": self.floor_accel_ms2,
+                                                                   "bus_voltage_V": float(inputs.bus_voltage_V)},
                                       {"status": 0x3F}))
         if inputs.fresh & core.FRESH_VEHICLE:
             flags = inputs.vehicle_flags
@@ -120,7 +121,8 @@ class PlantLink:
         asked = 0
         for sent in self.wire.outgoing(self.tick, self.frames_for(inputs)):
             self.bus.send(sent)
-            self.stats.frames_sent += 1
+            if not self.wire.is_babble(sent):  # a babbling node's frames are on the bus, not the plant's
+                self.stats.frames_sent += 1
             self._stamp(sent, rx=False)
             if sent.arbitration_id == SYNC and canmsg.crc_ok(bytes(sent.data)):
                 asked += 1  # a delayed SYNC may go out with this tick's: the node steps for each
@@ -137,10 +139,13 @@ class PlantLink:
                 break
             self.stats.frames_received += 1
             self._stamp(msg, rx=True)
-            for kept in self.wire.incoming(self.tick, msg):
+            passed = self.wire.incoming(self.tick, msg)
+            for kept in passed:
                 got_command |= self._take(kept)
             if got_command:
                 break
+            if not passed and msg.arbitration_id == COMMAND and canmsg.counter(bytes(msg.data)) == self.expected_counter:
+                break  # this tick's answer came and the wire lost it: nothing more to wait for
         for kept in self.wire.release(self.tick):
             got_command |= self._take(kept)
         if got_command:
@@ -171,6 +176,13 @@ class PlantLink:
         if msg.arbitration_id == STATUS:
             codec = self.messages["STATUS"]
             raw = codec.unpack(data)
+            before = self.status
+            if ((raw["faults"] & core.FAULT_RESET and not before.faults & core.FAULT_RESET)
+                    or (raw["mode"] == core.MODE_BOOT and before.mode != core.MODE_BOOT)):
+                # the controller restarted (a reset: its first STATUS comes before its first COMMAND): its
+                # counters start again, this tick's COMMAND is its first
+                self.steps_asked = 1
+                self.expected_counter = 0
             self.status = _Status(raw["mode"], raw["faults"], codec.signals["v0_est_m_s"].value_of(raw["v0_est_m_s"]),
                                   raw["v0_source"], codec.signals["mass_est_kg"].value_of(raw["mass_est_kg"]),
                                   raw["scheme"])
@@ -185,6 +197,32 @@ class PlantLink:
                         "current_cmd_A": sig["current_cmd_A"].value_of(raw["current_cmd_A"]),
                         "yield_cmd_N": sig["yield_cmd_N"].value_of(raw["yield_cmd_N"]), "mode": raw["mode"]}
         return True
+
+
+class StatusTap:
+    """The controller's end of the bus (a proxy of its python-can bus): the fault bits of every STATUS the
+    controller sends, read before the wire, where a babbling node can keep them off the bus for its whole
+    window. faults_per_step: the bits the controller had reported at each of its steps (COMMAND ends a step)."""
+
+    def __init__(self, bus: can.BusABC, config: Path | None = None):
+        self.bus = bus
+        self.codec = canmsg.message_set(config)["STATUS"]
+        self.faults = 0
+        self.faults_per_step: list[int] = []
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        return self.bus.recv(timeout=timeout)
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        data = bytes(msg.data)
+        if msg.arbitration_id == STATUS and canmsg.crc_ok(data):
+            self.faults = int(self.codec.unpack(data)["faults"])
+        elif msg.arbitration_id == COMMAND:
+            self.faults_per_step.append(self.faults)
+        self.bus.send(msg, timeout=timeout)
+
+    def shutdown(self) -> None:
+        self.bus.shutdown()
 
 
 def hold_ticks_for(hold_s: float, tick_s: float) -> int:

@@ -35,6 +35,92 @@ def _max_ais(rec: dict[str, Any]) -> str:
     return str(max(levels)) if levels else "–"
 
 
+def _delta(r: dict[str, Any], key: str, fmt: str, scale: float = 1.0) -> str:
+    """A run's value of `key`, then its difference from the fault-free run of its scheme."""
+    value = _f(r.get(key), fmt, scale)
+    base = r.get("against_baseline")
+    if base is None or base["difference"].get(key) is None:
+        return value
+    return f"{value} ({format(base['difference'][key] * scale, '+' + fmt)})"
+
+
+def _safe_state(r: dict[str, Any]) -> str:
+    """What the seat did once the fault was seen: measured (the duty after detection, the final mode), then the
+    expectation's words for the fallback."""
+    o = r["outcome"]
+    parts = []
+    duty = o.get("duty_after_detection_max")
+    if duty is not None:
+        parts.append("H-bridge off (duty 0) from detection" if duty == 0.0 else f"duty up to {duty:.2f} after it")
+    parts.append(o["final_mode"])
+    fallback = r.get("expectation", {}).get("fallback")
+    if fallback:
+        parts.append(fallback)
+    return "; ".join(parts)
+
+
+def _detection(r: dict[str, Any]) -> str:
+    o = r["outcome"]
+    if not o["faults"]:
+        return "no fault bit"
+    first = o.get("first_fault_after_start_s")
+    text = f"{', '.join(o['faults'])} after {_f(first, '.1f', 1e3)} ms" if first is not None else ", ".join(o["faults"])
+    within = r.get("expectation", {}).get("within_s")
+    if within is not None:
+        text += f" (bound {within * 1e3:.2f} ms)"
+    seen = o.get("bench_saw_first_fault_after_start_s")
+    if first is not None and seen is not None and seen != first:
+        text += f"; STATUS reached the bench after {seen * 1e3:.1f} ms"
+    return text
+
+
+def _fault_lines(runs: list[dict[str, Any]]) -> list[str]:
+    """Every faulty run but sensor drift: the fault, its detection, the safe state and what the occupant gets,
+    against the fault-free run of the same scheme; then the sensor drifts with the reading error they cause."""
+    faulty = [r for r in runs if "error" not in r and "fault" in r and "outcome" in r]
+    drift = [r for r in faulty if r["fault"]["kind"] == "sensor-drift"]
+    others = [r for r in faulty if r["fault"]["kind"] != "sensor-drift"]
+    lines: list[str] = []
+    spine = any(r.get("lumbar_peak_N") is not None for r in faulty)  # a rigid payload has no lumbar load
+    if others:
+        lines += ["## Faults: detection, safe state, consequence", "",
+                  "Detection: the first expected fault bit, from the fault's start, as the controller reported it "
+                  "(its STATUS, read at its transmitter when the node runs in this process). Consequence: the run's "
+                  "value, in brackets its difference from the fault-free run of the same scheme "
+                  f"({', '.join(sorted({r['against_baseline']['baseline'] for r in others if 'against_baseline' in r})) or 'none'}).",
+                  "",
+                  "| run | fault | detection | safe state | stroke in | end stop (contact speed) | peak load kN "
+                  "| pelvis g |" + (" lumbar kN |" if spine else "") + " occupant gets | met |",
+                  "|---|---|---|---|---|---|---|---|" + ("---|" if spine else "") + "---|---|"]
+        for r in others:
+            occupant = r.get("expectation", {}).get("occupant") or "–"
+            end_stop = (f"**yes** ({r['end_stop_contact_speed_m_s']:.2f} m/s)" if r["end_stop_impact"] and
+                        r.get("end_stop_contact_speed_m_s") is not None else ("**yes**" if r["end_stop_impact"] else "no"))
+            lines.append(
+                f"| {r['name']} | {r['fault']['description']} | {_detection(r)} | {_safe_state(r)} "
+                f"| {_delta(r, 'stroke_m', '.2f', 1 / INCH)} | {end_stop} "
+                f"| {_delta(r, 'peak_stroking_load_N', '.2f', 1e-3)} | {_delta(r, 'pelvis_peak_g', '.1f')} |"
+                + (f" {_delta(r, 'lumbar_peak_N', '.2f', 1e-3)} |" if spine else "")
+                + f" {occupant} | {'yes' if r['expected_outcome_met'] else '**NO**'} |")
+        lines.append("")
+    if drift:
+        lines += ["## Sensor drift: reading error and what it causes", "",
+                  "Reading error: the drifted reading minus the truth (largest magnitude over the run, before the "
+                  "sensor noise). Stroke and peak load: the run's value and its difference from the fault-free run "
+                  "of the same scheme.", "",
+                  "| run | scheme | drift | load error N | stroke error mm | faults | stroke in | peak load kN "
+                  "| pelvis g | occupant gets |", "|---|---|---|---|---|---|---|---|---|---|"]
+        for r in drift:
+            error = {k: v for k, v in r.get("sensor_error", {}).items() if v}  # the drifting signal's
+            lines.append(
+                f"| {r['name']} | {r['scheme']} | {r['fault']['description']} | {_f(error.get('load_N'), '+.0f')} "
+                f"| {_f(error.get('stroke_m'), '+.2f', 1e3)} | {', '.join(r['outcome']['faults']) or 'none'} "
+                f"| {_delta(r, 'stroke_m', '.2f', 1 / INCH)} | {_delta(r, 'peak_stroking_load_N', '.2f', 1e-3)} "
+                f"| {_delta(r, 'pelvis_peak_g', '.1f')} | {r.get('expectation', {}).get('occupant') or '–'} |")
+        lines.append("")
+    return lines
+
+
 def write_report(out: Path, results: dict[str, Any]) -> Path:
     head, runs = results["campaign"], results["runs"]
     lines = [f"# Campaign {head['name']}", "", head["description"], "",
@@ -78,6 +164,7 @@ def write_report(out: Path, results: dict[str, Any]) -> Path:
                          f"ends {r['outcome']['final_mode']}, stroke {r['stroke_m'] / INCH:.2f} in "
                          f"| {'yes' if r['expected_outcome_met'] else '**NO**'} |")
         lines.append("")
+    lines += _fault_lines(runs)
     if head["checks"]:
         lines += ["## Checks", ""]
         for c in head["checks"]:

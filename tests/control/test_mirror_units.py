@@ -681,7 +681,7 @@ def test_lut_current_bounded_for_finite_inputs(v0, mass):
 def test_a_healthy_coil_never_looks_open(levels, hold, bus_V, slew, kp, ki, aux_every):
     """Whatever current is asked (standby levels switched every `hold` ticks, steps from and to 0 A included),
     on any supply, slew and loop gains, a healthy coil (L = 0.1 H, R = 12 ohm) read every aux_every ticks follows
-    the drive fast enough that COIL_OPEN is never set (FS_OPEN_TICKS is twice the worst-case rise time)."""
+    the drive fast enough that COIL_OPEN is never set (FS_OPEN_READS is twice the worst-case rise time)."""
     p = BASE.replace(cur_slew_a_s=F32(slew), cur_kp=F32(kp), cur_ki=F32(ki))
     s = start(p)
     current = 0.0

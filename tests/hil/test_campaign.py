@@ -108,6 +108,15 @@ def test_fault_campaign_meets_every_expected_outcome(tmp_path):
     by_name = {r["name"]: r for r in results["runs"]}
     assert by_name["corrupt-sensors-crc"]["frames_corrupt"] > 0
     assert by_name["lost-sensors-burst"]["frames_lost"] > 0
+    # issue 18: the hardware cases, each against the fault-free run of its scheme, and their tables in the report
+    babble = by_name["babbling-node"]
+    assert babble["controller_node"]["rx_ignored"] == babble["wire"]["babbled"] > 0
+    assert by_name["coil-open"]["against_baseline"]["baseline"] == "baseline"
+    assert by_name["coil-open"]["against_baseline"]["difference"]["stroke_m"] > 0.05  # the passive stroke
+    assert by_name["load-cell-drift-oc"]["against_baseline"]["baseline"] == "baseline-oc"
+    assert by_name["load-cell-drift-oc"]["sensor_error"]["load_N"] == pytest.approx(1800.0)
+    report = (tmp_path / "report.md").read_text()
+    assert "## Faults: detection, safe state, consequence" in report and "## Sensor drift" in report
 
 
 @pytest.mark.parametrize("name", ["sled.toml", pytest.param("sink_rate.toml", marks=pytest.mark.slow)])

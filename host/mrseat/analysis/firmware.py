@@ -30,6 +30,7 @@ from ..physics.pulse import Constant, HalfSine, Shifted, Triangle
 from ..physics.scenarios import InputError, Scenario, honeycomb_energy_J
 from ..tuning.ttc_table import table_for
 from ..units import G
+from .hardware import HardwareFault
 from .run import end_stop_impact_speed_m_s, stroking_metrics
 from .sensors import load_sensor_model
 
@@ -196,6 +197,10 @@ class FirmwareTrace:
     tick_t_s: np.ndarray  # control ticks, time from the impact
     ticks: dict[str, np.ndarray]  # sensor readings and controller outputs per tick
     impact_tick: int
+    # the plant's side per tick (run_loop; the native loop leaves it empty): bus_voltage_V, the H-bridge supply
+    # the plant sends in SENSORS_AUX; coil_duty, the duty the coil sees (the command changed by a hardware fault)
+    plant_ticks: dict[str, np.ndarray] = field(default_factory=dict)
+    hardware: dict[str, Any] | None = None  # HardwareFault.summary() of the run's hardware fault
 
 
 class _Phase:
@@ -242,10 +247,12 @@ class _Phase:
 def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, tick_s: float,
              max_after_impact_s: float | None = None,
              inject: Callable[[int, core.Inputs], core.Inputs | None] | None = None,
-             config: Path | None = None) -> FirmwareTrace:
+             config: Path | None = None, hardware: HardwareFault | None = None) -> FirmwareTrace:
     """Run the closed loop until the stroke has settled (or max_after_impact_s after the impact).
 
-    inject(k, inputs) may alter or drop (return None) the inputs of tick k: fault injection."""
+    inject(k, inputs) may alter or drop (return None) the inputs of tick k: fault injection in what the
+    controller receives. hardware: a fault of the plant itself (analysis.hardware: coil, supply, sensors).
+    The plant sends the coil's bus voltage every tick (the nominal one unless the supply sags)."""
     phase = _Phase(fw)
     sensors = load_sensor_model(config)
     reader = sensors.reader()
@@ -269,6 +276,9 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
     quiet = 0
     k = 0
     nb = plant.nb
+    nominal_V = float(phase.systems[0].device.coil.bus_voltage_V)
+    bus_rows: list[float] = []
+    coil_rows: list[float] = []
     while True:
         if k == impact_tick:  # the event that starts the stroke
             if phase.name == "drop-tower":
@@ -279,28 +289,38 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
                 plant.set_velocity(body_velocity_m_s=-v0, floor_velocity_m_s=0.0)
             elif phase.name == "sink-rate":
                 plant.set_velocity(floor_velocity_m_s=0.0)
+        bus_V = nominal_V
+        if hardware is not None:
+            hardware.begin_tick(k, plant)
+            bus_V = hardware.bus_voltage_V(k, nominal_V)
         out = plant.outputs()
         true = plant.sensed(out)
+        if hardware is not None:
+            true = hardware.sensed(k, true, duty, bus_V)
         if observe is not None:  # a CAN link also sends the floor accelerometer (specific force)
             observe(float(out[native.COLUMN["floor_accel_ms2"]]) + phase.true_gravity)
         read = reader.read(**true)
+        bus_read = reader.bus_voltage(bus_V)
         fresh = (core.FRESH_SENSORS if fw.schedule.due("SENSORS", k) else 0) | \
             (core.FRESH_AUX if fw.schedule.due("SENSORS_AUX", k) else 0)
         sent = core.Inputs(load_N=read["load_N"], stroke_m=read["stroke_m"], seat_accel_ms2=read["seat_accel_ms2"],
                              coil_current_A=read["coil_current_A"], sink_rate_m_s=0.0, vehicle_mass_kg=0.0,
-                             fresh=fresh, vehicle_flags=0)
+                             fresh=fresh, vehicle_flags=0, bus_voltage_V=bus_read)
         if send_vehicle and k < impact_tick and k % vehicle_every == 0:
             flags = core.VEH_SINK_VALID | (core.VEH_MASS_VALID if fw.vehicle_mass_kg is not None else 0)
             sent = replace(sent, sink_rate_m_s=vehicle_sink, vehicle_mass_kg=vehicle_mass,
                            fresh=sent.fresh | core.FRESH_VEHICLE, vehicle_flags=flags)
         inputs = inject(k, sent) if inject is not None else sent
         outputs = controller.step(inputs) if inputs is not None else controller.step(
-            core.Inputs(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0))
+            core.Inputs(0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0, 0, bus_voltage_V=0.0))
         view = plant_view(outputs, view=command_view)
         duty = float(view["duty"])
         tick_rows.append({"load_N": read["load_N"], "stroke_m": read["stroke_m"], "seat_accel_ms2": read["seat_accel_ms2"],
                           "coil_current_A": read["coil_current_A"], **view, "field_A": plant.field_current_A})
-        samples.append(plant.tick(duty))
+        coil_duty = hardware.coil_duty(k, duty, bus_V, nominal_V) if hardware is not None else duty
+        bus_rows.append(bus_V)
+        coil_rows.append(coil_duty)
+        samples.append(plant.tick(coil_duty))
         k += 1
         if k > impact_tick:
             v_rel = float(plant.state[nb, 0] - plant.state[2 * nb + 1, 0])
@@ -312,7 +332,9 @@ def run_loop(fw: FirmwareSetup, controller: Controller, settings: StepSettings, 
     t, signals = plant_signals(fw, np.concatenate(samples, axis=0), phase.impact_s)
     ticks = {key: np.array([row[key] for row in tick_rows]) for key in tick_rows[0]}
     tick_t = np.arange(len(tick_rows)) * tick_s - phase.impact_s
-    return FirmwareTrace(t, signals, tick_t, ticks, impact_tick)
+    plant_ticks = {"bus_voltage_V": np.array(bus_rows), "coil_duty": np.array(coil_rows)}
+    return FirmwareTrace(t, signals, tick_t, ticks, impact_tick, plant_ticks,
+                         hardware.summary() if hardware is not None else None)
 
 
 def plant_signals(fw: FirmwareSetup, rows: np.ndarray, impact_s: float) -> tuple[np.ndarray, dict[str, np.ndarray]]:
@@ -452,7 +474,7 @@ def impact_tick(fw: FirmwareSetup, tick_s: float) -> int:
 def simulate_firmware(scenario: Scenario, controller: str, impl: str, settings: StepSettings,
                       current_A: float | None = None, overrides: dict[str, float] | None = None,
                       config: Path | None = None, inject=None, max_after_impact_s: float | None = None,
-                      vehicle: tuple[float, float | None] | None = None):
+                      vehicle: tuple[float, float | None] | None = None, hardware: HardwareFault | None = None):
     """One firmware-mode run: (setup, trace, record).
 
     impl: "python" or "c" (the controller in run_loop), or "native" (the whole loop in C: analysis/native_loop,
@@ -465,6 +487,9 @@ def simulate_firmware(scenario: Scenario, controller: str, impl: str, settings: 
         raise NativeLoopError("a fault injected by a Python callable cannot be represented in the native loop; "
                               "give it as native_loop.TickFaults (stuck, NaN burst, lost or corrupt frames, "
                               "VEHICLE sink rate) or run --impl c")
+    if impl == "native" and hardware is not None:
+        raise NativeLoopError(f"a {hardware.kind} fault (analysis.hardware: the plant's coil, supply or sensors) "
+                              "is modelled in run_loop, not in the native loop; run --impl c")
     fw, params, lut = prepare(scenario, controller, settings, current_A, overrides, config, vehicle)
     tick_s = 1.0 / float(params.ctl_rate_hz)
     if impl == "native":
@@ -472,5 +497,5 @@ def simulate_firmware(scenario: Scenario, controller: str, impl: str, settings: 
     else:
         ctl = make_controller(impl, params, lut, config)
         injector = inject.injector() if isinstance(inject, TickFaults) else inject
-        trace = run_loop(fw, ctl, settings, tick_s, max_after_impact_s, injector, config)
+        trace = run_loop(fw, ctl, settings, tick_s, max_after_impact_s, injector, config, hardware)
     return fw, trace, record(fw, trace, settings, impl)

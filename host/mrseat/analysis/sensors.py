@@ -3,6 +3,7 @@ decodes it from its CAN signal (resolution, saturation: mrseat.canmsg), so the i
 over CAN see the same values. (Moved out of physics/actuated.py: the physics knows no message set.)"""
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -46,6 +47,8 @@ class SensorReader:
         self.rng = model.generator()
         messages = message_set(model.config)
         self.codecs = tuple(messages.signal(*SENSOR_SIGNALS[key]) for key in SENSOR_KEYS)
+        self.bus_voltage_codec = messages.signal("SENSORS_AUX", "bus_voltage_V")
+        self._bus_last: tuple[float, float] = (math.nan, math.nan)  # (sent, read): the supply rarely changes
         self.noise: list[list[float]] = []
         self.next = 0
 
@@ -58,6 +61,15 @@ class SensorReader:
         values = (load_N, stroke_m, seat_accel_ms2, coil_current_A)
         return {key: codec.quantised(value + scale * n)
                 for key, codec, value, scale, n in zip(SENSOR_KEYS, self.codecs, values, self.scale, noise, strict=True)}
+
+    def bus_voltage(self, bus_voltage_V: float) -> float:
+        """The H-bridge supply as the firmware decodes it from SENSORS_AUX: the CAN signal's resolution and
+        saturation, no noise (it draws nothing from the noise stream, so the other readings do not change)."""
+        sent, read = self._bus_last
+        if bus_voltage_V != sent:
+            read = self.bus_voltage_codec.quantised(bus_voltage_V)
+            self._bus_last = (bus_voltage_V, read)
+        return read
 
 
 def load_sensor_model(config: Path | None = None) -> SensorModel:

@@ -387,13 +387,13 @@ def latch_impact(s: State) -> None:
 def watch_coil(s: State) -> None:
     """Open coil: on each fresh, valid current reading, the drive of the last tick (its duty on the bus voltage,
     over the coil resistance) would have pushed >= 4 FS_OPEN_A while the reading stays below FS_OPEN_A. A healthy
-    coil driven so passes FS_OPEN_A within L/R ln(4/3) (2.4 ms); FS_OPEN_TICKS such readings in a row cannot be
+    coil driven so passes FS_OPEN_A within L/R ln(4/3) (2.4 ms); FS_OPEN_READS such readings in a row cannot be
     one."""
     p = s.p
     drive_A = s.prev_duty * s.vbus_use_V / p.cur_r_ohm
     if drive_A >= _4 * p.fs_open_a and abs(s.current_ok_A) < p.fs_open_a:
         s.open_count = age_step(s.open_count)
-        if s.open_count >= p.fs_open_ticks:
+        if s.open_count >= p.fs_open_reads:
             s.faults |= FAULT_COIL_OPEN
     else:
         s.open_count = 0

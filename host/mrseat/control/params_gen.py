@@ -101,8 +101,8 @@ META: tuple[Param, ...] = (
           "over-current: a fresh, finite coil-current reading with |I| above this latches OVERCURRENT (coil or lead short, H-bridge fault); the H-bridge is then switched off"),
     Param("FS_OPEN_A", "f32", 0.2, 0.01, 5.0, "A",
           "open coil: the current reading stays below this while the drive (duty x bus voltage / CUR_R_OHM) would push at least 4 x this"),
-    Param("FS_OPEN_TICKS", "u16", 10, 1, 10000, "ticks",
-          "open coil after this many consecutive such ticks (COIL_OPEN, H-bridge off). A healthy coil (tau = L/R = 0.1 H / 12 ohm = 8.3 ms) driven at >= 4 FS_OPEN_A from 0 A passes FS_OPEN_A within tau ln(4/3) = 2.4 ms = 4.8 ticks at 2 kHz; 10 ticks is twice that"),
+    Param("FS_OPEN_READS", "u16", 10, 1, 10000, "readings",
+          "open coil after this many consecutive such coil-current readings (SENSORS_AUX: every 2nd tick at 2 kHz, 10 readings = 10 ms; COIL_OPEN, H-bridge off). A healthy coil (tau = L/R = 0.1 H / 12 ohm = 8.3 ms) driven at >= 4 FS_OPEN_A from 0 A passes FS_OPEN_A within tau ln(4/3) = 2.4 ms: 10 readings is four times that"),
     Param("FS_VBUS_LOW", "f32", 0.85, 0.1, 1.0, "",
           "supply low: a bus voltage below this share of CUR_VBUS_V latches SUPPLY (not critical: the schemes re-plan with the current the supply can reach)"),
     Param("SNS_LOAD_MAX_N", "f32", 60000.0, 1000.0, 200000.0, "N",
@@ -166,7 +166,7 @@ FIELDS: tuple[tuple[str, str], ...] = (
     ("fs_moving_n", "f32"),
     ("fs_oc_a", "f32"),
     ("fs_open_a", "f32"),
-    ("fs_open_ticks", "u16"),
+    ("fs_open_reads", "u16"),
     ("fs_vbus_low", "f32"),
     ("sns_load_max_n", "f32"),
     ("sns_stroke_max_m", "f32"),
@@ -225,7 +225,7 @@ class ParamsFields:
     fs_moving_n: np.float32  # N
     fs_oc_a: np.float32  # A
     fs_open_a: np.float32  # A
-    fs_open_ticks: int  # ticks
+    fs_open_reads: int  # readings
     fs_vbus_low: np.float32
     sns_load_max_n: np.float32  # N
     sns_stroke_max_m: np.float32  # m

@@ -56,6 +56,11 @@ class ActuatedPlant:
         if floor_velocity_m_s is not None:
             self.state[2 * nb + 1] = floor_velocity_m_s
 
+    def set_coil_current(self, current_A: float) -> None:
+        """Set the coil current (an open circuit: no current flows from its onset); the field keeps its lag."""
+        self._end_row = None
+        self.state[self.n, 0] = current_A
+
     def outputs(self) -> np.ndarray:
         """The record row (native.RECORD_COLUMNS, then the body accelerations) at the present state (the one the
         last tick computed at its end, unless the state or the system changed since)."""
