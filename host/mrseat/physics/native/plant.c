@@ -9,6 +9,14 @@
  * State of one drop (n_state doubles): positions (nb), velocities (nb), floor position, floor velocity, the
  * five energy integrals of plant.py, and for the actuated plant the coil current and field-equivalent current.
  * Host code, not firmware: double precision, no heap, no recursion, fixed maximum sizes.
+ *
+ * Speed (issue 16: a 4-DOF firmware-in-the-loop drop makes ~34 000 derivative calls): what does not change within
+ * a call of the API (reciprocal masses, weights, how each link exponent is raised) is prepared once in an mrs_run;
+ * the proposed law's |x|^q, ten a derivative, is power_of() below, not libm's pow (~85 instructions inline against
+ * pow's ~140 and a call): exact for the exponents 1 and 2, sqrt for 0.5, otherwise 2^(q log2 x) from short tables,
+ * within 1e-13 relative of pow, a link's two in one SSE2 register (power_pair); tanh's saturation is inline; the
+ * table look-ups start from the last segment. tests/physics/test_native_power.py holds each against what it
+ * replaces, test_native.py the plant to numpy.
  */
 #include <math.h>
 #include <stdint.h>
@@ -128,8 +136,212 @@ static double clip(double x, double lo, double hi)
     return x < lo ? lo : (x > hi ? hi : x);
 }
 
-/* np.interp on a strictly increasing table (held at the ends); `step` > 0 is a uniform spacing to guess from. */
-static double interp(double x, const double *xp, const double *fp, int32_t n, double step)
+/* ---- |x|^q of the proposed law ------------------------------------------------------------------------------------
+ * x^q = 2^(q log2 x). log2 x = k + log2(c_i) + log1p(r)/ln 2 with m = x / 2^k in [1, 2), c_i the centre of m's 32nd
+ * of [1, 2) and r = m / c_i - 1 (|r| <= 1/64, a degree-8 series); 2^y = 2^(n >> 5) 2^((n & 31) / 32) e^t with
+ * n = round(32 y), t = (y - n / 32) ln 2 (|t| <= ln2 / 64, a degree-6 series). The error is mostly that of rounding
+ * y = q log2 x: 2.2e-16 (|y| + 8) relative at most over 2e7 samples of x in [1e-12, 10], q in [0.1, 10] (so < 1e-13
+ * there; pow is ~1e-16). Anything not a positive normal x, or |y| >= 1000, goes to pow. The tables: LOG_INVERSE[i]
+ * the double nearest 1 / (1 + (i + 1/2) / 32), LOG2_OF_CENTRE[i] = -log2(LOG_INVERSE[i]), EXP2_FRACTION[j] =
+ * 2^(j / 32), each correctly rounded (tests/physics/test_native_power.py recomputes them with decimal). */
+static const double LOG_INVERSE[32] = {
+    0x1.f81f81f81f820p-1, 0x1.e9131abf0b767p-1, 0x1.dae6076b981dbp-1, 0x1.cd85689039b0bp-1,
+    0x1.c0e070381c0e0p-1, 0x1.b4e81b4e81b4fp-1, 0x1.a98ef606a63bep-1, 0x1.9ec8e951033d9p-1,
+    0x1.948b0fcd6e9e0p-1, 0x1.8acb90f6bf3aap-1, 0x1.8181818181818p-1, 0x1.78a4c8178a4c8p-1,
+    0x1.702e05c0b8170p-1, 0x1.6816816816817p-1, 0x1.6058160581606p-1, 0x1.58ed2308158edp-1,
+    0x1.51d07eae2f815p-1, 0x1.4afd6a052bf5bp-1, 0x1.446f86562d9fbp-1, 0x1.3e22cbce4a902p-1,
+    0x1.3813813813814p-1, 0x1.323e34a2b10bfp-1, 0x1.2c9fb4d812ca0p-1, 0x1.27350b8812735p-1,
+    0x1.21fb78121fb78p-1, 0x1.1cf06ada2811dp-1, 0x1.1811811811812p-1, 0x1.135c81135c811p-1,
+    0x1.0ecf56be69c90p-1, 0x1.0a6810a6810a7p-1, 0x1.0624dd2f1a9fcp-1, 0x1.0204081020408p-1,
+};
+static const double LOG2_OF_CENTRE[32] = {
+    0x1.6e79685c2d212p-6, 0x1.0eb389fa29f9dp-4, 0x1.bc84240adabb9p-4, 0x1.32ae9e278ae19p-3,
+    0x1.84c2bd02f03b6p-3, 0x1.d49ee4c32596cp-3, 0x1.11307dad30b74p-2, 0x1.37124cea4cdedp-2,
+    0x1.5c01a39fbd689p-2, 0x1.800a563161c53p-2, 0x1.a33760a7f6051p-2, 0x1.c592fad295b57p-2,
+    0x1.e726aa1e754d3p-2, 0x1.03fda8b97997ep-1, 0x1.140c9faa1e543p-1, 0x1.23c41d42727c8p-1,
+    0x1.3327c6ab49ca7p-1, 0x1.423b07e986aa8p-1, 0x1.510118708a8f9p-1, 0x1.5f7cff41e09b0p-1,
+    0x1.6db196a761949p-1, 0x1.7ba18f93502e5p-1, 0x1.894f74b06ef8bp-1, 0x1.96bdad2acb5f6p-1,
+    0x1.a3ee7f38e181fp-1, 0x1.b0e4126bcc86cp-1, 0x1.bda071cc67e6cp-1, 0x1.ca258dca93317p-1,
+    0x1.d6753e032ea0fp-1, 0x1.e29142e0e013fp-1, 0x1.ee7b471b3a950p-1, 0x1.fa34e1177c234p-1,
+};
+static const double EXP2_FRACTION[32] = {
+    0x1.0000000000000p+0, 0x1.059b0d3158574p+0, 0x1.0b5586cf9890fp+0, 0x1.11301d0125b51p+0,
+    0x1.172b83c7d517bp+0, 0x1.1d4873168b9aap+0, 0x1.2387a6e756238p+0, 0x1.29e9df51fdee1p+0,
+    0x1.306fe0a31b715p+0, 0x1.371a7373aa9cbp+0, 0x1.3dea64c123422p+0, 0x1.44e086061892dp+0,
+    0x1.4bfdad5362a27p+0, 0x1.5342b569d4f82p+0, 0x1.5ab07dd485429p+0, 0x1.6247eb03a5585p+0,
+    0x1.6a09e667f3bcdp+0, 0x1.71f75e8ec5f74p+0, 0x1.7a11473eb0187p+0, 0x1.82589994cce13p+0,
+    0x1.8ace5422aa0dbp+0, 0x1.93737b0cdc5e5p+0, 0x1.9c49182a3f090p+0, 0x1.a5503b23e255dp+0,
+    0x1.ae89f995ad3adp+0, 0x1.b7f76f2fb5e47p+0, 0x1.c199bdd85529cp+0, 0x1.cb720dcef9069p+0,
+    0x1.d5818dcfba487p+0, 0x1.dfc97337b9b5fp+0, 0x1.ea4afa2a490dap+0, 0x1.f50765b6e4540p+0,
+};
+
+#define MRS_LOG2E 0x1.71547652b82fep0  /* 1 / ln 2 */
+#define MRS_LN2 0x1.62e42fefa39efp-1
+
+static double power_general(double x, double q)
+{
+    uint64_t bits;
+    memcpy(&bits, &x, sizeof bits);
+    if (bits - 0x0010000000000000ULL >= 0x7fe0000000000000ULL) {
+        return pow(x, q); /* zero, subnormal, negative, inf or NaN */
+    }
+    const int64_t k = (int64_t)(bits >> 52) - 1023;
+    const uint32_t i = (uint32_t)(bits >> 47) & 31u;
+    const uint64_t mantissa_bits = (bits & 0x000fffffffffffffULL) | 0x3ff0000000000000ULL;
+    double m;
+    memcpy(&m, &mantissa_bits, sizeof m);
+    const double r = m * LOG_INVERSE[i] - 1.0;
+    const double r2 = r * r;
+    const double r4 = r2 * r2;
+    /* log1p(r) = r - r^2/2 + r^3/3 - ... - r^8/8, Estrin's scheme (short dependency chains) */
+    const double low = r + r2 * (-0.5 + r * (1.0 / 3.0));
+    const double high = (-0.25 + r * 0.2) + r2 * (-1.0 / 6.0 + r * (1.0 / 7.0));
+    const double log1p_r = low + r4 * (high + r4 * -0.125);
+    const double y = q * (((double)k + LOG2_OF_CENTRE[i]) + log1p_r * MRS_LOG2E);
+    if (!(fabs(y) < 1000.0)) {
+        return pow(x, q); /* near or past the ends of the normal range (or a NaN exponent) */
+    }
+    const double shifter = 0x1.8p47; /* its ulp is 1/32: y + shifter rounds y to a 32nd */
+    const double shifted = y + shifter;
+    uint64_t shifted_bits, shifter_bits;
+    memcpy(&shifted_bits, &shifted, sizeof shifted_bits);
+    memcpy(&shifter_bits, &shifter, sizeof shifter_bits);
+    const int64_t n = (int64_t)(shifted_bits - shifter_bits); /* round(32 y) */
+    const double t = (y - (shifted - shifter)) * MRS_LN2;   /* |t| <= ln2 / 64 */
+    const double t2 = t * t;
+    const double t4 = t2 * t2;
+    const double exp_t = ((1.0 + t) + t2 * (0.5 + t * (1.0 / 6.0))) +
+                         t4 * ((1.0 / 24.0 + t * (1.0 / 120.0)) + t2 * (1.0 / 720.0));
+    const uint64_t scale_bits = (uint64_t)((n >> 5) + 1023) << 52; /* 2^floor(y) */
+    double scale;
+    memcpy(&scale, &scale_bits, sizeof scale);
+    return (EXP2_FRACTION[n & 31] * exp_t) * scale;
+}
+
+/* Two power_general at once (a link's |delta|^gamma and |rate|^psi) in one SSE2 register: the same IEEE operations
+ * lane by lane, so the same bits as power_general; a lane the fast path does not cover is redone by it. */
+typedef double mrs_v2d __attribute__((vector_size(16)));
+typedef uint64_t mrs_v2u __attribute__((vector_size(16)));
+
+static void power_pair(double x0, double q0, double x1, double q1, double *y0, double *y1)
+{
+    uint64_t b0, b1;
+    memcpy(&b0, &x0, sizeof b0);
+    memcpy(&b1, &x1, sizeof b1);
+    if (b0 - 0x0010000000000000ULL >= 0x7fe0000000000000ULL || b1 - 0x0010000000000000ULL >= 0x7fe0000000000000ULL) {
+        *y0 = power_general(x0, q0);
+        *y1 = power_general(x1, q1);
+        return;
+    }
+    const uint32_t i0 = (uint32_t)(b0 >> 47) & 31u;
+    const uint32_t i1 = (uint32_t)(b1 >> 47) & 31u;
+    const mrs_v2u bits = {b0, b1};
+    const mrs_v2u mantissa_bits = (bits & 0x000fffffffffffffULL) | 0x3ff0000000000000ULL;
+    const mrs_v2u exponent_bits = (bits >> 52) | 0x4330000000000000ULL; /* 2^52 + biased exponent, exactly */
+    mrs_v2d m, exponent;
+    memcpy(&m, &mantissa_bits, sizeof m);
+    memcpy(&exponent, &exponent_bits, sizeof exponent);
+    const mrs_v2d k = exponent - (0x1p52 + 1023.0);
+    const mrs_v2d q = {q0, q1};
+    const mrs_v2d inverse = {LOG_INVERSE[i0], LOG_INVERSE[i1]};
+    const mrs_v2d centre = {LOG2_OF_CENTRE[i0], LOG2_OF_CENTRE[i1]};
+    const mrs_v2d r = m * inverse - 1.0;
+    const mrs_v2d r2 = r * r;
+    const mrs_v2d r4 = r2 * r2;
+    const mrs_v2d low = r + r2 * (-0.5 + r * (1.0 / 3.0));
+    const mrs_v2d high = (-0.25 + r * 0.2) + r2 * (-1.0 / 6.0 + r * (1.0 / 7.0));
+    const mrs_v2d log1p_r = low + r4 * (high + r4 * -0.125);
+    const mrs_v2d y = q * ((k + centre) + log1p_r * MRS_LOG2E);
+    if (!(fabs(y[0]) < 1000.0) || !(fabs(y[1]) < 1000.0)) {
+        *y0 = power_general(x0, q0);
+        *y1 = power_general(x1, q1);
+        return;
+    }
+    const double shifter = 0x1.8p47;
+    const mrs_v2d shifted = y + shifter;
+    mrs_v2u shifted_bits;
+    memcpy(&shifted_bits, &shifted, sizeof shifted_bits);
+    uint64_t shifter_bits;
+    memcpy(&shifter_bits, &shifter, sizeof shifter_bits);
+    const mrs_v2u n_biased = shifted_bits - shifter_bits + (uint64_t)(1023 * 32); /* round(32 y) + 1023 * 32 > 0 */
+    const mrs_v2d t = (y - (shifted - shifter)) * MRS_LN2;
+    const mrs_v2d t2 = t * t;
+    const mrs_v2d t4 = t2 * t2;
+    const mrs_v2d exp_t = ((1.0 + t) + t2 * (0.5 + t * (1.0 / 6.0))) +
+                          t4 * ((1.0 / 24.0 + t * (1.0 / 120.0)) + t2 * (1.0 / 720.0));
+    const mrs_v2u scale_bits = (n_biased >> 5) << 52;
+    mrs_v2d scale;
+    memcpy(&scale, &scale_bits, sizeof scale);
+    const mrs_v2d fraction = {EXP2_FRACTION[n_biased[0] & 31u], EXP2_FRACTION[n_biased[1] & 31u]};
+    const mrs_v2d result = (fraction * exp_t) * scale;
+    *y0 = result[0];
+    *y1 = result[1];
+}
+
+/* How a link exponent is applied, chosen once per API call: the exponents with an exact or correctly rounded
+ * form, and the rest. */
+enum { POWER_ONE = 0, POWER_TWO, POWER_HALF, POWER_GENERAL };
+
+static int32_t power_kind(double q)
+{
+    return q == 1.0 ? POWER_ONE : (q == 2.0 ? POWER_TWO : (q == 0.5 ? POWER_HALF : POWER_GENERAL));
+}
+
+/* x^q for x = |...| >= 0, as pow(x, q) to 1e-13 relative. POWER_ONE is pow's answer exactly; x * x and sqrt are
+ * correctly rounded and pow is within 0.52 ulp, so POWER_TWO and POWER_HALF differ from it in a last bit at most. */
+static double power_of(double x, double q, int32_t kind)
+{
+    switch (kind) {
+    case POWER_ONE:
+        return x;
+    case POWER_TWO:
+        return x * x;
+    case POWER_HALF:
+        return sqrt(x);
+    default:
+        return power_general(x, q);
+    }
+}
+
+/* tanh, with its saturation inline: libm returns +-1 exactly for |x| >= 22 (and so does any correctly rounded
+ * tanh: 1 - tanh(22) < 2^-63), which is most of a stroke at 100 s/m; the call is the rest. */
+static double saturating_tanh(double x)
+{
+    return fabs(x) >= 22.0 ? copysign(1.0, x) : tanh(x);
+}
+
+/* What one API call computes once, not every derivative (the plant is constant over the call), and the segments
+ * the table look-ups found last (where the next search starts: the answer does not depend on it). */
+typedef struct {
+    const mrs_plant *p;
+    double inverse_mass[MRS_MAX_BODIES]; /* 1 / m, as plant.py's inverse_masses */
+    double weight_N[MRS_MAX_BODIES];     /* m g, as plant.py's weights */
+    int32_t elastic_power[MRS_MAX_LINKS]; /* LAW_PROPOSED: power_kind(gamma), power_kind(psi) */
+    int32_t damping_power[MRS_MAX_LINKS];
+    int32_t viscous_segment;
+    int32_t fluid_segment;
+} mrs_run;
+
+static void prepare(mrs_run *run, const mrs_plant *p)
+{
+    run->p = p;
+    for (int32_t i = 0; i < p->n_bodies; i++) {
+        run->inverse_mass[i] = 1.0 / p->mass_kg[i];
+        run->weight_N[i] = p->mass_kg[i] * p->gravity_ms2;
+    }
+    for (int32_t l = 0; l < p->n_links; l++) {
+        run->elastic_power[l] = power_kind(p->link_param[l][2]);
+        run->damping_power[l] = power_kind(p->link_param[l][5]);
+    }
+    run->viscous_segment = -1;
+    run->fluid_segment = -1;
+}
+
+/* np.interp on a strictly increasing table (held at the ends). *segment: where the search starts, the segment found
+ * on return (-1: none yet; `step` > 0 is then a uniform spacing to guess from). The segment is the one j with
+ * xp[j] <= x < xp[j + 1] whatever the start, so the value does not depend on it: the hint only saves the search
+ * (a state moves a segment or less between derivative calls). */
+static double interp(double x, const double *xp, const double *fp, int32_t n, double step, int32_t *segment)
 {
     if (!(x > xp[0])) {
         return fp[0];
@@ -137,35 +349,28 @@ static double interp(double x, const double *xp, const double *fp, int32_t n, do
     if (!(x < xp[n - 1])) {
         return fp[n - 1];
     }
-    int32_t j = 0;
-    if (step > 0.0) {
-        double guess = x / step;
-        j = guess < (double)(n - 2) ? (int32_t)guess : n - 2;
-        while (j > 0 && xp[j] > x) {
-            j--;
+    int32_t j = *segment;
+    if (j < 0 || j > n - 2) {
+        j = 0;
+        if (step > 0.0) {
+            double guess = x / step;
+            j = guess < (double)(n - 2) ? (int32_t)guess : n - 2;
         }
-        while (j < n - 2 && xp[j + 1] <= x) {
-            j++;
-        }
-    } else { /* bisection: xp[lo] <= x < xp[hi] */
-        int32_t lo = 0;
-        int32_t hi = n - 1;
-        while (hi - lo > 1) {
-            const int32_t mid = lo + (hi - lo) / 2;
-            if (xp[mid] <= x) {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        j = lo;
     }
+    while (j > 0 && xp[j] > x) {
+        j--;
+    }
+    while (j < n - 2 && xp[j + 1] <= x) {
+        j++;
+    }
+    *segment = j;
     double slope = (fp[j + 1] - fp[j]) / (xp[j + 1] - xp[j]);
     return slope * (x - xp[j]) + fp[j];
 }
 
-static double viscous_force_N(const mrs_plant *p, double velocity_m_s, int32_t *status)
+static double viscous_force_N(mrs_run *run, double velocity_m_s, int32_t *status)
 {
+    const mrs_plant *p = run->p;
     double speed = fabs(velocity_m_s);
     switch (p->viscous_kind) {
     case VISCOUS_QUADRATIC:
@@ -176,13 +381,15 @@ static double viscous_force_N(const mrs_plant *p, double velocity_m_s, int32_t *
         if (speed > p->viscous_speed[p->viscous_n - 1]) {
             *status = MRS_BEYOND_TABLE;
         }
-        return interp(speed, p->viscous_speed, p->viscous_force, p->viscous_n, p->viscous_step);
+        return interp(speed, p->viscous_speed, p->viscous_force, p->viscous_n, p->viscous_step,
+                      &run->viscous_segment);
     }
 }
 
 /* F_MR of a (field-equivalent) current, as the ForceLaw's yield_force_N. */
-static double yield_of_current_N(const mrs_plant *p, double current_A)
+static double yield_of_current_N(mrs_run *run, double current_A)
 {
+    const mrs_plant *p = run->p;
     double current = clip(current_A, 0.0, p->max_current_A);
     switch (p->yield_kind) {
     case YIELD_QUADRATIC:
@@ -191,7 +398,8 @@ static double yield_of_current_N(const mrs_plant *p, double current_A)
         return current * p->max_yield_N / p->max_current_A;
     default: {
         double field = p->fluid_turns * current / p->fluid_length_m;
-        return p->yield_per_stress_m2 * interp(field, p->fluid_field, p->fluid_stress, p->fluid_n, 0.0);
+        return p->yield_per_stress_m2 *
+               interp(field, p->fluid_field, p->fluid_stress, p->fluid_n, 0.0, &run->fluid_segment);
     }
     }
 }
@@ -235,15 +443,24 @@ static double floor_accel_ms2(const mrs_plant *p, double t_s)
 }
 
 /* Elastic and damping force of link l (occupant.py's laws); delta = z_upper - z_lower. */
-static void link_forces(const mrs_plant *p, int32_t l, double delta, double rate, double upper_mass, double *elastic,
-                        double *damping)
+static void link_forces(const mrs_run *run, int32_t l, double delta, double rate, double upper_mass,
+                        double *elastic, double *damping)
 {
+    const mrs_plant *p = run->p;
     const double *q = p->link_param[l];
     switch (p->link_law[l]) {
-    case LAW_PROPOSED: /* alpha, beta, gamma, phi, chi, psi */
-        *elastic = (q[0] + q[1] * pow(fabs(delta), q[2])) * delta;
-        *damping = (q[3] + q[4] * pow(fabs(rate), q[5])) * rate;
+    case LAW_PROPOSED: { /* alpha, beta, gamma, phi, chi, psi */
+        double delta_power, rate_power;
+        if (run->elastic_power[l] == POWER_GENERAL && run->damping_power[l] == POWER_GENERAL) {
+            power_pair(fabs(delta), q[2], fabs(rate), q[5], &delta_power, &rate_power);
+        } else {
+            delta_power = power_of(fabs(delta), q[2], run->elastic_power[l]);
+            rate_power = power_of(fabs(rate), q[5], run->damping_power[l]);
+        }
+        *elastic = (q[0] + q[1] * delta_power) * delta;
+        *damping = (q[3] + q[4] * rate_power) * rate;
         break;
+    }
     case LAW_LINEAR: /* k, c */
         *elastic = q[0] * delta;
         *damping = q[1] * rate;
@@ -274,9 +491,10 @@ static void link_forces(const mrs_plant *p, int32_t l, double delta, double rate
 }
 
 /* dy/dt of the seat system (n_state = 2 nb + 2 + 5) at (t, y) for a commanded yield force; outputs optional. */
-static void rates(const mrs_plant *p, double t, const double *y, double yield_cmd_N, double *dy, mrs_outputs *out,
+static void rates(mrs_run *run, double t, const double *y, double yield_cmd_N, double *dy, mrs_outputs *out,
                   int32_t *status)
 {
+    const mrs_plant *p = run->p;
     const int32_t nb = p->n_bodies;
     const double *z = y;
     const double *zdot = y + nb;
@@ -284,8 +502,8 @@ static void rates(const mrs_plant *p, double t, const double *y, double yield_cm
     const double stroke = y[2 * nb] - z[0];
     const double v_rel = zdot[0] - v_floor;
     const double yield_N = fmin(fmax(yield_cmd_N, 0.0), p->max_yield_N);
-    const double smooth_sign = tanh(p->tanh_sharpness_s_per_m * v_rel);
-    const double damper = (viscous_force_N(p, v_rel, status) + yield_N + p->seal_friction_N) * smooth_sign;
+    const double smooth_sign = saturating_tanh(p->tanh_sharpness_s_per_m * v_rel);
+    const double damper = (viscous_force_N(run, v_rel, status) + yield_N + p->seal_friction_N) * smooth_sign;
     const double accumulator =
         stroke > 0.0 ? p->accumulator_preload_N + p->accumulator_stiffness_N_per_m * stroke : 0.0;
     const double end_damping = p->end_damping_N_s_per_m * -v_rel;
@@ -299,12 +517,13 @@ static void rates(const mrs_plant *p, double t, const double *y, double yield_cm
     }
     const double seat_force = end_stop + accumulator - damper;
 
-    double body_force[MRS_MAX_BODIES] = {0.0};
+    double body_force[MRS_MAX_BODIES];
+    double link_total[MRS_MAX_BODIES];
     for (int32_t i = 0; i < nb; i++) {
-        body_force[i] = -(p->mass_kg[i] * p->gravity_ms2);
+        body_force[i] = -run->weight_N[i];
+        link_total[i] = 0.0;
     }
     body_force[0] += seat_force;
-    double link_total[MRS_MAX_BODIES] = {0.0};
     double link_dissipation = 0.0;
     double lumbar = 0.0;
     for (int32_t l = 0; l < p->n_links; l++) {
@@ -312,7 +531,7 @@ static void rates(const mrs_plant *p, double t, const double *y, double yield_cm
         const int32_t lower = p->link_lower[l];
         const double rate = zdot[upper] - zdot[lower];
         double elastic, damping;
-        link_forces(p, l, z[upper] - z[lower], rate, p->mass_kg[upper], &elastic, &damping);
+        link_forces(run, l, z[upper] - z[lower], rate, p->mass_kg[upper], &elastic, &damping);
         const double force = elastic + damping;
         link_total[upper] -= force;
         link_total[lower] += force;
@@ -321,12 +540,12 @@ static void rates(const mrs_plant *p, double t, const double *y, double yield_cm
             lumbar = -force;
         }
     }
-    double accel[MRS_MAX_BODIES] = {0.0};
+    double *accel = dy + nb; /* written in place: dy[nb .. 2 nb) */
     for (int32_t i = 0; i < nb; i++) {
         if (p->n_links > 0) { /* as plant.py: body_force += incidence @ link_force */
             body_force[i] += link_total[i];
         }
-        accel[i] = body_force[i] * (1.0 / p->mass_kg[i]);
+        accel[i] = body_force[i] * run->inverse_mass[i];
     }
     const double floor_accel = floor_accel_ms2(p, t);
     if (p->pulse_kind == PULSE_BASE_TABLE) {
@@ -336,8 +555,9 @@ static void rates(const mrs_plant *p, double t, const double *y, double yield_cm
         lumbar = p->mass_kg[p->lumbar_mass] * accel[p->lumbar_mass];
     }
 
-    memcpy(dy, zdot, (size_t)nb * sizeof(double));
-    memcpy(dy + nb, accel, (size_t)nb * sizeof(double));
+    for (int32_t i = 0; i < nb; i++) {
+        dy[i] = zdot[i];
+    }
     dy[2 * nb] = v_floor;
     dy[2 * nb + 1] = floor_accel;
     double *e = dy + 2 * nb + 2;
@@ -360,38 +580,49 @@ static void rates(const mrs_plant *p, double t, const double *y, double yield_cm
 }
 
 /* The actuated plant's rates: the seat system plus the coil (duty held) and the field lag. */
-static void actuated_rates(const mrs_plant *p, double t, const double *y, double duty, double *dy, mrs_outputs *out,
+static void actuated_rates(mrs_run *run, double t, const double *y, double duty, double *dy, mrs_outputs *out,
                            int32_t *status)
 {
+    const mrs_plant *p = run->p;
     const int32_t n = 2 * p->n_bodies + 2 + MRS_N_ENERGY;
     const double current = y[n];
     const double field = y[n + 1];
-    rates(p, t, y, yield_of_current_N(p, field), dy, out, status);
+    rates(run, t, y, yield_of_current_N(run, field), dy, out, status);
     dy[n] = (clip(duty, -1.0, 1.0) * p->coil_bus_voltage_V - p->coil_resistance_ohm * current) / p->coil_inductance_H;
     dy[n + 1] = (fabs(current) - field) / p->field_lag_s;
 }
 
-typedef void (*rates_fn)(const mrs_plant *, double, const double *, double, double *, mrs_outputs *, int32_t *);
+/* dy/dt of the seat system alone (u: the yield force) or of the actuated plant (u: the duty). */
+static void derivative(mrs_run *run, int32_t actuated, double t, const double *y, double u, double *dy,
+                       mrs_outputs *out, int32_t *status)
+{
+    if (actuated) {
+        actuated_rates(run, t, y, u, dy, out, status);
+    } else {
+        rates(run, t, y, u, dy, out, status);
+    }
+}
 
 /* One classical RK4 step of n states, as integrate.rk4_step: y + (dt/6) (k1 + 2 k2 + 2 k3 + k4). */
-static void rk4_step(rates_fn f, const mrs_plant *p, double t, double *y, int32_t n, double dt, double u,
+static void rk4_step(mrs_run *run, int32_t actuated, double t, double *y, int32_t n, double dt, double u,
                      mrs_outputs *out, int32_t *status)
 {
-    double k1[MRS_MAX_STATE], k2[MRS_MAX_STATE], k3[MRS_MAX_STATE], k4[MRS_MAX_STATE], stage[MRS_MAX_STATE];
+    double k1[MRS_MAX_STATE], k2[MRS_MAX_STATE], k3[MRS_MAX_STATE], k4[MRS_MAX_STATE];
+    double stage[MRS_MAX_STATE] = {0.0}; /* set to n below; zeroed so the compiler can see it is never read unset */
     const double half = 0.5 * dt;
-    f(p, t, y, u, k1, out, status);
+    derivative(run, actuated, t, y, u, k1, out, status);
     for (int32_t i = 0; i < n; i++) {
         stage[i] = y[i] + half * k1[i];
     }
-    f(p, t + half, stage, u, k2, NULL, status);
+    derivative(run, actuated, t + half, stage, u, k2, NULL, status);
     for (int32_t i = 0; i < n; i++) {
         stage[i] = y[i] + half * k2[i];
     }
-    f(p, t + half, stage, u, k3, NULL, status);
+    derivative(run, actuated, t + half, stage, u, k3, NULL, status);
     for (int32_t i = 0; i < n; i++) {
         stage[i] = y[i] + dt * k3[i];
     }
-    f(p, t + dt, stage, u, k4, NULL, status);
+    derivative(run, actuated, t + dt, stage, u, k4, NULL, status);
     const double sixth = dt / 6.0;
     for (int32_t i = 0; i < n; i++) {
         y[i] = y[i] + sixth * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i]);
@@ -447,7 +678,9 @@ int32_t mrs_plant_outputs(const mrs_plant *p, double t, const double *y, double 
     double dy[MRS_MAX_STATE];
     mrs_outputs out;
     int32_t status = MRS_OK;
-    actuated_rates(p, t, y, 0.0, dy, &out, &status);
+    mrs_run run;
+    prepare(&run, p);
+    actuated_rates(&run, t, y, 0.0, dy, &out, &status);
     write_record(row, t, &out, y[2 * p->n_bodies + 2 + MRS_N_ENERGY], p->n_bodies);
     return status;
 }
@@ -467,11 +700,13 @@ int32_t mrs_plant_tick(const mrs_plant *p, double *t, double *y, int32_t substep
     const int32_t width = MRS_RECORD_FIXED + nb;
     const double held = clip(duty, -1.0, 1.0);
     int32_t status = MRS_OK;
+    mrs_run run;
+    prepare(&run, p);
     *n_records = 0;
     for (int32_t k = 0; k < substeps; k++) {
         mrs_outputs out;
         const double current = y[n - 2];
-        rk4_step(actuated_rates, p, *t, y, n, dt, held, &out, &status);
+        rk4_step(&run, 1, *t, y, n, dt, held, &out, &status);
         if (k % record_every == 0) {
             if (*n_records >= max_records) {
                 return MRS_BAD_ARGUMENT;
@@ -484,7 +719,7 @@ int32_t mrs_plant_tick(const mrs_plant *p, double *t, double *y, int32_t substep
     if (end_row != NULL) {
         double dy[MRS_MAX_STATE];
         mrs_outputs out;
-        actuated_rates(p, *t, y, 0.0, dy, &out, &status);
+        actuated_rates(&run, *t, y, 0.0, dy, &out, &status);
         write_record(end_row, *t, &out, y[n - 2], nb);
     }
     return status;
@@ -511,11 +746,13 @@ int32_t mrs_plant_drop(const mrs_plant *p, double *y, double yield_N, double dt,
     result->peak_stroke_m = result->peak_load_N = result->peak_pelvis_ms2 = -INFINITY;
     result->peak_chest_ms2 = result->peak_lumbar_N = -INFINITY;
     int32_t status = MRS_OK;
+    mrs_run run;
+    prepare(&run, p);
     for (int32_t k = 0; k <= n_max; k++) {
         const double t = (double)k * dt;
         mrs_outputs out;
         memcpy(next, y, (size_t)n * sizeof(double));
-        rk4_step(rates, p, t, next, n, dt, yield_N, &out, &status);
+        rk4_step(&run, 0, t, next, n, dt, yield_N, &out, &status);
         if (k % record_every == 0) {
             const int32_t r = result->n_records;
             if (r >= capacity) {
