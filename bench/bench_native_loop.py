@@ -8,7 +8,9 @@ Two times per case and impl, each the best of --repeat runs, in CPU seconds of t
 one core's work, less disturbed by other processes than the wall clock, which is recorded too):
   loop   the closed loop alone (native_loop.run / firmware.run_loop) on a prepared set-up
   run    simulate_firmware whole: prepare (parameters, TTC table), the loop, the record (metrics, injury)
-The real-time factor is the simulated time (ticks x tick) over that time. The runs are checked equal first
+The real-time factor is the simulated time (ticks x tick) over that time. For --impl native the loop's time is
+split into the one C call (mrs_fil_run) and the Python around it (set-up: static equilibrium, plant packing, noise,
+parameters; the traces after). The runs are checked equal first
 (the test of tests/analysis/test_native_loop.py, once more here: a figure of a loop that differs is no figure).
 Writes bench/results/native_loop.json with the machine. Not a test: it asserts nothing about speed.
 """
@@ -39,16 +41,33 @@ CASES: dict[str, tuple[str, dict[str, Any], str]] = {
 }
 
 
-def best(fn, repeat: int) -> tuple[float, float, Any]:
-    """(CPU s, wall s, result) of the fastest of `repeat` calls (by CPU time)."""
-    cpu, wall, result = float("inf"), float("inf"), None
+class TimedLibrary:
+    """The loop library with its one C call timed: CPU s of the last mrs_fil_run (the rest of the loop is Python)."""
+
+    def __init__(self, lib):
+        self.lib, self.last_call_cpu_s = lib, 0.0
+
+    def __getattr__(self, name):
+        return getattr(self.lib, name)
+
+    def mrs_fil_run(self, *args):
+        c0 = time.process_time()
+        code = self.lib.mrs_fil_run(*args)
+        self.last_call_cpu_s = time.process_time() - c0
+        return code
+
+
+def best(fn, repeat: int, timed: TimedLibrary | None = None) -> tuple[float, float, Any, float | None]:
+    """(CPU s, wall s, result, CPU s in the C call or None) of the fastest of `repeat` calls (by CPU time)."""
+    cpu, wall, result, in_c = float("inf"), float("inf"), None, None
     for _ in range(repeat):
         c0, w0 = time.process_time(), time.perf_counter()
         result = fn()
         c1, w1 = time.process_time(), time.perf_counter()
         if c1 - c0 < cpu:
             cpu, wall = c1 - c0, w1 - w0
-    return cpu, wall, result
+            in_c = timed.last_call_cpu_s if timed is not None else None
+    return cpu, wall, result, in_c
 
 
 def c_loop(fw, params, lut, settings, tick_s):
@@ -66,9 +85,11 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=5, help="runs per figure, the fastest kept (default 5)")
     args = parser.parse_args()
     settings = load_step_settings()
-    native_loop.library()  # built before anything is timed
+    timed = TimedLibrary(native_loop.library())  # built before anything is timed
+    native_loop._LIB = timed  # the loaded library, its C call timed (native_loop.library() returns it)
     rows: list[dict[str, Any]] = []
-    print(f"{'case':44s} {'impl':6s} {'ticks':>6s} {'sim s':>6s} {'loop x RT':>10s} {'run x RT':>9s}")
+    print(f"{'case':44s} {'impl':6s} {'ticks':>6s} {'sim s':>6s} {'loop x RT':>10s} {'run x RT':>9s} "
+          f"{'loop ms':>8s} {'C ms':>6s} {'Py ms':>6s}")
     for label, (name, inputs, controller) in CASES.items():
         scenario = build(name, inputs)
         fw, params, lut = prepare(scenario, controller, settings)
@@ -78,18 +99,24 @@ def main() -> None:
         traces = {impl: loop() for impl, loop in loops.items()}  # warm (tables cached, libraries loaded)
         same = equal(traces["c"], traces["native"])
         for impl, loop in loops.items():
-            loop_cpu, loop_wall, trace = best(loop, args.repeat)
-            run_cpu, run_wall, _ = best(partial(simulate_firmware, scenario, controller, impl, settings),
-                                        args.repeat)
+            watch = timed if impl == "native" else None
+            loop_cpu, loop_wall, trace, loop_c = best(loop, args.repeat, watch)
+            run_cpu, run_wall, _, run_c = best(partial(simulate_firmware, scenario, controller, impl, settings),
+                                               args.repeat, watch)
             simulated = len(trace.tick_t_s) * tick_s
             row = {"case": label, "scenario": name, "controller": controller, "impl": impl,
                    "n_bodies": scenario.system.n_bodies, "ticks": len(trace.tick_t_s),
                    "simulated_s": simulated, "equal_to_c": same,
                    "loop_cpu_s": loop_cpu, "loop_wall_s": loop_wall, "loop_real_time_factor": simulated / loop_cpu,
-                   "run_cpu_s": run_cpu, "run_wall_s": run_wall, "run_real_time_factor": simulated / run_cpu}
+                   "run_cpu_s": run_cpu, "run_wall_s": run_wall, "run_real_time_factor": simulated / run_cpu,
+                   # native only: the loop's CPU time in its C call and in the Python around it
+                   "loop_c_cpu_s": loop_c, "loop_python_cpu_s": None if loop_c is None else loop_cpu - loop_c,
+                   "run_c_cpu_s": run_c, "run_python_cpu_s": None if run_c is None else run_cpu - run_c}
             rows.append(row)
+            split = (f" {loop_cpu * 1e3:8.2f} {loop_c * 1e3:6.2f} {(loop_cpu - loop_c) * 1e3:6.2f}"
+                     if loop_c is not None else f" {loop_cpu * 1e3:8.2f}")
             print(f"{label:44s} {impl:6s} {row['ticks']:6d} {simulated:6.3f} {row['loop_real_time_factor']:10.1f} "
-                  f"{row['run_real_time_factor']:9.1f}" + ("" if same else "  NOT EQUAL TO c"))
+                  f"{row['run_real_time_factor']:9.1f}" + split + ("" if same else "  NOT EQUAL TO c"))
     speedups = {}
     for label in CASES:
         c, n = (next(r for r in rows if r["case"] == label and r["impl"] == impl) for impl in ("c", "native"))

@@ -7,7 +7,9 @@ from __future__ import annotations
 
 import math
 import os
+import threading
 import tomllib
+from collections import OrderedDict
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Iterable
@@ -126,12 +128,46 @@ class Section:
                 raise self.error(key, f"unknown key; allowed keys: {sorted(allowed)}")
 
 
+# Parsed TOML by file content: a run reads the same files many times (the occupant, the device, firmware_mode.toml
+# four times a drop), an envelope thousands of times. Keyed on the bytes, re-read every call, never on the mtime
+# (two quick writes of the same size can share one): an edited file is parsed again. Bounded: an envelope writes
+# new per-drop files every drop.
+_PARSED: "OrderedDict[bytes, dict[str, Any]]" = OrderedDict()
+_PARSED_MAX = 256
+_PARSED_LOCK = threading.Lock()
+
+
+def _fresh(value: Any) -> Any:
+    """A copy of a parsed TOML value whose tables and arrays are new (a caller may change what it is given; the
+    scalars, datetimes included, are immutable)."""
+    if type(value) is dict:
+        return {k: _fresh(v) for k, v in value.items()}
+    if type(value) is list:
+        return [_fresh(v) for v in value]
+    return value
+
+
+def parse_toml(raw: bytes) -> dict[str, Any]:
+    """tomllib's parse of a file's bytes (UTF-8), done once per content; each call gets its own copy.
+    Raises what tomllib raises (UnicodeDecodeError, tomllib.TOMLDecodeError): nothing is cached then."""
+    with _PARSED_LOCK:
+        data = _PARSED.get(raw)
+        if data is not None:
+            _PARSED.move_to_end(raw)
+    if data is None:
+        data = tomllib.loads(raw.decode())  # what tomllib.load does with the bytes of a binary handle
+        with _PARSED_LOCK:
+            _PARSED[raw] = data
+            while len(_PARSED) > _PARSED_MAX:
+                _PARSED.popitem(last=False)
+    return _fresh(data)
+
+
 def load(path: str | Path) -> Section:
     """Read one TOML file into a Section. A missing file or a syntax error names the file."""
     path = Path(path)
     try:
-        with path.open("rb") as handle:
-            return Section(tomllib.load(handle), str(path))
+        return Section(parse_toml(path.read_bytes()), str(path))
     except FileNotFoundError:
         raise ConfigError(path, "<file>", "not found") from None
     except IsADirectoryError:

@@ -193,3 +193,51 @@ def test_cli_native_json_equals_c(capsys):
 def test_cli_ideal_mode_refuses_impl_native(capsys):
     assert main(["sim", "--scenario", "sink-rate", "--impl", "native"]) == 2
     assert "--impl" in capsys.readouterr().err
+
+
+# ---- the set-up's shortcuts change no bit ------------------------------------------------------------------------
+
+def _equilibrium_by_the_whole_kernel(system):
+    """static_equilibrium as it was: fsolve on Kernel.rates' segment accelerations (absorber, floor and all)."""
+    from scipy.optimize import fsolve
+
+    nb = system.n_bodies
+    kernel = system.kernel()
+
+    def residual(z_segments):
+        y = system.initial_state(0.0, 1)
+        y[1:nb, 0] = z_segments
+        return kernel.rates(0.0, y, 0.0)[0][nb + 1:2 * nb, 0]
+
+    guess = -np.cumsum(np.ones(nb - 1)) * 0.005
+    return np.concatenate([[0.0], fsolve(residual, guess, full_output=True, xtol=1e-12)[0]])  # (no warning)
+
+
+@pytest.mark.parametrize("occupant, body_mass_kg", [(name, None) for name in ("50th-male", "liu-50th", "patil-50th",
+                                                                                "5th-female", "95th-male")]
+                         + [("50th-male", m) for m in (54.4, 58.4, 77.3, 101.2)])  # as the sink-rate envelope scales
+def test_static_equilibrium_is_the_whole_kernels_solution_bit_for_bit(occupant, body_mass_kg):
+    from dataclasses import replace
+
+    from mrseat.analysis.firmware import static_equilibrium
+    from mrseat.physics.occupant import scaled
+
+    system = build("sink-rate", {"v0": 7.5, "occupant": occupant}).system
+    if body_mass_kg is not None:
+        system = replace(system, occupant=scaled(system.occupant, body_mass_kg))
+    assert np.array_equal(static_equilibrium(system), _equilibrium_by_the_whole_kernel(system))
+
+
+def test_sensor_reader_reads_as_the_codecs_quantise():
+    from mrseat.analysis.sensors import SENSOR_KEYS, load_sensor_model
+
+    model = load_sensor_model()
+    reader, rng = model.reader(), model.generator()
+    codecs = reader.codecs
+    scale = (model.load_noise_N, model.stroke_noise_m, model.accel_noise_ms2, model.current_noise_A)
+    values = np.random.default_rng(3).normal([4000.0, 0.1, -50.0, 2.0], [3000.0, 0.1, 200.0, 3.0], (2100, 4))
+    noise = rng.standard_normal((3 * reader.BLOCK, 4))  # the reader draws whole blocks from the same stream
+    for k, row in enumerate(values):
+        expected = {key: codec.quantised(float(v) + s * float(n))
+                    for key, codec, v, s, n in zip(SENSOR_KEYS, codecs, row, scale, noise[k], strict=True)}
+        assert reader.read(*(float(v) for v in row)) == expected

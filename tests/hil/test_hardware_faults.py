@@ -317,3 +317,22 @@ def test_report_shows_detection_safe_state_and_consequence(tmp_path):
     assert "## Faults: detection, safe state, consequence" in report
     assert "H-bridge off (duty 0) from detection" in report and "the passive stroke" in report
     assert "## Sensor drift" in report and "| drift | ttc |" in report
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["coil-open", "coil-short", "supply-sag"])
+def test_hardware_case_on_the_image_under_qemu(name):
+    """The same run on the Cortex-M4 image under QEMU: its expectation met and the C node's outcome, tick for tick
+    in what the plant received (duty, current command, mode) and so in the stroke."""
+    from mrseat_hil.qemu import qemu_available
+
+    ok, reason = qemu_available()
+    if not ok:
+        pytest.skip(reason)
+    spec = RUNS[name]
+    c_rec, c_trace = run_traced(spec, "c", "virtual", None, write_files=False)
+    q_rec, q_trace = run_traced(spec, "qemu", "virtual", None, write_files=False)
+    assert q_rec["expected_outcome_met"] is True, q_rec["outcome"]
+    for key in ("duty", "current_cmd_A", "mode"):
+        assert np.array_equal(q_trace.ticks[key], c_trace.ticks[key]), key
+    assert q_rec["stroke_m"] == c_rec["stroke_m"] and q_rec["fault_codes"] == c_rec["fault_codes"]

@@ -179,8 +179,17 @@ def static_equilibrium(system: SeatSystem) -> np.ndarray:
         dy, _ = kernel.rates(0.0, y, 0.0)
         return dy[nb + 1:2 * nb, 0]  # segment accelerations
 
+    rest = system.initial_state(0.0, 1)
+
+    def links_only(z_segments):
+        # the same values bit for bit from the links alone: fsolve's ~17 calls were most of a native drop's Python
+        z = rest[:nb].copy()
+        z[1:, 0] = z_segments
+        return kernel.segment_accelerations_ms2(z, rest[nb:2 * nb])[1:, 0]
+
     guess = -np.cumsum(np.ones(nb - 1)) * 0.005
-    solution, info, ok, message = fsolve(residual, guess, full_output=True, xtol=1e-12)
+    solution, info, ok, message = fsolve(links_only if kernel.groups else residual, guess, full_output=True,
+                                         xtol=1e-12)
     # judged by what it is for, the segments' accelerations: fsolve's step test (xtol) can report "not making good
     # progress" at a solution already at rounding level (a scaled 58.4 kg occupant: 4e-12 m/s^2)
     worst_ms2 = float(np.max(np.abs(residual(solution))))

@@ -49,6 +49,7 @@ class SensorReader:
         self.codecs = tuple(messages.signal(*SENSOR_SIGNALS[key]) for key in SENSOR_KEYS)
         self.bus_voltage_codec = messages.signal("SENSORS_AUX", "bus_voltage_V")
         self._bus_last: tuple[float, float] = (math.nan, math.nan)  # (sent, read): the supply rarely changes
+        self._quantised = tuple(codec.quantised for codec in self.codecs)  # bound once: read() runs every tick
         self.noise: list[list[float]] = []
         self.next = 0
 
@@ -56,11 +57,14 @@ class SensorReader:
         if self.next == len(self.noise):
             self.noise = self.rng.standard_normal((self.BLOCK, 4)).tolist()
             self.next = 0
-        noise = self.noise[self.next]
+        n_load, n_stroke, n_accel, n_current = self.noise[self.next]
         self.next += 1
-        values = (load_N, stroke_m, seat_accel_ms2, coil_current_A)
-        return {key: codec.quantised(value + scale * n)
-                for key, codec, value, scale, n in zip(SENSOR_KEYS, self.codecs, values, self.scale, noise, strict=True)}
+        s_load, s_stroke, s_accel, s_current = self.scale
+        q_load, q_stroke, q_accel, q_current = self._quantised
+        # SENSOR_KEYS in order, unrolled (a tick's Python): value + scale * noise, then the CAN decoding
+        return {"load_N": q_load(load_N + s_load * n_load), "stroke_m": q_stroke(stroke_m + s_stroke * n_stroke),
+                "seat_accel_ms2": q_accel(seat_accel_ms2 + s_accel * n_accel),
+                "coil_current_A": q_current(coil_current_A + s_current * n_current)}
 
     def bus_voltage(self, bus_voltage_V: float) -> float:
         """The H-bridge supply as the firmware decodes it from SENSORS_AUX: the CAN signal's resolution and

@@ -15,7 +15,7 @@ import math
 import shutil
 import tempfile
 import threading
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -73,6 +73,7 @@ class DropSpec:
 
 
 _TREES: dict[tuple[str, int], Path] = {}
+_WRITTEN: dict[Path, dict[str, str]] = {}  # tree -> the per-drop files as last written there
 _LOCK = threading.Lock()
 
 
@@ -88,7 +89,31 @@ def _tree(snap: Snapshot) -> Path:
                 path.parent.mkdir(parents=True, exist_ok=True)
                 path.write_bytes(data)
             _TREES[key] = root
+            _WRITTEN[root] = {}
         return _TREES[key]
+
+
+def _overwrite(path: Path, text: str) -> None:
+    """path's content replaced by text in place: a rewrite that truncates to zero first (write_text) makes ext4
+    flush the file on close (auto_da_alloc), ~1.5 ms of wall time per file, three files a drop."""
+    data = text.encode("utf-8")
+    try:
+        with path.open("r+b") as handle:
+            handle.write(data)
+            handle.truncate()
+    except FileNotFoundError:
+        path.write_bytes(data)
+
+
+def _write_drop_files(spec: DropSpec, snap: Snapshot, root: Path) -> None:
+    """The drop's files into this thread's tree, skipping a file whose text is already there (the device file
+    of an envelope whose coil does not vary)."""
+    written = _WRITTEN[root]
+    for name, text in drop_files(spec, snap).items():
+        if written.get(name) != text:
+            written.pop(name, None)  # unknown until the write is done (a failed write is redone next drop)
+            _overwrite(root / name, text)
+            written[name] = text
 
 
 def drop_files(spec: DropSpec, snap: Snapshot) -> dict[str, str]:
@@ -137,17 +162,35 @@ def firmware_overrides(spec: DropSpec) -> dict[str, float]:
 
 def _bias_injector(spec: DropSpec, config: Path):
     """inject(k, inputs) adding each sensor's bias before the CAN encoding (None when there is no bias)."""
+    import numpy as np
+
     from ..canmsg import SENSOR_SIGNALS, message_set
+    from ..control import core
     from .spec import BIAS_KEYS
 
     bias = {BIAS_KEYS[k]: float(v) for k, v in spec.inputs.items() if k in BIAS_KEYS and float(v) != 0.0}
     if not bias:
         return None
     messages = message_set(config)
-    codecs = {key: messages.signal(*SENSOR_SIGNALS[key]) for key in bias}
+    biased = tuple((key, messages.signal(*SENSOR_SIGNALS[key]).quantised, b) for key, b in bias.items())
+    f32, f32_max, new = core.F32, float(np.finfo(np.float32).max), object.__new__
+
+    def as_f32(value: float):
+        """A float field as core.Inputs.__post_init__ converts it (NaN, inf, overflow: without the warning)."""
+        if -f32_max <= value <= f32_max:
+            return f32(value)
+        with np.errstate(all="ignore"):
+            return f32(value)
 
     def inject(k, inputs):
-        return replace(inputs, **{key: codecs[key].quantised(getattr(inputs, key) + b) for key, b in bias.items()})
+        # what dataclasses.replace(inputs, **biased) gives, without its per-call cost (every tick of every drop):
+        # the fields copied, the biased ones converted as Inputs.__post_init__ converts them (the others were
+        # converted when inputs was made: converting again changes nothing)
+        out = new(type(inputs))
+        out.__dict__.update(inputs.__dict__)
+        for key, quantised, b in biased:
+            setattr(out, key, as_f32(quantised(getattr(inputs, key) + b)))
+        return out
 
     return inject
 
@@ -189,8 +232,7 @@ def run_one(spec: DropSpec, snap: Snapshot) -> dict[str, Any]:
     raised: one drop that cannot be simulated must not stop a run of thousands."""
     root = _tree(snap)
     try:
-        for name, text in drop_files(spec, snap).items():
-            (root / name).write_text(text)
+        _write_drop_files(spec, snap, root)
         metrics = row(spec, simulate(spec, root))
         for key, value in metrics.items():
             if isinstance(value, float) and not math.isfinite(value):

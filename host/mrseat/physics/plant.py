@@ -142,6 +142,20 @@ class Kernel:
         self.pulse = system.pulse
         self.drives_seat = bool(getattr(system.pulse, "drives_seat", False))  # a BaseMotion: body 0 prescribed
 
+    def segment_accelerations_ms2(self, z: np.ndarray, zdot: np.ndarray) -> np.ndarray:
+        """The body accelerations (nb, B) under the weights and the occupant's links alone: rates' values bit for
+        bit for bodies 1..n (the absorber and the floor act on body 0 only), at a fifth of its cost (an occupant's
+        static equilibrium solves for them to vanish). Row 0 lacks the seat's forces."""
+        body_force = -self.weights + np.zeros_like(z)
+        if self.groups:
+            forces = []
+            for group, columns in self.groups:
+                elastic, damping = group.forces(z, zdot, self.masses, columns)
+                forces.append(elastic + damping)
+            link_force = forces[0] if len(forces) == 1 else np.concatenate(forces, axis=0)
+            body_force = body_force + self.incidence @ link_force
+        return body_force * self.inverse_masses
+
     def rates(self, t: float, y: np.ndarray, yield_N):
         """dy/dt (n_state, B) and the Outputs at (t, y) for a commanded yield force (B,) or scalar."""
         nb = self.nb

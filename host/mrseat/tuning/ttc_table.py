@@ -157,10 +157,9 @@ def stored_table_path(name: str, config: Path | None = None) -> Path:
 
 def read_table(path: Path) -> tuple[Table, str]:
     """A table written by to_toml, and the key it was made with."""
-    import tomllib
+    from ..config import parse_toml
 
-    text = path.read_text()
-    data = tomllib.loads(text)
+    data = parse_toml(path.read_bytes())  # parsed once per content (an envelope reads it every drop)
     g = data["grid"]
     grid = Grid(g["v0_min"], g["v0_step"], g["n_v"], g["mass_min"], g["mass_step"], g["n_m"])
     provenance = data.get("provenance", {})
