@@ -150,9 +150,14 @@ void mrs_init(mrs_state_t *s, const mrs_params_t *params, uint32_t params_crc, c
     s->p = *params;
     s->lut = lut;
     s->mode = (uint8_t)MRS_MODE_BOOT;
-    /* F_MR(I) must rise up to I_max so it can be inverted: dF/dI = 2 c I_max + d >= 0 */
+    /* F_MR(I) must rise up to I_max so it can be inverted: dF/dI = 2 c I_max + d >= 0; the over-current limit lies
+     * above what the loop may command and at or below the sensor's range (every out-of-range reading is then an
+     * over-current too: the bridge is switched off, never driven open loop into a short); the nominal supply lies
+     * inside the bus-voltage sense range */
     if (mrs_params_check(params) != 0u || mrs_params_crc(params) != params_crc ||
-        !(2.0f * params->mr_fmr_quad * params->cur_max_a + params->mr_fmr_lin >= 0.0f)) {
+        !(2.0f * params->mr_fmr_quad * params->cur_max_a + params->mr_fmr_lin >= 0.0f) ||
+        !(params->fs_oc_a > params->cur_max_a && params->fs_oc_a <= params->sns_cur_max_a) ||
+        !(params->cur_vbus_v >= params->sns_vbus_min_v && params->cur_vbus_v <= params->sns_vbus_max_v)) {
         s->faults |= MRS_FAULT_PARAM;
         mrs_params_defaults(&s->p); /* never run on an unchecked set: the defaults are known good */
     }
@@ -201,13 +206,16 @@ static void supervise(mrs_state_t *s, const mrs_inputs_t *in)
         if (is_finite(in->coil_current_A) && fabsf(in->coil_current_A) > p->fs_oc_a) {
             s->faults |= MRS_FAULT_OVERCURRENT;
         }
-        if (is_finite(v) && v >= 0.0f && v <= p->sns_vbus_max_v) {
+        s->vbus_ok = (uint8_t)(is_finite(v) && v >= p->sns_vbus_min_v && v <= p->sns_vbus_max_v);
+        if (s->vbus_ok) {
             s->vbus_use_V = v;
             if (v < p->fs_vbus_low * p->cur_vbus_v) {
                 s->faults |= MRS_FAULT_SUPPLY;
             }
         } else {
-            s->faults |= MRS_FAULT_SUPPLY; /* no usable reading: the last valid one (or CUR_VBUS_V) stands */
+            /* no usable reading (not available, a broken sense line at 0 V): the last valid one (or CUR_VBUS_V)
+             * stands, so a lost reading never starves the coil */
+            s->faults |= MRS_FAULT_SUPPLY;
         }
     }
     if (in->fresh & MRS_FRESH_VEHICLE) {
@@ -315,6 +323,9 @@ static void latch_impact(mrs_state_t *s)
     s->integral_kN_s = 0.0f;
     s->mass_meas_kg = s->mass_kg;
     s->ttc_yield_N = yield_force_N(p, table_current_A(s));
+    /* the table plans the whole stroke from its start: with much of it used (a restart mid-stroke) the closed-loop
+     * law stops the seat on what is left */
+    s->ttc_closed = (uint8_t)(s->stroke_ok_m > p->ttc_replan_m);
     s->settle_count = 0u;
     s->settle_ref_m = s->stroke_ok_m;
 }
@@ -326,6 +337,9 @@ static void watch_coil(mrs_state_t *s)
 {
     const mrs_params_t *p = &s->p;
     const float drive_A = s->prev_duty * s->vbus_use_V / p->cur_r_ohm;
+    if (!s->vbus_ok) {
+        return; /* the drive is not known (a dead supply reads as no voltage): no verdict, the count holds */
+    }
     if (drive_A >= 4.0f * p->fs_open_a && fabsf(s->current_ok_A) < p->fs_open_a) {
         s->open_count = age_step(s->open_count);
         if (s->open_count >= p->fs_open_reads) {
@@ -466,12 +480,13 @@ static float scheme_current_A(mrs_state_t *s, mrs_outputs_t *out)
         return force_feedback_A(s, target, out);
     }
     case MRS_SCHEME_TTC: {
-        float current;
-        if ((s->faults & MRS_FAULT_SUPPLY) != 0u) {
-            /* the table's current may be out of reach: re-plan on the measured stroke with what is left */
+        const float current = table_current_A(s);
+        if ((s->faults & MRS_FAULT_SUPPLY) != 0u && current > s->i_reach_A) {
+            s->ttc_closed = 1u; /* the table's current is out of reach: re-plan on the stroke left, for good */
+        }
+        if (s->ttc_closed) {
             return closed_loop_ttc_A(s, out);
         }
-        current = table_current_A(s);
         out->yield_cmd_N = yield_force_N(p, current);
         return current;
     }

@@ -48,9 +48,9 @@ typedef enum {
 #define MRS_FAULT_VEHICLE 0x0200u     /* VEHICLE message out of range (its data is then ignored) */
 #define MRS_FAULT_COIL_OPEN 0x0400u   /* coil current does not follow the drive (open coil or lead) */
 #define MRS_FAULT_OVERCURRENT 0x0800u /* coil current sense above FS_OC_A (coil/lead short, H-bridge fault) */
-/* bus voltage below FS_VBUS_LOW x CUR_VBUS_V, or not available / outside [0, SNS_VBUS_MAX_V] (then the last valid
- * reading is used, CUR_VBUS_V before any): not critical, the schemes re-plan with the current the supply can still
- * reach (open-loop TTC switches to the closed-loop law) */
+/* bus voltage below FS_VBUS_LOW x CUR_VBUS_V, or not available / outside [SNS_VBUS_MIN_V, SNS_VBUS_MAX_V] (then the
+ * last valid reading is used, CUR_VBUS_V before any): not critical, the command is capped at the current the supply
+ * can still reach, and open-loop TTC hands over to the closed-loop law once the table's current is out of reach */
 #define MRS_FAULT_SUPPLY 0x1000u
 /* the parameter store was refused at boot: running on the compiled-in defaults and table (set by the port
  * after mrs_init, mrs_flag_faults) */
@@ -128,6 +128,8 @@ typedef struct {
     float vbus_use_V;    /* the last valid measured bus voltage, else CUR_VBUS_V */
     float i_reach_A;     /* the current the supply can still reach: min(CUR_MAX_A, vbus_use_V / CUR_R_OHM) */
     uint16_t open_count; /* consecutive fresh readings below FS_OPEN_A under a drive of >= 4 FS_OPEN_A */
+    uint8_t vbus_ok;     /* the last SENSORS_AUX carried a valid bus voltage: the drive estimate can be trusted */
+    uint8_t ttc_closed;  /* open-loop TTC handed over to the closed-loop law (supply out of reach, or a late latch) */
     /* supervision */
     uint16_t sensors_age;
     uint16_t aux_age;

@@ -66,60 +66,64 @@ const mrs_param_meta_t MRS_PARAM_META[MRS_GEN_PARAM_COUNT] = {
     [25] = { .name = "TTC_MASS_MEAS", .offset = (uint16_t)offsetof(mrs_params_t, ttc_mass_meas), .type = (uint8_t)MRS_PARAM_U8, .def = 0.0f, .min = 0.0f, .max = 1.0f },
     /* closed-loop TTC: remaining stroke floor in the stopping-force formula [m] */
     [26] = { .name = "TTC_MIN_LEFT_M", .offset = (uint16_t)offsetof(mrs_params_t, ttc_min_left_m), .type = (uint8_t)MRS_PARAM_F32, .def = 0.004999999888241291f, .min = 9.999999747378752e-05f, .max = 0.10000000149011612f },
+    /* open-loop TTC plans the whole stroke from its start: an impact latched with more stroke than this already used (a controller restarted mid-stroke) is stopped by the closed-loop law on the stroke that is left [m] */
+    [27] = { .name = "TTC_REPLAN_M", .offset = (uint16_t)offsetof(mrs_params_t, ttc_replan_m), .type = (uint8_t)MRS_PARAM_F32, .def = 0.03999999910593033f, .min = 0.0f, .max = 1.0f },
     /* scale of the TTC table's current wherever the table is read (TTC, its closed-loop start, the FAULT fallback): above 1 a stroke margin against an under-estimated drop, below 1 more of the stroke used */
-    [27] = { .name = "TTC_SCALE", .offset = (uint16_t)offsetof(mrs_params_t, ttc_scale), .type = (uint8_t)MRS_PARAM_F32, .def = 1.0f, .min = 0.5f, .max = 1.5f },
+    [28] = { .name = "TTC_SCALE", .offset = (uint16_t)offsetof(mrs_params_t, ttc_scale), .type = (uint8_t)MRS_PARAM_F32, .def = 1.0f, .min = 0.5f, .max = 1.5f },
     /* coil current loop: duty per ampere of error [1/A] */
-    [28] = { .name = "CUR_KP", .offset = (uint16_t)offsetof(mrs_params_t, cur_kp), .type = (uint8_t)MRS_PARAM_F32, .def = 0.5f, .min = 0.0f, .max = 50.0f },
+    [29] = { .name = "CUR_KP", .offset = (uint16_t)offsetof(mrs_params_t, cur_kp), .type = (uint8_t)MRS_PARAM_F32, .def = 0.5f, .min = 0.0f, .max = 50.0f },
     /* coil current loop: integral gain [1/(A s)] */
-    [29] = { .name = "CUR_KI", .offset = (uint16_t)offsetof(mrs_params_t, cur_ki), .type = (uint8_t)MRS_PARAM_F32, .def = 200.0f, .min = 0.0f, .max = 100000.0f },
+    [30] = { .name = "CUR_KI", .offset = (uint16_t)offsetof(mrs_params_t, cur_ki), .type = (uint8_t)MRS_PARAM_F32, .def = 200.0f, .min = 0.0f, .max = 100000.0f },
     /* current clamp I_max [A] */
-    [30] = { .name = "CUR_MAX_A", .offset = (uint16_t)offsetof(mrs_params_t, cur_max_a), .type = (uint8_t)MRS_PARAM_F32, .def = 5.5f, .min = 0.10000000149011612f, .max = 6.0f },
+    [31] = { .name = "CUR_MAX_A", .offset = (uint16_t)offsetof(mrs_params_t, cur_max_a), .type = (uint8_t)MRS_PARAM_F32, .def = 5.5f, .min = 0.10000000149011612f, .max = 6.0f },
     /* slew limit on the commanded current [A/s] */
-    [31] = { .name = "CUR_SLEW_A_S", .offset = (uint16_t)offsetof(mrs_params_t, cur_slew_a_s), .type = (uint8_t)MRS_PARAM_F32, .def = 2000.0f, .min = 1.0f, .max = 100000.0f },
+    [32] = { .name = "CUR_SLEW_A_S", .offset = (uint16_t)offsetof(mrs_params_t, cur_slew_a_s), .type = (uint8_t)MRS_PARAM_F32, .def = 2000.0f, .min = 1.0f, .max = 100000.0f },
     /* coil resistance for the duty feedforward R I / V_bus [ohm] */
-    [32] = { .name = "CUR_R_OHM", .offset = (uint16_t)offsetof(mrs_params_t, cur_r_ohm), .type = (uint8_t)MRS_PARAM_F32, .def = 12.0f, .min = 0.10000000149011612f, .max = 100.0f },
+    [33] = { .name = "CUR_R_OHM", .offset = (uint16_t)offsetof(mrs_params_t, cur_r_ohm), .type = (uint8_t)MRS_PARAM_F32, .def = 12.0f, .min = 0.10000000149011612f, .max = 100.0f },
     /* H-bridge bus voltage [V] */
-    [33] = { .name = "CUR_VBUS_V", .offset = (uint16_t)offsetof(mrs_params_t, cur_vbus_v), .type = (uint8_t)MRS_PARAM_F32, .def = 70.0f, .min = 5.0f, .max = 200.0f },
+    [34] = { .name = "CUR_VBUS_V", .offset = (uint16_t)offsetof(mrs_params_t, cur_vbus_v), .type = (uint8_t)MRS_PARAM_F32, .def = 70.0f, .min = 5.0f, .max = 200.0f },
     /* SETTLED when the stroke moves less than SET_RATE_MS x SET_TICKS ticks over SET_TICKS ticks [m/s] */
-    [34] = { .name = "SET_RATE_MS", .offset = (uint16_t)offsetof(mrs_params_t, set_rate_ms), .type = (uint8_t)MRS_PARAM_F32, .def = 0.019999999552965164f, .min = 0.0010000000474974513f, .max = 1.0f },
+    [35] = { .name = "SET_RATE_MS", .offset = (uint16_t)offsetof(mrs_params_t, set_rate_ms), .type = (uint8_t)MRS_PARAM_F32, .def = 0.019999999552965164f, .min = 0.0010000000474974513f, .max = 1.0f },
     /* ticks below SET_RATE_MS before SETTLED [ticks] */
-    [35] = { .name = "SET_TICKS", .offset = (uint16_t)offsetof(mrs_params_t, set_ticks), .type = (uint8_t)MRS_PARAM_U16, .def = 40.0f, .min = 1.0f, .max = 10000.0f },
+    [36] = { .name = "SET_TICKS", .offset = (uint16_t)offsetof(mrs_params_t, set_ticks), .type = (uint8_t)MRS_PARAM_U16, .def = 40.0f, .min = 1.0f, .max = 10000.0f },
     /* fallback in FAULT: 0 hold FS_FALLBACK_A, 1 TTC from the last good estimate (FS_FALLBACK_A if none) */
-    [36] = { .name = "FS_MODE", .offset = (uint16_t)offsetof(mrs_params_t, fs_mode), .type = (uint8_t)MRS_PARAM_U8, .def = 1.0f, .min = 0.0f, .max = 1.0f },
+    [37] = { .name = "FS_MODE", .offset = (uint16_t)offsetof(mrs_params_t, fs_mode), .type = (uint8_t)MRS_PARAM_U8, .def = 1.0f, .min = 0.0f, .max = 1.0f },
     /* fallback coil current [A] */
-    [37] = { .name = "FS_FALLBACK_A", .offset = (uint16_t)offsetof(mrs_params_t, fs_fallback_a), .type = (uint8_t)MRS_PARAM_F32, .def = 2.0f, .min = 0.0f, .max = 6.0f },
+    [38] = { .name = "FS_FALLBACK_A", .offset = (uint16_t)offsetof(mrs_params_t, fs_fallback_a), .type = (uint8_t)MRS_PARAM_F32, .def = 2.0f, .min = 0.0f, .max = 6.0f },
     /* a sensor not refreshed for this many ticks is stale [ticks] */
-    [38] = { .name = "FS_STALE_TICKS", .offset = (uint16_t)offsetof(mrs_params_t, fs_stale_ticks), .type = (uint8_t)MRS_PARAM_U16, .def = 10.0f, .min = 1.0f, .max = 10000.0f },
+    [39] = { .name = "FS_STALE_TICKS", .offset = (uint16_t)offsetof(mrs_params_t, fs_stale_ticks), .type = (uint8_t)MRS_PARAM_U16, .def = 10.0f, .min = 1.0f, .max = 10000.0f },
     /* while STROKING, a load or stroke value repeated bit-for-bit this many ticks is frozen [ticks] */
-    [39] = { .name = "FS_FROZEN_TICKS", .offset = (uint16_t)offsetof(mrs_params_t, fs_frozen_ticks), .type = (uint8_t)MRS_PARAM_U16, .def = 40.0f, .min = 2.0f, .max = 10000.0f },
+    [40] = { .name = "FS_FROZEN_TICKS", .offset = (uint16_t)offsetof(mrs_params_t, fs_frozen_ticks), .type = (uint8_t)MRS_PARAM_U16, .def = 40.0f, .min = 2.0f, .max = 10000.0f },
     /* a stroke value repeated FS_FROZEN_TICKS while the load exceeds MR_PRELOAD_N by this much is frozen [N] */
-    [40] = { .name = "FS_MOVING_N", .offset = (uint16_t)offsetof(mrs_params_t, fs_moving_n), .type = (uint8_t)MRS_PARAM_F32, .def = 2000.0f, .min = 100.0f, .max = 50000.0f },
-    /* over-current: a fresh, finite coil-current reading with |I| above this latches OVERCURRENT (coil or lead short, H-bridge fault); the H-bridge is then switched off [A] */
-    [41] = { .name = "FS_OC_A", .offset = (uint16_t)offsetof(mrs_params_t, fs_oc_a), .type = (uint8_t)MRS_PARAM_F32, .def = 6.5f, .min = 1.0f, .max = 20.0f },
+    [41] = { .name = "FS_MOVING_N", .offset = (uint16_t)offsetof(mrs_params_t, fs_moving_n), .type = (uint8_t)MRS_PARAM_F32, .def = 2000.0f, .min = 100.0f, .max = 50000.0f },
+    /* over-current: a fresh, finite coil-current reading with |I| above this latches OVERCURRENT (coil or lead short, H-bridge fault); the H-bridge is then switched off. Must lie in (CUR_MAX_A, SNS_CUR_MAX_A] (else PARAM): above the current the loop may command, and every reading the sensor calls out of range an over-current too [A] */
+    [42] = { .name = "FS_OC_A", .offset = (uint16_t)offsetof(mrs_params_t, fs_oc_a), .type = (uint8_t)MRS_PARAM_F32, .def = 6.5f, .min = 1.0f, .max = 20.0f },
     /* open coil: the current reading stays below this while the drive (duty x bus voltage / CUR_R_OHM) would push at least 4 x this [A] */
-    [42] = { .name = "FS_OPEN_A", .offset = (uint16_t)offsetof(mrs_params_t, fs_open_a), .type = (uint8_t)MRS_PARAM_F32, .def = 0.20000000298023224f, .min = 0.009999999776482582f, .max = 5.0f },
+    [43] = { .name = "FS_OPEN_A", .offset = (uint16_t)offsetof(mrs_params_t, fs_open_a), .type = (uint8_t)MRS_PARAM_F32, .def = 0.20000000298023224f, .min = 0.009999999776482582f, .max = 5.0f },
     /* open coil after this many consecutive such coil-current readings (SENSORS_AUX: every 2nd tick at 2 kHz, 10 readings = 10 ms; COIL_OPEN, H-bridge off). A healthy coil (tau = L/R = 0.1 H / 12 ohm = 8.3 ms) driven at >= 4 FS_OPEN_A from 0 A passes FS_OPEN_A within tau ln(4/3) = 2.4 ms: 10 readings is four times that [readings] */
-    [43] = { .name = "FS_OPEN_READS", .offset = (uint16_t)offsetof(mrs_params_t, fs_open_reads), .type = (uint8_t)MRS_PARAM_U16, .def = 10.0f, .min = 1.0f, .max = 10000.0f },
-    /* supply low: a bus voltage below this share of CUR_VBUS_V latches SUPPLY (not critical: the schemes re-plan with the current the supply can reach) */
-    [44] = { .name = "FS_VBUS_LOW", .offset = (uint16_t)offsetof(mrs_params_t, fs_vbus_low), .type = (uint8_t)MRS_PARAM_F32, .def = 0.8500000238418579f, .min = 0.10000000149011612f, .max = 1.0f },
+    [44] = { .name = "FS_OPEN_READS", .offset = (uint16_t)offsetof(mrs_params_t, fs_open_reads), .type = (uint8_t)MRS_PARAM_U16, .def = 10.0f, .min = 1.0f, .max = 10000.0f },
+    /* supply low: a bus voltage below this share of CUR_VBUS_V latches SUPPLY (not critical: open-loop TTC re-plans on the closed-loop law once the table's current is out of reach) */
+    [45] = { .name = "FS_VBUS_LOW", .offset = (uint16_t)offsetof(mrs_params_t, fs_vbus_low), .type = (uint8_t)MRS_PARAM_F32, .def = 0.8500000238418579f, .min = 0.10000000149011612f, .max = 1.0f },
     /* load cell range: |load| above this is out of range [N] */
-    [45] = { .name = "SNS_LOAD_MAX_N", .offset = (uint16_t)offsetof(mrs_params_t, sns_load_max_n), .type = (uint8_t)MRS_PARAM_F32, .def = 60000.0f, .min = 1000.0f, .max = 200000.0f },
+    [46] = { .name = "SNS_LOAD_MAX_N", .offset = (uint16_t)offsetof(mrs_params_t, sns_load_max_n), .type = (uint8_t)MRS_PARAM_F32, .def = 60000.0f, .min = 1000.0f, .max = 200000.0f },
     /* stroke sensor range: stroke outside [-0.01 m, this] is out of range [m] */
-    [46] = { .name = "SNS_STROKE_MAX_M", .offset = (uint16_t)offsetof(mrs_params_t, sns_stroke_max_m), .type = (uint8_t)MRS_PARAM_F32, .def = 0.30000001192092896f, .min = 0.009999999776482582f, .max = 2.0f },
+    [47] = { .name = "SNS_STROKE_MAX_M", .offset = (uint16_t)offsetof(mrs_params_t, sns_stroke_max_m), .type = (uint8_t)MRS_PARAM_F32, .def = 0.30000001192092896f, .min = 0.009999999776482582f, .max = 2.0f },
     /* accelerometer range [m/s2] */
-    [47] = { .name = "SNS_ACC_MAX_MS2", .offset = (uint16_t)offsetof(mrs_params_t, sns_acc_max_ms2), .type = (uint8_t)MRS_PARAM_F32, .def = 1000.0f, .min = 50.0f, .max = 5000.0f },
+    [48] = { .name = "SNS_ACC_MAX_MS2", .offset = (uint16_t)offsetof(mrs_params_t, sns_acc_max_ms2), .type = (uint8_t)MRS_PARAM_F32, .def = 1000.0f, .min = 50.0f, .max = 5000.0f },
     /* coil current sensor range [A] */
-    [48] = { .name = "SNS_CUR_MAX_A", .offset = (uint16_t)offsetof(mrs_params_t, sns_cur_max_a), .type = (uint8_t)MRS_PARAM_F32, .def = 8.0f, .min = 1.0f, .max = 20.0f },
-    /* bus-voltage sense range: a reading outside [0, this] (or not available) latches SUPPLY and CUR_VBUS_V is assumed [V] */
-    [49] = { .name = "SNS_VBUS_MAX_V", .offset = (uint16_t)offsetof(mrs_params_t, sns_vbus_max_v), .type = (uint8_t)MRS_PARAM_F32, .def = 150.0f, .min = 1.0f, .max = 200.0f },
+    [49] = { .name = "SNS_CUR_MAX_A", .offset = (uint16_t)offsetof(mrs_params_t, sns_cur_max_a), .type = (uint8_t)MRS_PARAM_F32, .def = 8.0f, .min = 1.0f, .max = 20.0f },
+    /* bus-voltage sense range: a reading outside [SNS_VBUS_MIN_V, this] (or not available) latches SUPPLY and the last valid reading (else CUR_VBUS_V) stands. CUR_VBUS_V must lie in the range (else PARAM) [V] */
+    [50] = { .name = "SNS_VBUS_MAX_V", .offset = (uint16_t)offsetof(mrs_params_t, sns_vbus_max_v), .type = (uint8_t)MRS_PARAM_F32, .def = 150.0f, .min = 1.0f, .max = 200.0f },
+    /* bus-voltage sense floor: a reading below this is a broken sense line (a divider open, a sender leaving the signal at 0), not a supply to plan with: a supply that low drives no useful current (5 V / 12 ohm = 0.4 A) [V] */
+    [51] = { .name = "SNS_VBUS_MIN_V", .offset = (uint16_t)offsetof(mrs_params_t, sns_vbus_min_v), .type = (uint8_t)MRS_PARAM_F32, .def = 5.0f, .min = 0.0f, .max = 100.0f },
     /* a VEHICLE sink rate outside [0, this] is out of range [m/s] */
-    [50] = { .name = "VEH_SINK_MAX_MS", .offset = (uint16_t)offsetof(mrs_params_t, veh_sink_max_ms), .type = (uint8_t)MRS_PARAM_F32, .def = 20.0f, .min = 1.0f, .max = 50.0f },
+    [52] = { .name = "VEH_SINK_MAX_MS", .offset = (uint16_t)offsetof(mrs_params_t, veh_sink_max_ms), .type = (uint8_t)MRS_PARAM_F32, .def = 20.0f, .min = 1.0f, .max = 50.0f },
     /* VEHICLE data older than this many ticks is not used (it arrives at 100 Hz: every 20 ticks at 2 kHz) [ticks] */
-    [51] = { .name = "VEH_TIMEOUT", .offset = (uint16_t)offsetof(mrs_params_t, veh_timeout), .type = (uint8_t)MRS_PARAM_U16, .def = 100.0f, .min = 1.0f, .max = 60000.0f },
+    [53] = { .name = "VEH_TIMEOUT", .offset = (uint16_t)offsetof(mrs_params_t, veh_timeout), .type = (uint8_t)MRS_PARAM_U16, .def = 100.0f, .min = 1.0f, .max = 60000.0f },
 };
 
 const uint16_t MRS_PARAM_COUNT = (uint16_t)MRS_GEN_PARAM_COUNT;
-const uint32_t MRS_PARAM_META_CRC = 0xDB882437u;
+const uint32_t MRS_PARAM_META_CRC = 0x168BBCFBu;
 
 void mrs_params_defaults(mrs_params_t *params)
 {
@@ -154,6 +158,7 @@ void mrs_params_defaults(mrs_params_t *params)
     params->ttc_rate_n_s = 200000.0f;
     params->ttc_mass_meas = (uint8_t)0u;
     params->ttc_min_left_m = 0.004999999888241291f;
+    params->ttc_replan_m = 0.03999999910593033f;
     params->ttc_scale = 1.0f;
     params->cur_kp = 0.5f;
     params->cur_ki = 200.0f;
@@ -177,6 +182,7 @@ void mrs_params_defaults(mrs_params_t *params)
     params->sns_acc_max_ms2 = 1000.0f;
     params->sns_cur_max_a = 8.0f;
     params->sns_vbus_max_v = 150.0f;
+    params->sns_vbus_min_v = 5.0f;
     params->veh_sink_max_ms = 20.0f;
     params->veh_timeout = (uint16_t)100u;
 }
@@ -269,78 +275,84 @@ int mrs_param_get(const mrs_params_t *params, uint16_t index, float *value)
         *value = params->ttc_min_left_m;
         break;
     case 27u:
-        *value = params->ttc_scale;
+        *value = params->ttc_replan_m;
         break;
     case 28u:
-        *value = params->cur_kp;
+        *value = params->ttc_scale;
         break;
     case 29u:
-        *value = params->cur_ki;
+        *value = params->cur_kp;
         break;
     case 30u:
-        *value = params->cur_max_a;
+        *value = params->cur_ki;
         break;
     case 31u:
-        *value = params->cur_slew_a_s;
+        *value = params->cur_max_a;
         break;
     case 32u:
-        *value = params->cur_r_ohm;
+        *value = params->cur_slew_a_s;
         break;
     case 33u:
-        *value = params->cur_vbus_v;
+        *value = params->cur_r_ohm;
         break;
     case 34u:
-        *value = params->set_rate_ms;
+        *value = params->cur_vbus_v;
         break;
     case 35u:
-        *value = (float)params->set_ticks;
+        *value = params->set_rate_ms;
         break;
     case 36u:
-        *value = (float)params->fs_mode;
+        *value = (float)params->set_ticks;
         break;
     case 37u:
-        *value = params->fs_fallback_a;
+        *value = (float)params->fs_mode;
         break;
     case 38u:
-        *value = (float)params->fs_stale_ticks;
+        *value = params->fs_fallback_a;
         break;
     case 39u:
-        *value = (float)params->fs_frozen_ticks;
+        *value = (float)params->fs_stale_ticks;
         break;
     case 40u:
-        *value = params->fs_moving_n;
+        *value = (float)params->fs_frozen_ticks;
         break;
     case 41u:
-        *value = params->fs_oc_a;
+        *value = params->fs_moving_n;
         break;
     case 42u:
-        *value = params->fs_open_a;
+        *value = params->fs_oc_a;
         break;
     case 43u:
-        *value = (float)params->fs_open_reads;
+        *value = params->fs_open_a;
         break;
     case 44u:
-        *value = params->fs_vbus_low;
+        *value = (float)params->fs_open_reads;
         break;
     case 45u:
-        *value = params->sns_load_max_n;
+        *value = params->fs_vbus_low;
         break;
     case 46u:
-        *value = params->sns_stroke_max_m;
+        *value = params->sns_load_max_n;
         break;
     case 47u:
-        *value = params->sns_acc_max_ms2;
+        *value = params->sns_stroke_max_m;
         break;
     case 48u:
-        *value = params->sns_cur_max_a;
+        *value = params->sns_acc_max_ms2;
         break;
     case 49u:
-        *value = params->sns_vbus_max_v;
+        *value = params->sns_cur_max_a;
         break;
     case 50u:
-        *value = params->veh_sink_max_ms;
+        *value = params->sns_vbus_max_v;
         break;
     case 51u:
+        *value = params->sns_vbus_min_v;
+        break;
+    case 52u:
+        *value = params->veh_sink_max_ms;
+        break;
+    case 53u:
         *value = (float)params->veh_timeout;
         break;
     default:
@@ -452,93 +464,99 @@ int mrs_param_set(mrs_params_t *params, uint16_t index, float value)
         params->ttc_min_left_m = value;
         break;
     case 27u:
-        params->ttc_scale = value;
+        params->ttc_replan_m = value;
         break;
     case 28u:
-        params->cur_kp = value;
+        params->ttc_scale = value;
         break;
     case 29u:
-        params->cur_ki = value;
+        params->cur_kp = value;
         break;
     case 30u:
-        params->cur_max_a = value;
+        params->cur_ki = value;
         break;
     case 31u:
-        params->cur_slew_a_s = value;
+        params->cur_max_a = value;
         break;
     case 32u:
-        params->cur_r_ohm = value;
+        params->cur_slew_a_s = value;
         break;
     case 33u:
-        params->cur_vbus_v = value;
+        params->cur_r_ohm = value;
         break;
     case 34u:
-        params->set_rate_ms = value;
+        params->cur_vbus_v = value;
         break;
     case 35u:
+        params->set_rate_ms = value;
+        break;
+    case 36u:
         if ((float)(uint16_t)value != value) {
             return -2;
         }
         params->set_ticks = (uint16_t)value;
         break;
-    case 36u:
+    case 37u:
         if ((float)(uint8_t)value != value) {
             return -2;
         }
         params->fs_mode = (uint8_t)value;
         break;
-    case 37u:
-        params->fs_fallback_a = value;
-        break;
     case 38u:
-        if ((float)(uint16_t)value != value) {
-            return -2;
-        }
-        params->fs_stale_ticks = (uint16_t)value;
+        params->fs_fallback_a = value;
         break;
     case 39u:
         if ((float)(uint16_t)value != value) {
             return -2;
         }
-        params->fs_frozen_ticks = (uint16_t)value;
+        params->fs_stale_ticks = (uint16_t)value;
         break;
     case 40u:
-        params->fs_moving_n = value;
+        if ((float)(uint16_t)value != value) {
+            return -2;
+        }
+        params->fs_frozen_ticks = (uint16_t)value;
         break;
     case 41u:
-        params->fs_oc_a = value;
+        params->fs_moving_n = value;
         break;
     case 42u:
-        params->fs_open_a = value;
+        params->fs_oc_a = value;
         break;
     case 43u:
+        params->fs_open_a = value;
+        break;
+    case 44u:
         if ((float)(uint16_t)value != value) {
             return -2;
         }
         params->fs_open_reads = (uint16_t)value;
         break;
-    case 44u:
+    case 45u:
         params->fs_vbus_low = value;
         break;
-    case 45u:
+    case 46u:
         params->sns_load_max_n = value;
         break;
-    case 46u:
+    case 47u:
         params->sns_stroke_max_m = value;
         break;
-    case 47u:
+    case 48u:
         params->sns_acc_max_ms2 = value;
         break;
-    case 48u:
+    case 49u:
         params->sns_cur_max_a = value;
         break;
-    case 49u:
+    case 50u:
         params->sns_vbus_max_v = value;
         break;
-    case 50u:
+    case 51u:
+        params->sns_vbus_min_v = value;
+        break;
+    case 52u:
         params->veh_sink_max_ms = value;
         break;
-    case 51u:
+    case 53u:
         if ((float)(uint16_t)value != value) {
             return -2;
         }

@@ -10,7 +10,7 @@
 
 #include <stdint.h>
 
-#define MRS_GEN_PARAM_COUNT 52u
+#define MRS_GEN_PARAM_COUNT 54u
 #define MRS_GEN_PARAM_NAME_MAX 16u
 
 typedef struct {
@@ -41,6 +41,7 @@ typedef struct {
     float ttc_rate_n_s; /* N/s */
     uint8_t ttc_mass_meas;
     float ttc_min_left_m; /* m */
+    float ttc_replan_m; /* m */
     float ttc_scale;
     float cur_kp; /* 1/A */
     float cur_ki; /* 1/(A s) */
@@ -64,6 +65,7 @@ typedef struct {
     float sns_acc_max_ms2; /* m/s2 */
     float sns_cur_max_a; /* A */
     float sns_vbus_max_v; /* V */
+    float sns_vbus_min_v; /* V */
     float veh_sink_max_ms; /* m/s */
     uint16_t veh_timeout; /* ticks */
 } mrs_params_t;

@@ -599,10 +599,21 @@ static void test_fault_out_of_range_inputs(void)
     bad = rest_input();
     bad.seat_accel_ms2 = -p.sns_acc_max_ms2 * 1.01f;
     expect_fault(&p, &bad, 1, MRS_FAULT_ACCEL, "acceleration out of range");
-    bad = rest_input();
-    bad.coil_current_A = p.sns_cur_max_a + 0.5f;
-    p.fs_oc_a = 20.0f; /* the over-current limit above the sensor's range: CURRENT alone, the fallback runs */
-    expect_fault(&p, &bad, 1, MRS_FAULT_CURRENT, "coil current out of range");
+    {
+        /* a reading above the sensor's range is an over-current too (FS_OC_A <= SNS_CUR_MAX_A, checked at init):
+         * the bridge is switched off, never driven open loop into what may be a short */
+        mrs_state_t s;
+        mrs_outputs_t out;
+        mrs_inputs_t in = rest_input();
+        init_with(&s, &p, &MRS_LUT);
+        step_n(&s, &in, &out, 5);
+        bad = rest_input();
+        bad.coil_current_A = p.sns_cur_max_a + 0.5f;
+        mrs_step(&s, &bad, &out);
+        CHECK_EQ_U(out.faults, MRS_FAULT_CURRENT | MRS_FAULT_OVERCURRENT);
+        CHECK_EQ_U(out.mode, MRS_MODE_FAULT);
+        CHECK(out.duty == 0.0f && out.current_cmd_A == 0.0f);
+    }
 }
 
 static void test_fault_stale(void)
@@ -1196,20 +1207,60 @@ static void test_feedforward_and_reach_follow_the_bus(void)
     CHECK(s.i_reach_A == 35.0f / p.cur_r_ohm);
     CHECK(out.current_cmd_A == 35.0f / p.cur_r_ohm); /* 2.92 A, not the 5 A asked for */
     CHECK_NEAR(out.duty, p.cur_r_ohm * out.current_cmd_A / 35.0f, 1e-6);
-    /* a dead bus: no current to reach, a zero feedforward */
+    /* a broken sense line (0 V, below SNS_VBUS_MIN_V): the last valid reading stands, the coil is not starved */
     in.bus_voltage_V = 0.0f;
     step_n(&s, &in, &out, 20);
-    CHECK(s.i_reach_A == 0.0f);
-    CHECK(out.current_cmd_A == 0.0f);
-    CHECK(out.duty == 0.0f);
+    CHECK(s.vbus_use_V == 35.0f);
+    CHECK(s.i_reach_A == 35.0f / p.cur_r_ohm);
+    CHECK(out.current_cmd_A == 35.0f / p.cur_r_ohm);
+    /* a supply just above the floor: what it can drive is all there is */
+    in.bus_voltage_V = 6.0f;
+    step_n(&s, &in, &out, 20);
+    CHECK(s.i_reach_A == 6.0f / p.cur_r_ohm);
+    CHECK(out.current_cmd_A == 6.0f / p.cur_r_ohm);
 }
 
-/* A drop on a sagged supply: TTC re-plans with the closed-loop law, limited to the reachable current, so it
- * commands exactly what closed-loop TTC commands on the same inputs; on a healthy supply it does not. */
+/* The cross-checks of mrs_init: an over-current limit at or below CUR_MAX_A or above the sensor's range, and a
+ * nominal supply outside the bus-voltage sense range, are refused (PARAM, the defaults run). */
+static void test_param_cross_checks(void)
+{
+    const float oc_A[3] = {5.5f, 4.0f, 9.0f};
+    const float vbus_V[2] = {4.0f, 160.0f};
+    unsigned k;
+    for (k = 0u; k < 3u; k++) {
+        mrs_params_t p = defaults();
+        mrs_state_t s;
+        p.cur_max_a = 5.5f;
+        p.sns_cur_max_a = 8.0f;
+        p.fs_oc_a = oc_A[k];
+        init_with(&s, &p, &MRS_LUT);
+        CHECK_EQ_U(s.faults, MRS_FAULT_PARAM);
+        CHECK(s.p.fs_oc_a == defaults().fs_oc_a);
+    }
+    for (k = 0u; k < 2u; k++) {
+        mrs_params_t p = defaults();
+        mrs_state_t s;
+        p.cur_vbus_v = vbus_V[k];
+        init_with(&s, &p, &MRS_LUT);
+        CHECK_EQ_U(s.faults, MRS_FAULT_PARAM);
+    }
+    {
+        mrs_params_t p = defaults();
+        mrs_state_t s;
+        p.fs_oc_a = p.sns_cur_max_a; /* at the sensor's range: allowed */
+        init_with(&s, &p, &MRS_LUT);
+        CHECK_EQ_U(s.faults, 0u);
+    }
+}
+
+/* A drop on a sagged supply. Deep (6 V: 0.5 A reachable, below the table's current): TTC re-plans with the
+ * closed-loop law within the reachable current, so it commands exactly what closed-loop TTC commands on the same
+ * inputs. Mild (40 V: SUPPLY, but the table's current is reachable) and healthy: the table, no re-plan. */
 static void test_supply_replans_ttc_on_the_closed_loop_law(void)
 {
-    int sagged;
-    for (sagged = 0; sagged < 2; sagged++) {
+    const float bus_V[3] = {70.0f, 40.0f, 6.0f};
+    int c;
+    for (c = 0; c < 3; c++) {
         mrs_params_t p_ttc = defaults();
         mrs_params_t p_closed = defaults();
         mrs_state_t s_ttc;
@@ -1218,8 +1269,7 @@ static void test_supply_replans_ttc_on_the_closed_loop_law(void)
         mrs_outputs_t o_closed;
         mrs_inputs_t in = rest_input();
         drop_t d = {6.0f, 0.0f, 10.0f * MRS_G_MS2, 0, 0};
-        const float bus_V = sagged ? 40.0f : 70.0f;
-        const float reach_A = bus_V / p_ttc.cur_r_ohm;
+        const float reach_A = bus_V[c] / p_ttc.cur_r_ohm;
         int k;
         int differ = 0;
         int stroking = 0;
@@ -1227,12 +1277,12 @@ static void test_supply_replans_ttc_on_the_closed_loop_law(void)
         p_closed.ctl_scheme = (uint8_t)MRS_SCHEME_TTC_CLOSED;
         init_with(&s_ttc, &p_ttc, &MRS_LUT);
         init_with(&s_closed, &p_closed, &MRS_LUT);
-        in.bus_voltage_V = bus_V;
+        in.bus_voltage_V = bus_V[c];
         step_n(&s_ttc, &in, &o_ttc, 5);
         step_n(&s_closed, &in, &o_closed, 5);
         for (k = 0; k < 400; k++) {
             in = stroking_input(&d, &o_ttc);
-            in.bus_voltage_V = bus_V;
+            in.bus_voltage_V = bus_V[c];
             mrs_step(&s_ttc, &in, &o_ttc);
             mrs_step(&s_closed, &in, &o_closed);
             stroking += o_ttc.mode == MRS_MODE_STROKING;
@@ -1242,12 +1292,46 @@ static void test_supply_replans_ttc_on_the_closed_loop_law(void)
             CHECK(duty_ok(&o_ttc));
         }
         CHECK(stroking > 50);
-        CHECK_EQ_U(o_ttc.faults, sagged ? MRS_FAULT_SUPPLY : 0u);
+        CHECK_EQ_U(o_ttc.faults, c > 0 ? MRS_FAULT_SUPPLY : 0u);
         CHECK_EQ_U(o_ttc.scheme, MRS_SCHEME_TTC); /* the configured scheme is still reported */
-        if (sagged) {
+        CHECK_EQ_U(s_ttc.ttc_closed, c == 2 ? 1u : 0u);
+        if (c == 2) {
+            CHECK(mrs_lut_current_A(&MRS_LUT, s_ttc.v0_m_s, s_ttc.mass_kg) > reach_A);
             CHECK(differ == 0);
         } else {
             CHECK(differ > 0);
+        }
+    }
+}
+
+/* An impact latched with more than TTC_REPLAN_M of stroke used (a controller restarted mid-stroke): the table,
+ * which plans the whole stroke from its start, is not used; the closed-loop law stops the seat on what is left. */
+static void test_late_latch_hands_ttc_to_the_closed_loop_law(void)
+{
+    const float used_m[2] = {0.0f, 0.06f};
+    int c;
+    for (c = 0; c < 2; c++) {
+        mrs_params_t p = defaults();
+        mrs_state_t s;
+        mrs_outputs_t out;
+        mrs_inputs_t in = rest_input();
+        drop_t d = {3.0f, used_m[c], 10.0f * MRS_G_MS2, 0, 0};
+        int k;
+        p.ctl_scheme = (uint8_t)MRS_SCHEME_TTC;
+        init_with(&s, &p, &MRS_LUT);
+        in.stroke_m = used_m[c];
+        step_n(&s, &in, &out, 5);
+        for (k = 0; k < 40; k++) {
+            in = stroking_input(&d, &out);
+            mrs_step(&s, &in, &out);
+        }
+        CHECK_EQ_U(out.mode, MRS_MODE_STROKING);
+        CHECK_EQ_U(s.ttc_closed, c == 1 ? 1u : 0u);
+        if (c == 1) {
+            CHECK(out.yield_cmd_N == s.ttc_yield_N); /* the closed-loop law's yield */
+        } else {
+            const float i = mrs_lut_current_A(&MRS_LUT, s.v0_m_s, s.mass_kg); /* within [0, I_max] */
+            CHECK(out.yield_cmd_N == (p.mr_fmr_quad * i + p.mr_fmr_lin) * i); /* the table's yield */
         }
     }
 }
@@ -1365,6 +1449,8 @@ int main(void)
     RUN(test_feedforward_and_reach_follow_the_bus);
     RUN(test_supply_replans_ttc_on_the_closed_loop_law);
     RUN(test_ttc_scale_scales_the_table_current);
+    RUN(test_param_cross_checks);
+    RUN(test_late_latch_hands_ttc_to_the_closed_loop_law);
     RUN(test_port_bits_do_not_change_the_mode);
     return mrs_test_summary();
 }

@@ -103,18 +103,22 @@ def test_supply_sag_flags_supply_and_replans(baseline):
     # the coil sees the duty on the sagging supply (the clipped duty scaled by V / V_nominal)
     k = first + 5
     assert trace.plant_ticks["coil_duty"][k] == pytest.approx(trace.ticks["duty"][k] * volts[k] / 70.0)
-    # before the sag the same yield command as the fault-free run (the table's); after SUPPLY a re-planned one
+    # 28 V reach 2.3 A, more than the table's 0.87 A: no re-plan, the table's yield command throughout
     yields, table = trace.ticks["yield_cmd_N"], base.ticks["yield_cmd_N"]
-    assert np.array_equal(yields[:window.first_tick], table[:window.first_tick])
     after = slice(first + 1, first + 40)
-    assert np.any(yields[after] != table[after])
+    assert np.array_equal(yields[:first + 40], table[:first + 40])
     assert np.all(trace.ticks["mode"][after] == core.MODE_STROKING)
 
 
-def test_deep_sag_saturates_the_current_loop():
-    rec, trace, _, _ = run("supply-sag-deep")
+def test_deep_sag_replans_and_saturates_the_current_loop(baseline):
+    rec, trace, window, _ = run("supply-sag-deep")
+    _, base, _, _ = baseline
     first = _first(trace.ticks["faults"], core.FAULT_SUPPLY)
     assert rec["expected_outcome_met"] is True
+    # 7 V reach 0.58 A, less than the table's 0.87 A: re-planned on the closed-loop law, a yield command of its own
+    yields, table = trace.ticks["yield_cmd_N"], base.ticks["yield_cmd_N"]
+    assert np.array_equal(yields[:window.first_tick], table[:window.first_tick])
+    assert np.any(yields[first + 1:first + 40] != table[first + 1:first + 40])
     # 7 V over 12 ohm: 0.58 A at full duty; the loop asks for more and saturates at the duty limit
     assert np.max(trace.ticks["duty"][first:]) == pytest.approx(1.0)
     reach_A = 0.1 * 70.0 / 12.0

@@ -184,6 +184,8 @@ class State:
     vbus_use_V: np.float32 = _0  # the last valid measured bus voltage, else CUR_VBUS_V
     i_reach_A: np.float32 = _0  # min(CUR_MAX_A, vbus_use_V / CUR_R_OHM): the current the supply can reach
     open_count: int = 0  # consecutive fresh readings below FS_OPEN_A under a drive of >= 4 FS_OPEN_A
+    vbus_ok: int = 0  # the last SENSORS_AUX carried a valid bus voltage: the drive estimate can be trusted
+    ttc_closed: int = 0  # open-loop TTC handed over to the closed-loop law (supply out of reach, or a late latch)
     # supervision
     sensors_age: int = 0
     aux_age: int = 0
@@ -251,9 +253,14 @@ def init(params: Params, params_crc: int, lut: Lut | None, metadata: Sequence[An
     meta = load_metadata() if metadata is None else metadata
     s = State(p=params, lut=lut)
     s.mode = MODE_BOOT
-    # F_MR(I) must rise up to I_max so it can be inverted: dF/dI = 2 c I_max + d >= 0
+    # F_MR(I) must rise up to I_max so it can be inverted: dF/dI = 2 c I_max + d >= 0; the over-current limit lies
+    # above what the loop may command and at or below the sensor's range (every out-of-range reading is then an
+    # over-current too: the bridge is switched off, never driven open loop into a short); the nominal supply lies
+    # inside the bus-voltage sense range
     if (params_check(params, meta) != 0 or crc_of_params(params, meta) != (int(params_crc) & 0xFFFFFFFF)
-            or not (_2 * params.mr_fmr_quad * params.cur_max_a + params.mr_fmr_lin >= _0)):
+            or not (_2 * params.mr_fmr_quad * params.cur_max_a + params.mr_fmr_lin >= _0)
+            or not (params.fs_oc_a > params.cur_max_a and params.fs_oc_a <= params.sns_cur_max_a)
+            or not (params.cur_vbus_v >= params.sns_vbus_min_v and params.cur_vbus_v <= params.sns_vbus_max_v)):
         s.faults |= FAULT_PARAM
         s.p = defaults_from(meta)  # never run on an unchecked set: the defaults are known good
     if not lut_valid(lut):
@@ -291,12 +298,15 @@ def supervise(s: State, inp: Inputs) -> None:
         # a short (coil, lead or bridge) reads high: also beyond the sensor's range, where CURRENT is set too
         if is_finite(inp.coil_current_A) and abs(inp.coil_current_A) > p.fs_oc_a:
             s.faults |= FAULT_OVERCURRENT
-        if is_finite(v) and v >= _0 and v <= p.sns_vbus_max_v:
+        s.vbus_ok = int(is_finite(v) and v >= p.sns_vbus_min_v and v <= p.sns_vbus_max_v)
+        if s.vbus_ok:
             s.vbus_use_V = v
             if v < p.fs_vbus_low * p.cur_vbus_v:
                 s.faults |= FAULT_SUPPLY
         else:
-            s.faults |= FAULT_SUPPLY  # no usable reading: the last valid one (or CUR_VBUS_V) stands
+            # no usable reading (not available, a broken sense line at 0 V): the last valid one (or CUR_VBUS_V)
+            # stands, so a lost reading never starves the coil
+            s.faults |= FAULT_SUPPLY
     if inp.fresh & FRESH_VEHICLE:
         sink = (inp.vehicle_flags & VEH_SINK_VALID) != 0
         mass = (inp.vehicle_flags & VEH_MASS_VALID) != 0
@@ -380,6 +390,9 @@ def latch_impact(s: State) -> None:
     s.integral_kN_s = _0
     s.mass_meas_kg = s.mass_kg
     s.ttc_yield_N = yield_force_N(p, table_current_A(s))
+    # the table plans the whole stroke from its start: with much of it used (a restart mid-stroke) the closed-loop
+    # law stops the seat on what is left
+    s.ttc_closed = int(s.stroke_ok_m > p.ttc_replan_m)
     s.settle_count = 0
     s.settle_ref_m = s.stroke_ok_m
 
@@ -391,6 +404,8 @@ def watch_coil(s: State) -> None:
     one."""
     p = s.p
     drive_A = s.prev_duty * s.vbus_use_V / p.cur_r_ohm
+    if not s.vbus_ok:
+        return  # the drive is not known (a dead supply reads as no voltage): no verdict, the count holds
     if drive_A >= _4 * p.fs_open_a and abs(s.current_ok_A) < p.fs_open_a:
         s.open_count = age_step(s.open_count)
         if s.open_count >= p.fs_open_reads:
@@ -507,10 +522,11 @@ def scheme_current_A(s: State, out: Outputs) -> np.float32:
         target = (_0_5 * m * s.v0_m_s * s.v0_m_s + m * G_MS2 * p.ctl_stroke_m) / p.ctl_stroke_m
         return force_feedback_A(s, target, out)
     if s.scheme == SCHEME_TTC:
-        if (s.faults & FAULT_SUPPLY) != 0:
-            # the table's current may be out of reach: re-plan on the measured stroke with what is left
-            return closed_loop_ttc_A(s, out)
         current = table_current_A(s)
+        if (s.faults & FAULT_SUPPLY) != 0 and current > s.i_reach_A:
+            s.ttc_closed = 1  # the table's current is out of reach: re-plan on the stroke left, for good
+        if s.ttc_closed:
+            return closed_loop_ttc_A(s, out)
         out.yield_cmd_N = yield_force_N(p, current)
         return current
     if s.scheme == SCHEME_TTC_CLOSED:

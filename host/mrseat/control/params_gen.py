@@ -69,6 +69,8 @@ META: tuple[Param, ...] = (
           "closed-loop TTC mass: 0 the latched estimate, 1 measured while stroking as load / seat specific force (valid only when seat and load move as one body, e.g. a rigid payload)"),
     Param("TTC_MIN_LEFT_M", "f32", 0.005, 0.0001, 0.1, "m",
           "closed-loop TTC: remaining stroke floor in the stopping-force formula"),
+    Param("TTC_REPLAN_M", "f32", 0.04, 0.0, 1.0, "m",
+          "open-loop TTC plans the whole stroke from its start: an impact latched with more stroke than this already used (a controller restarted mid-stroke) is stopped by the closed-loop law on the stroke that is left"),
     Param("TTC_SCALE", "f32", 1.0, 0.5, 1.5, "",
           "scale of the TTC table's current wherever the table is read (TTC, its closed-loop start, the FAULT fallback): above 1 a stroke margin against an under-estimated drop, below 1 more of the stroke used"),
     Param("CUR_KP", "f32", 0.5, 0.0, 50.0, "1/A",
@@ -98,13 +100,13 @@ META: tuple[Param, ...] = (
     Param("FS_MOVING_N", "f32", 2000.0, 100.0, 50000.0, "N",
           "a stroke value repeated FS_FROZEN_TICKS while the load exceeds MR_PRELOAD_N by this much is frozen"),
     Param("FS_OC_A", "f32", 6.5, 1.0, 20.0, "A",
-          "over-current: a fresh, finite coil-current reading with |I| above this latches OVERCURRENT (coil or lead short, H-bridge fault); the H-bridge is then switched off"),
+          "over-current: a fresh, finite coil-current reading with |I| above this latches OVERCURRENT (coil or lead short, H-bridge fault); the H-bridge is then switched off. Must lie in (CUR_MAX_A, SNS_CUR_MAX_A] (else PARAM): above the current the loop may command, and every reading the sensor calls out of range an over-current too"),
     Param("FS_OPEN_A", "f32", 0.2, 0.01, 5.0, "A",
           "open coil: the current reading stays below this while the drive (duty x bus voltage / CUR_R_OHM) would push at least 4 x this"),
     Param("FS_OPEN_READS", "u16", 10, 1, 10000, "readings",
           "open coil after this many consecutive such coil-current readings (SENSORS_AUX: every 2nd tick at 2 kHz, 10 readings = 10 ms; COIL_OPEN, H-bridge off). A healthy coil (tau = L/R = 0.1 H / 12 ohm = 8.3 ms) driven at >= 4 FS_OPEN_A from 0 A passes FS_OPEN_A within tau ln(4/3) = 2.4 ms: 10 readings is four times that"),
     Param("FS_VBUS_LOW", "f32", 0.85, 0.1, 1.0, "",
-          "supply low: a bus voltage below this share of CUR_VBUS_V latches SUPPLY (not critical: the schemes re-plan with the current the supply can reach)"),
+          "supply low: a bus voltage below this share of CUR_VBUS_V latches SUPPLY (not critical: open-loop TTC re-plans on the closed-loop law once the table's current is out of reach)"),
     Param("SNS_LOAD_MAX_N", "f32", 60000.0, 1000.0, 200000.0, "N",
           "load cell range: |load| above this is out of range"),
     Param("SNS_STROKE_MAX_M", "f32", 0.3, 0.01, 2.0, "m",
@@ -114,7 +116,9 @@ META: tuple[Param, ...] = (
     Param("SNS_CUR_MAX_A", "f32", 8.0, 1.0, 20.0, "A",
           "coil current sensor range"),
     Param("SNS_VBUS_MAX_V", "f32", 150.0, 1.0, 200.0, "V",
-          "bus-voltage sense range: a reading outside [0, this] (or not available) latches SUPPLY and CUR_VBUS_V is assumed"),
+          "bus-voltage sense range: a reading outside [SNS_VBUS_MIN_V, this] (or not available) latches SUPPLY and the last valid reading (else CUR_VBUS_V) stands. CUR_VBUS_V must lie in the range (else PARAM)"),
+    Param("SNS_VBUS_MIN_V", "f32", 5.0, 0.0, 100.0, "V",
+          "bus-voltage sense floor: a reading below this is a broken sense line (a divider open, a sender leaving the signal at 0), not a supply to plan with: a supply that low drives no useful current (5 V / 12 ohm = 0.4 A)"),
     Param("VEH_SINK_MAX_MS", "f32", 20.0, 1.0, 50.0, "m/s",
           "a VEHICLE sink rate outside [0, this] is out of range"),
     Param("VEH_TIMEOUT", "u16", 100, 1, 60000, "ticks",
@@ -150,6 +154,7 @@ FIELDS: tuple[tuple[str, str], ...] = (
     ("ttc_rate_n_s", "f32"),
     ("ttc_mass_meas", "u8"),
     ("ttc_min_left_m", "f32"),
+    ("ttc_replan_m", "f32"),
     ("ttc_scale", "f32"),
     ("cur_kp", "f32"),
     ("cur_ki", "f32"),
@@ -173,6 +178,7 @@ FIELDS: tuple[tuple[str, str], ...] = (
     ("sns_acc_max_ms2", "f32"),
     ("sns_cur_max_a", "f32"),
     ("sns_vbus_max_v", "f32"),
+    ("sns_vbus_min_v", "f32"),
     ("veh_sink_max_ms", "f32"),
     ("veh_timeout", "u16"),
 )
@@ -209,6 +215,7 @@ class ParamsFields:
     ttc_rate_n_s: np.float32  # N/s
     ttc_mass_meas: int
     ttc_min_left_m: np.float32  # m
+    ttc_replan_m: np.float32  # m
     ttc_scale: np.float32
     cur_kp: np.float32  # 1/A
     cur_ki: np.float32  # 1/(A s)
@@ -232,5 +239,6 @@ class ParamsFields:
     sns_acc_max_ms2: np.float32  # m/s2
     sns_cur_max_a: np.float32  # A
     sns_vbus_max_v: np.float32  # V
+    sns_vbus_min_v: np.float32  # V
     veh_sink_max_ms: np.float32  # m/s
     veh_timeout: int  # ticks

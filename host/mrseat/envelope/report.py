@@ -20,6 +20,23 @@ def _axis_values(specs: list[DropSpec], name: str) -> np.ndarray | None:
     return array if np.ptp(array) > 0 else None
 
 
+def _p(value: float | None, digits: int = 4) -> str:
+    return "n/a" if value is None else f"{value:.{digits}f}"
+
+
+def _by_fault(groups: dict[str, Any]) -> list[str]:
+    """The results per value of the fault axis: what each injected fault costs against "none"."""
+    lines = ["## Results by fault", "",
+             "| fault | kind | drops | failed | P(end stop) | worst pelvis g | P(AIS >= 2), any region | "
+             "fault bits latched (share of drops) |", "|---|---|---|---|---|---|---|---|"]
+    for name, g in groups.items():
+        bits = ", ".join(f"{bit} {share:.2f}" for bit, share in g["faults"].items()) or "none"
+        worst = "n/a" if g["worst_pelvis_g"] is None else f"{g['worst_pelvis_g']:.2f}"
+        lines.append(f"| {name} | {g['kind'] or '-'} | {g['drops']} | {g['failed']} | {_p(g['p_end_stop'])} | "
+                     f"{worst} | {_p(g['p_ais2_any'])} | {bits} |")
+    return lines + [""]
+
+
 def write_report(out_dir: Path, summary: dict[str, Any], specs: list[DropSpec],
                  results: list[dict[str, Any]]) -> Path:
     import matplotlib
@@ -84,6 +101,8 @@ def write_report(out_dir: Path, summary: dict[str, Any], specs: list[DropSpec],
         lines.append(f"| {region} | {'n/a' if p2 is None else f'{p2:.4f}'} | {'n/a' if p4 is None else f'{p4:.4f}'} |")
     p_end = summary["p_end_stop"]
     lines += ["", f"P(end-stop impact) = {'n/a' if p_end is None else f'{p_end:.4f}'}", ""]
+    if summary.get("by_fault"):
+        lines += _by_fault(summary["by_fault"])
     for caption, name in figures:
         lines += [f"![{caption}]({name})", "", f"*{caption}*", ""]
     lines += ["## Worst drops", ""]
@@ -94,6 +113,8 @@ def write_report(out_dir: Path, summary: dict[str, Any], specs: list[DropSpec],
                   f"pelvis {m['pelvis_peak_g']:.1f} g"
                   + ("" if w["replay_exact"] else f" (replay omits {', '.join(w['replay_missing'])})"),
                   f"  `{w['replay']}`"]
+        if "fault" in w:
+            lines.append(f"  fault {w['fault']['name']} (the campaign's keys): `{w['fault']['campaign_table']}`")
     if summary["failures"]:
         lines += ["", "## Failed drops", ""] + [f"- drop {f['index']}: {f['error']}" for f in summary["failures"]]
     lines += ["", "## Definitions", "", "```", summary["definitions"], "```", ""]

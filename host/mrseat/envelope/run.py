@@ -8,6 +8,9 @@ runs on a copy of the same config snapshot, and results are put back in drop ord
   p_end_stop      share of the simulated drops that strike the end stop (SPEC §5: end_stop_impact)
   digest          SHA-256 of the per-drop table (drop index, metrics or error) as canonical JSON in drop order
   worst           the drops ranked by highest AIS of any region, then end-stop impact, then pelvis peak g
+  by_fault        with a fault axis, per value of it ("none" or a [faults.NAME]): drops, failed, p_end_stop,
+                  worst_pelvis_g (the highest pelvis peak), p_ais2_any (AIS >= 2 in any region), p_ais2 per region,
+                  fault_share (drops whose firmware latched any fault bit), faults (each bit's share of the drops)
 """
 from __future__ import annotations
 
@@ -22,6 +25,7 @@ from typing import Any, Callable
 from ..batch import chunks as cut, default_chunk, executor
 from ..physics.scenarios import InputError
 from .drop import METRICS, REGIONS, DropSpec, Snapshot, replay_command, run_chunk, snapshot, write_tree
+from .faults import NONE as NO_FAULT, FaultDef
 from .spec import Envelope, describe, drop_inputs, noise_seed
 
 IMPLS = ("c", "python", "native")
@@ -52,10 +56,22 @@ def drop_specs(env: Envelope, impl: str, config: Path | None = None) -> list[Dro
         if biased:
             raise InputError("--impl", f"native cannot add the sensor bias of {biased} (it takes per-tick faults, "
                              f"not the Python injector bias needs): use --impl c for {env.file}")
+        faulted = [v for v in env.fault_values() if v != NO_FAULT]
+        if faulted:
+            raise InputError("--impl", f"native cannot run the hardware faults of axis 'fault' ({faulted}: the "
+                             f"plant's coil, supply and sensors are modelled in run_loop, not in the native loop): "
+                             f"use --impl c for {env.file}")
     device, pins = nominal_device(env, config)
     overrides = dict(pins, **env.overrides)  # the envelope's [set] wins
     return [DropSpec(i, env.scenario, env.controller, impl, device, env.occupant_base, inputs, noise_seed(env, i),
-                     overrides, env.current_A) for i, inputs in enumerate(drop_inputs(env))]
+                     overrides, env.current_A, _drop_fault(env, inputs))
+            for i, inputs in enumerate(drop_inputs(env))]
+
+
+def _drop_fault(env: Envelope, inputs: dict[str, Any]) -> FaultDef | None:
+    """The drop's hardware fault: its [faults.NAME] with the drop's fault axes applied (None: "none")."""
+    name = inputs.get("fault", NO_FAULT)
+    return None if name == NO_FAULT else env.faults[name].for_drop(inputs)
 
 
 def canonical(value: Any) -> Any:
@@ -147,6 +163,30 @@ def statistics(results: list[dict[str, Any]]) -> dict[str, Any]:
     return out
 
 
+def by_fault(env: Envelope, specs: list[DropSpec], results: list[dict[str, Any]]) -> dict[str, Any] | None:
+    """The statistics per value of the fault axis, in the axis' order (None without a fault axis)."""
+    from ..control.core import FAULT_BITS
+
+    values = env.fault_values()
+    if not values:
+        return None
+    out: dict[str, Any] = {}
+    for value in values:
+        group = [r for s, r in zip(specs, results, strict=True) if s.inputs.get("fault") == value]
+        ok = [r["metrics"] for r in group if "metrics" in r]
+        stats = statistics(group)
+        any2 = [max((m[f"ais_{r}"] for r in REGIONS if m[f"ais_{r}"] is not None), default=0) >= 2 for m in ok]
+        codes = [int(m["fault_codes"]) for m in ok]
+        out[value] = {"kind": env.faults[value].kind if value in env.faults else None, "drops": len(group),
+                      "failed": len(group) - len(ok), "p_end_stop": stats["p_end_stop"],
+                      "worst_pelvis_g": max((float(m["pelvis_peak_g"]) for m in ok), default=None),
+                      "p_ais2_any": _share(any2), "p_ais2": stats["p_ais2"],
+                      "fault_share": _share([c != 0 for c in codes]),
+                      "faults": {name: _share([bool(c & bit) for c in codes]) for name, bit in FAULT_BITS.items()
+                                 if any(c & bit for c in codes)}}
+    return out
+
+
 def severity(metrics: dict[str, Any]) -> tuple:
     ais = max((v for v in (metrics[f"ais_{r}"] for r in REGIONS) if v is not None), default=0)
     return (ais, bool(metrics["end_stop_impact"]), float(metrics["pelvis_peak_g"]))
@@ -172,13 +212,20 @@ def run(env: Envelope, out_dir: Path, impl: str = "c", workers: int = 1, schedul
         tree = out_dir / "replay" / f"drop-{spec.index:06d}"
         write_tree(spec, snap, tree)
         command, exact, missing = replay_command(spec, str(tree))
-        worst.append({"index": spec.index, "inputs": spec.inputs, "metrics": r["metrics"], "replay": command,
-                      "replay_exact": exact, "replay_missing": missing})
+        entry = {"index": spec.index, "inputs": spec.inputs, "metrics": r["metrics"], "replay": command,
+                 "replay_exact": exact, "replay_missing": missing}
+        if spec.fault is not None:  # what the replay omits, in the campaign's keys (config/scenarios/faults.toml)
+            entry["fault"] = dict(spec.fault.describe(), name=spec.fault.name,
+                                  campaign_table=spec.fault.campaign_table())
+        worst.append(entry)
     summary = {"envelope": describe(env), "impl": impl, "drops": len(specs), "failed": len(failed),
                "failures": failed, "digest": digest(results), **statistics(results), "worst": worst,
                "wall_s": wall_s, "drops_per_min": len(specs) / max(wall_s, 1e-9) * 60.0, "workers": used,
                "scheduler": scheduler, "config_digest": snap.digest,
                "definitions": (__doc__ or "").split("Definitions:\n", 1)[-1].rstrip()}
+    grouped = by_fault(env, specs, results)
+    if grouped is not None:
+        summary["by_fault"] = grouped
     from ..results import to_json
 
     (out_dir / "results.json").write_text(to_json(summary) + "\n")

@@ -22,6 +22,11 @@
     [set]                             # fixed firmware parameter overrides
     FF_G1 = 0.75
 
+    [faults.sag]                      # named hardware faults (envelope/faults.py), then in [vary]:
+    kind = "supply-sag"               #   fault = { dist = "list", values = ["none", "sag"] }
+    to = 0.4                          #   fault_start, fault_duration, short_resistance, sag_to, sag_ramp,
+    ramp = "5 ms"                     #   drift_offset, drift_scale: the faults' keys as axes
+
 Everything is checked here, at load, against one schema: an unknown key, a distribution without its parameters,
 a value or range outside the axis' limits (the sim's LIMITS, config/params.toml for parameters) or zero samples
 is a ConfigError naming the file, the key and the allowed range.
@@ -40,6 +45,7 @@ from ..config import ConfigError, Section, load
 from ..paramschema import load_params
 from ..physics.occupant import occupant_names
 from ..physics.scenarios import ACCEPTS, LIMITS, SCENARIOS
+from .faults import AXIS_FIELDS as FAULT_AXIS_FIELDS, NONE as NO_FAULT, FaultDef, load_fault
 
 SAMPLINGS = ("grid", "monte-carlo", "latin-hypercube", "sobol")
 DISTS = ("fixed", "grid", "uniform", "normal", "list")
@@ -94,7 +100,16 @@ AXES: dict[str, AxisKind] = {
     # estimator errors: the relative error of the sink rate and mass a vehicle reports in VEHICLE
     "vehicle_sink_error": AxisKind("dimensionless", -0.5, 0.5, False, "vehicle", ""),
     "vehicle_mass_error": AxisKind("dimensionless", -0.5, 0.5, False, "vehicle", ""),
+    # the named faults' keys as axes (envelope/faults.py; the ranges of config/scenarios/faults.toml)
+    "fault_start": AxisKind("time", -10.0, 10.0, False, "fault", "s"),
+    "fault_duration": AxisKind("time", 0.0, 10.0, True, "fault", "s"),
+    "short_resistance": AxisKind("resistance", 0.0, 1e3, True, "fault", "ohm"),
+    "sag_to": AxisKind("dimensionless", 0.0, 1.0, False, "fault", ""),
+    "sag_ramp": AxisKind("time", 0.0, 10.0, False, "fault", "s"),
+    "drift_offset": AxisKind("dimensionless", -1.0, 1.0, False, "fault", ""),
+    "drift_scale": AxisKind("dimensionless", -0.5, 0.5, False, "fault", ""),
 }
+assert {k for k, v in AXES.items() if v.target == "fault"} == set(FAULT_AXIS_FIELDS)
 BIAS_KEYS = {"load_bias": "load_N", "stroke_bias": "stroke_m", "accel_bias": "seat_accel_ms2",
              "current_bias": "coil_current_A"}
 VEHICLE_SCENARIOS = ("sink-rate", "far-27-562")
@@ -104,7 +119,7 @@ VEHICLE_SCENARIOS = ("sink-rate", "far-27-562")
 class Axis:
     """One varied quantity: its distribution and parameters in SI."""
 
-    name: str  # an AXES key, "occupant", or "params.NAME"
+    name: str  # an AXES key, "occupant", "fault", or "params.NAME"
     dist: str
     value: Any = None  # fixed
     values: tuple[Any, ...] = ()  # list, grid (the points)
@@ -157,6 +172,11 @@ class Envelope:
     axes: tuple[Axis, ...]  # in canonical (sorted) order
     overrides: dict[str, float] = field(default_factory=dict)  # [set]
     current_A: float | None = None
+    faults: dict[str, FaultDef] = field(default_factory=dict)  # [faults.NAME], every one a value of the fault axis
+
+    def fault_values(self) -> tuple[str, ...]:
+        """The fault axis' values ("none" and fault names; () without a fault axis)."""
+        return next((a.points() for a in self.axes if a.name == "fault"), ())
 
     @property
     def varied(self) -> tuple[Axis, ...]:
@@ -188,7 +208,8 @@ def _param_kind(name: str, rows: dict[str, Any]) -> AxisKind:
 
 
 def _axis(section: Section, key: str, kind: AxisKind | None, occupants: tuple[str, ...]) -> Axis:
-    """One entry of [vary]: a plain value (fixed) or a table {dist = ..., ...}."""
+    """One entry of [vary]: a plain value (fixed) or a table {dist = ..., ...}. kind None: a named axis
+    (occupant, fault) whose allowed names are `occupants`."""
     raw = section.raw(key)
     if not isinstance(raw, dict):
         raw = {"dist": "fixed", "value": raw}
@@ -204,15 +225,20 @@ def _axis(section: Section, key: str, kind: AxisKind | None, occupants: tuple[st
         for needed in DIST_KEYS[dist]:
             if not table.has(needed):
                 raise table.error(needed, f"missing: a {dist} distribution needs {', '.join(DIST_KEYS[dist])}")
-    if kind is None:  # occupant: names only
+    if kind is None:  # occupant, fault: names only
+        what = {"occupant": "occupant", "fault": "fault"}[key]
         if dist not in ("fixed", "list"):
-            raise table.error("dist", f"{dist!r}: occupants are named, use fixed or list")
+            raise table.error("dist", f"{dist!r}: {what}s are named, use fixed or list")
         names = [raw["value"]] if dist == "fixed" else raw["values"]
         if not isinstance(names, list) or not names:
-            raise table.error("values", "expected a non-empty list of occupant names")
+            raise table.error("values", f"expected a non-empty list of {what} names")
         for name in names:
             if name not in occupants:
-                raise table.error("values" if dist == "list" else sub, f"{name!r} is not one of {list(occupants)}")
+                where_ = "values" if dist == "list" else sub
+                raise table.error(where_, f"{name!r} is not one of {list(occupants)}"
+                                  + (" (\"none\" or a [faults.NAME] table)" if key == "fault" else ""))
+        if len(set(names)) != len(names):
+            raise table.error("values", f"{names}: a {what} named twice")
         return Axis(key, dist, value=names[0], values=tuple(names))
 
     def num(k: str, what: str | None = None) -> float:
@@ -250,7 +276,7 @@ def _axis(section: Section, key: str, kind: AxisKind | None, occupants: tuple[st
 def load_envelope(path: str | Path, config: Path | None = None) -> Envelope:
     """Read and check an envelope file (ConfigError naming the file, the key and the allowed range)."""
     top = load(path)
-    top.check_keys(["envelope", "vary", "set"])
+    top.check_keys(["envelope", "vary", "set", "faults"])
     head = top.sub("envelope")
     head.check_keys(["name", "description", "scenario", "controller", "sampling", "samples", "seed",
                      "occupant_base", "current"])
@@ -261,6 +287,11 @@ def load_envelope(path: str | Path, config: Path | None = None) -> Envelope:
     rows = {p.name: p for p in load_params(config)}
     axes: list[Axis] = []
     vary = top.sub("vary") if top.has("vary") else Section({}, top.file, "vary")
+    faults: dict[str, FaultDef] = {}
+    if top.has("faults"):
+        tables = top.sub("faults")
+        given = {k for k in vary.keys() if k in FAULT_AXIS_FIELDS}
+        faults = {name: load_fault(tables, name, given) for name in tables.keys()}
     for key in vary.keys():
         if key == "params":
             params = vary.sub("params")
@@ -275,8 +306,11 @@ def load_envelope(path: str | Path, config: Path | None = None) -> Envelope:
         if key == "occupant":
             axes.append(_axis(vary, key, None, occupants))
             continue
+        if key == "fault":
+            axes.append(_axis(vary, key, None, (NO_FAULT, *faults)))
+            continue
         if key not in AXES:
-            raise vary.error(key, f"unknown axis; allowed: {sorted([*AXES, 'occupant', 'params'])}")
+            raise vary.error(key, f"unknown axis; allowed: {sorted([*AXES, 'occupant', 'fault', 'params'])}")
         kind = AXES[key]
         if kind.target == "scenario" and key not in ACCEPTS[scenario]:
             raise vary.error(key, f"does not apply to the {scenario} scenario (it accepts "
@@ -290,6 +324,7 @@ def load_envelope(path: str | Path, config: Path | None = None) -> Envelope:
                              "controller ttc would solve a new table per drop; use ttc-closed, cslc, oc or passive")
         axes.append(_axis(vary, key, kind, occupants))
     names = {a.name for a in axes}
+    _check_faults(top, vary, axes, faults)
     if "occupant" in names and "body_mass" in names:
         raise vary.error("body_mass", "conflicts with occupant: give named occupants or a scaled body mass")
     if "payload_mass" in names and names & {"occupant", "body_mass", "seat_mass"}:
@@ -319,7 +354,28 @@ def load_envelope(path: str | Path, config: Path | None = None) -> Envelope:
     if controller == "fixed-current" and current is None:
         raise head.error("current", "missing: controller fixed-current needs a coil current, [0, 6] A")
     return Envelope(str(path), head.string("name"), head.string("description", default=""), scenario, controller,
-                    sampling, samples, head.integer("seed", 0, 2 ** 63 - 1), base, tuple(axes), overrides, current)
+                    sampling, samples, head.integer("seed", 0, 2 ** 63 - 1), base, tuple(axes), overrides, current,
+                    faults)
+
+
+def _check_faults(top: Section, vary: Section, axes: list[Axis], faults: dict[str, FaultDef]) -> None:
+    """Every [faults.NAME] a value of the fault axis, every fault axis acting on some fault of the drops."""
+    used = next((set(a.points()) for a in axes if a.name == "fault"), set())
+    for name in faults:
+        if name not in used:
+            have = f"[vary] fault's values {sorted(used)}" if used else "no [vary] fault axis"
+            raise top.sub("faults").error(name, f"is not a value of the fault axis ({have}): name it there, e.g. "
+                                          f'fault = {{ dist = "list", values = ["none", "{name}"] }}')
+    for axis in axes:
+        if axis.name not in FAULT_AXIS_FIELDS:
+            continue
+        acted = [f for n, f in faults.items() if n in used and f.applies(axis.name)]
+        if not acted:
+            kinds = FAULT_AXIS_FIELDS[axis.name][1]
+            which = "any fault" if kinds is None else f"{' or '.join(kinds)} faults" + (
+                " of signal load_N" if axis.name == "drift_offset" else "")
+            raise vary.error(axis.name, f"acts on {which}, and the fault axis has none "
+                             f"({sorted(used) or 'no fault axis'}; the faults are [faults.NAME] tables)")
 
 
 def check_samples(env: Envelope, samples: int | None) -> Envelope:
@@ -383,4 +439,5 @@ def describe(env: Envelope) -> dict[str, Any]:
     return {"file": env.file, "name": env.name, "description": env.description, "scenario": env.scenario,
             "controller": env.controller, "sampling": env.sampling, "samples": env.samples, "seed": env.seed,
             "occupant_base": env.occupant_base, "axes": {a.name: a.describe() for a in env.axes},
-            "set": env.overrides, "current_A": env.current_A}
+            "set": env.overrides, "current_A": env.current_A,
+            "faults": {name: f.describe() for name, f in env.faults.items()}}
