@@ -53,6 +53,7 @@ from .faults import (
 )
 from .link import PlantLink, StatusTap, hold_ticks_for
 from .nodes import IMPLS, InProcessNode, ProcessNode, ResettingNode, bus_arg_for_process, make_node, restart_from_store
+from .qemu_gdb import DEFAULT_LINK as DEFAULT_QEMU_LINK, check_link as check_qemu_link
 
 if TYPE_CHECKING:
     from .qemu import QemuNode  # imported when used: QEMU is optional
@@ -187,14 +188,15 @@ def _check(section: Section) -> dict[str, Any]:
 # ---------------------------------------------------------------- one run
 
 def run_one(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, config: Path | None = None,
-            write_files: bool = True) -> dict[str, Any]:
+            write_files: bool = True, qemu_link: str = DEFAULT_QEMU_LINK) -> dict[str, Any]:
     """One run over CAN: plant node + controller node in lockstep. Returns the result record."""
-    return run_traced(spec, impl, bus_url, out_dir, config, write_files)[0]
+    return run_traced(spec, impl, bus_url, out_dir, config, write_files, qemu_link)[0]
 
 
 def run_traced(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, config: Path | None = None,
-               write_files: bool = True) -> tuple[dict[str, Any], FirmwareTrace]:
-    """run_one, with the run's trace (plant signals, ticks) beside its record."""
+               write_files: bool = True, qemu_link: str = DEFAULT_QEMU_LINK) -> tuple[dict[str, Any], FirmwareTrace]:
+    """run_one, with the run's trace (plant signals, ticks) beside its record. qemu_link (--impl qemu): how the
+    plant reaches the image, "gdb" (the gdbstub mailbox, qemu_gdb.py) or "slcan" (SLCAN on its USART1)."""
     if impl not in IMPLS:
         raise InputError("--impl", f"{impl!r} is not one of {list(IMPLS)}")
     settings = load_step_settings(config)
@@ -228,10 +230,11 @@ def run_traced(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, con
             process = ProcessNode(node_arg, params, lut, (run_dir or Path("/tmp")) / "node", schedule.process_timeout_s)
             pump = None
         elif impl == "qemu":
-            from .qemu import QemuNode
+            from .qemu_gdb import start_qemu
 
-            process = QemuNode(params, lut, (run_dir or Path(tempfile.mkdtemp())) / "qemu", schedule.process_timeout_s)
-            plant_bus = process.open_plant_bus()
+            process, plant_bus = start_qemu(params, lut, (run_dir or Path(tempfile.mkdtemp())) / "qemu",
+                                            schedule.process_timeout_s, qemu_link,
+                                            schedule.process_command_timeout_s)
             run_bus = process.url
             pump = None
         else:
@@ -253,6 +256,10 @@ def run_traced(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, con
         trace = run_loop(fw, link, settings, tick_s, spec.max_after_impact_s, sensor_injector(spec.fault, window),
                          config, hardware)
         wall = time.perf_counter() - started
+        if impl == "qemu":
+            from .qemu_gdb import link_record
+
+            qemu_link_info = link_record(process, plant_bus)  # type: ignore[arg-type]  # before QEMU stops
     finally:
         node_stats = process.stop() if process is not None else (node.stats() if node is not None else {})
         if node is not None:
@@ -270,6 +277,7 @@ def run_traced(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, con
                 "frames_received": stats.frames_received, "commands_held": stats.commands_held,
                 "wire": dict(wire.counts), "controller_node": node_stats, "ticks": n_ticks,
                 "wall_s": wall, "ticks_per_s": n_ticks / wall if wall > 0 else None,
+                **({"qemu_link": qemu_link_info} if impl == "qemu" else {}),
                 "real_time_factor": n_ticks * tick_s / wall if wall > 0 else None,
                 "inputs_as_written": spec.shown})
     rec["frames_corrupt"] += int(node_stats.get("rx_crc_errors", 0)) if isinstance(node_stats, dict) else 0
@@ -338,10 +346,11 @@ def _write_ticks_csv(path: Path, trace) -> None:
 
 # ---------------------------------------------------------------- the campaign
 
-def _worker(job: tuple[RunSpec, str, str, str | None, str | None]) -> dict[str, Any]:
-    spec, impl, bus, out, config = job
+def _worker(job: tuple[RunSpec, str, str, str | None, str | None, str]) -> dict[str, Any]:
+    spec, impl, bus, out, config, qemu_link = job
     try:
-        return plain(run_one(spec, impl, bus, Path(out) if out else None, Path(config) if config else None))
+        return plain(run_one(spec, impl, bus, Path(out) if out else None, Path(config) if config else None,
+                             qemu_link=qemu_link))
     except Exception as exc:  # one broken run is reported, the campaign goes on
         return {"name": spec.name, "scheme": spec.controller, "impl": impl, "bus": bus,
                 "error": f"{type(exc).__name__}: {exc}"}
@@ -370,11 +379,17 @@ class Progress:
 
 
 def run_campaign(path: str | Path, impl: str = "c", bus: str = "virtual", out: Path | None = None,
-                 workers: int = 1, config: Path | None = None, progress: bool = True) -> dict[str, Any]:
+                 workers: int = 1, config: Path | None = None, progress: bool = True,
+                 qemu_link: str | None = None) -> dict[str, Any]:
+    """qemu_link: with --impl qemu, "gdb" (default) or "slcan" (qemu_gdb.LINKS); None: the default."""
     campaign = load_campaign(path, config)
     parse_bus_url(bus)
     if impl not in IMPLS:
         raise InputError("--impl", f"{impl!r} is not one of {list(IMPLS)}")
+    if qemu_link is not None and impl != "qemu":
+        raise InputError("--qemu-link", f"chooses how the plant reaches the image under QEMU: only with --impl qemu, "
+                         f"not {impl!r}")
+    qemu_link = check_qemu_link(qemu_link if qemu_link is not None else DEFAULT_QEMU_LINK)
     if parse_bus_url(bus).scheme == "udp" and workers > 1 and parse_bus_url(bus).port != 0:
         raise InputError("--workers", "a fixed udp:// port serves one run at a time; use udp://127.0.0.1:0 "
                          "(free ports per run) or --workers 1")
@@ -386,7 +401,7 @@ def run_campaign(path: str | Path, impl: str = "c", bus: str = "virtual", out: P
     stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
     out = Path(out) if out is not None else Path("results") / f"{campaign.name}-{stamp}"
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(spec, impl, bus, str(out), str(config) if config else None) for spec in campaign.runs]
+    jobs = [(spec, impl, bus, str(out), str(config) if config else None, qemu_link) for spec in campaign.runs]
     bar = Progress(len(jobs)) if progress else None
     started = time.perf_counter()
     records: dict[str, dict[str, Any]] = {}
@@ -412,6 +427,7 @@ def run_campaign(path: str | Path, impl: str = "c", bus: str = "virtual", out: P
 
     head = {"name": campaign.name, "description": campaign.description, "file": campaign.file,
             "scenario": campaign.scenario, "impl": impl, "bus": bus, "workers": workers, "wall_s": wall,
+            **({"qemu_link": qemu_link} if impl == "qemu" else {}),
             "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
             "runs": len(runs), "errors": sum(1 for r in runs if "error" in r),
             "expected_outcomes_met": sum(1 for r in runs if r.get("expected_outcome_met") is True),

@@ -17,6 +17,7 @@ IN_PROCESS_IMPLS = ("python", "c")
 def register(verbs) -> None:
     from .bus import BusUnavailable, BusUrlError
     from .qemu import QemuUnavailable
+    from .qemu_gdb import LINKS as QEMU_LINKS
     from .replay import ReplayError
 
     register_error(BusUrlError, USER_ERROR)
@@ -36,6 +37,10 @@ def register(verbs) -> None:
                    help="virtual (default), udp://127.0.0.1:PORT[?peer=PORT] (PORT 0: free ports per run), "
                    "socketcan://vcan0")
     r.add_argument("--out", type=Path, metavar="DIR", help="default results/<campaign>-<timestamp>")
+    r.add_argument("--qemu-link", choices=QEMU_LINKS, default=None,
+                   help="with --impl qemu: how the plant reaches the image: gdb (default: frames in and out of the "
+                   "USART1 rings through QEMU's gdbstub, several times faster) or slcan (SLCAN over the emulated "
+                   "USART, as a slcand-style adapter would); docs/QEMU_LINK.md")
     r.add_argument("--workers", type=number(1, 64, integer=True), default=1,
                    help="runs in parallel (processes), [1, 64] (default 1)")
     r.add_argument("--json", action="store_true", help="print results.json to stdout")
@@ -63,7 +68,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .campaign import campaign_ok, run_campaign
 
     results = run_campaign(input_file("FILE.toml", args.file), args.impl, args.bus, output_dir("--out", args.out),
-                           args.workers, args.config)
+                           args.workers, args.config, qemu_link=args.qemu_link)
     head = results["campaign"]
     if args.json:
         emit_json(results)

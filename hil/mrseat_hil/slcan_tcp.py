@@ -92,6 +92,11 @@ class SlcanTcpBus(can.BusABC):
             raise can.CanOperationError(f"SLCAN socket: {exc}") from exc
         if not chunk:
             raise can.CanOperationError("the SLCAN peer closed the connection")
+        self.feed(chunk)
+
+    def feed(self, chunk: bytes) -> None:
+        """Bytes of the peer got another way (qemu_gdb reads them from the image's transmit ring): parsed into frames and
+        replies."""
         lines = (self._buffer + chunk).replace(b"\a", b"\r").split(b"\r")
         self._buffer = lines.pop()
         for line in lines:

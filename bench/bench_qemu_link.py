@@ -1,0 +1,166 @@
+"""Issue 17, part 1: the links to the image under QEMU, measured on this machine.
+
+    .venv/bin/python bench/bench_qemu_link.py [--quick]
+
+For each link (--qemu-link gdb | slcan) and each QEMU option tried: one lockstep drop (340 lb from 35 in, TTC, to
+the end of the stroke), its ticks per second and real-time factor at 2 kHz, the CPU time of the QEMU process and
+of this one per tick, and (gdb) the packets and continue/stop cycles a tick; then the pieces: an `m` round trip,
+a round of the image's loop with nothing to do, QEMU's USART intake in bytes/s (what a binary framing on the same
+USART could reach); and (without --quick) the drop-tower campaign with --impl qemu over the gdb link beside
+--impl c. The load average is recorded with the figures: the machine is shared. Prints a table, writes
+bench/results/qemu_link.json. Not a test: it asserts nothing.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import tempfile
+import time
+from datetime import datetime, timezone
+from pathlib import Path
+
+from mrseat.analysis.firmware import prepare, run_loop
+from mrseat.physics.integrate import load_step_settings
+from mrseat.physics.scenarios import build
+from mrseat.units import INCH, LB
+from mrseat_hil.campaign import run_campaign
+from mrseat_hil.link import PlantLink
+from mrseat_hil.qemu_gdb import link_record, qemu_cpu_s, start_qemu
+
+from machine import machine  # bench/machine.py
+
+ROOT = Path(__file__).resolve().parents[1]
+SLCAN_LINE_BYTES = 22  # 't' + 3 id + 1 dlc + 16 hex + CR
+BINARY_FRAME_BYTES = 12  # a binary framing's frame: start, id (2), dlc, 8 data bytes; no escaping counted
+OPTIONS = {"": (), "-accel tcg,thread=single": ("-accel", "tcg,thread=single"),
+           "-icount shift=0,align=off,sleep=off": ("-icount", "shift=0,align=off,sleep=off")}
+
+
+def one_drop(link: str, extra: tuple[str, ...], settings, workdir: Path) -> dict:
+    scenario = build("drop-tower", {"payload_mass": 340 * LB, "drop_height": 35 * INCH})
+    fw, params, lut = prepare(scenario, "ttc", settings)
+    tick_s = 1.0 / float(params.ctl_rate_hz)
+    node, bus = start_qemu(params, lut, Path(tempfile.mkdtemp(dir=workdir)), 10.0, link, extra_args=extra)
+    try:
+        plant = PlantLink(bus, tick_s, 1.0, None)
+        qemu0, own0, started = qemu_cpu_s(node.proc.pid), time.process_time(), time.perf_counter()
+        trace = run_loop(fw, plant, settings, tick_s)
+        wall = time.perf_counter() - started
+        qemu1, own1 = qemu_cpu_s(node.proc.pid), time.process_time()
+        record = link_record(node, bus)
+    finally:
+        node.stop()
+        bus.shutdown()
+    ticks = len(trace.tick_t_s)
+    out = {"link": link, "qemu_args": " ".join(extra), "ticks": ticks, "wall_s": wall, "ticks_per_s": ticks / wall,
+           "real_time_factor": ticks * tick_s / wall, "wall_us_per_tick": 1e6 * wall / ticks,
+           "qemu_cpu_us_per_tick": 1e6 * (qemu1 - qemu0) / ticks if qemu0 is not None and qemu1 is not None else None,
+           "plant_cpu_us_per_tick": 1e6 * (own1 - own0) / ticks, "frames_lost": plant.stats.frames_lost,
+           "frames_late": plant.stats.frames_late}
+    if link == "gdb":
+        rounds = record["continues"] - 1  # the attach's first
+        out.update(packets_per_tick=record["packets"] / ticks, replies_per_tick=record["replies"] / ticks,
+                   continue_stop_cycles_per_tick=rounds / ticks, batches_per_tick=record["batches"] / ticks,
+                   stop_wait_us_per_tick=1e6 * record["stop_wait_s"] / ticks,
+                   ring_bytes_per_tick=record["ring_bytes"] / ticks, out_bytes_per_tick=record["out_bytes"] / ticks)
+    return out
+
+
+def gdb_pieces(settings, workdir: Path, n: int = 500) -> dict:
+    """An `m` of the rings (one round trip) and a round of the loop with one ignored SLCAN line (write, continue,
+    stop, read the rings), timed alone."""
+    import can
+
+    scenario = build("drop-tower", {"payload_mass": 340 * LB, "drop_height": 35 * INCH})
+    _, params, lut = prepare(scenario, "ttc", settings)
+    node, bus = start_qemu(params, lut, Path(tempfile.mkdtemp(dir=workdir)), 10.0, "gdb")
+    try:
+        started = time.perf_counter()
+        for _ in range(n):
+            bus._indices()  # noqa: SLF001 (the bench times the link's own pieces)
+        read_us = 1e6 * (time.perf_counter() - started) / n
+        ignored = can.Message(arbitration_id=0x7FF, data=bytes(8), is_extended_id=False)
+        qemu0, started = qemu_cpu_s(node.proc.pid), time.perf_counter()
+        for _ in range(n):
+            bus.send(ignored)
+            bus.recv(0.0)
+        round_us = 1e6 * (time.perf_counter() - started) / n
+        qemu1 = qemu_cpu_s(node.proc.pid)
+    finally:
+        node.stop()
+        bus.shutdown()
+    return {"m_round_trip_us": read_us, "round_us": round_us,
+            "round_qemu_cpu_us": 1e6 * (qemu1 - qemu0) / n if qemu0 is not None and qemu1 is not None else None,
+            "round": "M (ring words + 22 bytes), M (mrs_loop_count), c ADDR, stop, m (rings + transmit window)"}
+
+
+def usart_intake(settings, workdir: Path) -> dict:
+    """QEMU's USART model: bytes/s into the image (bench_lockstep's measure), and what that allows a tick."""
+    from bench_lockstep import qemu_usart_bytes_per_s
+
+    scenario = build("drop-tower", {"payload_mass": 340 * LB, "drop_height": 35 * INCH})
+    _, params, lut = prepare(scenario, "ttc", settings)
+    usart = qemu_usart_bytes_per_s(params, lut, workdir)
+    frames_per_tick = 2.5  # SENSORS and SYNC every tick, SENSORS_AUX every other tick (VEHICLE rarely)
+    for name, per_frame in (("slcan", SLCAN_LINE_BYTES), ("binary", BINARY_FRAME_BYTES)):
+        per_tick = frames_per_tick * per_frame
+        usart[f"{name}_bytes_per_tick"] = per_tick
+        usart[f"{name}_intake_limit_ticks_per_s"] = 1e6 / (per_tick * usart["us_per_byte"])
+    return usart
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__)
+    parser.add_argument("--quick", action="store_true", help="no campaign, no QEMU options, no slcan drop")
+    args = parser.parse_args()
+    settings = load_step_settings()
+    workdir = Path(tempfile.mkdtemp(prefix="mrseat-bench-qemu-link-"))
+    results = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
+               "load_average_before": os.getloadavg(), "control_rate_hz": 2000.0, "drops": []}
+    print(f"load average {results['load_average_before'][0]:.2f} (1 min) on {os.cpu_count()} cores")
+    cases = [("gdb", "")] if args.quick else [("gdb", o) for o in OPTIONS] + [("slcan", "")]
+    print("one drop, 340 lb from 35 in, TTC, to the end of the stroke:")
+    for link, option in cases:
+        r = one_drop(link, OPTIONS[option], settings, workdir)
+        results["drops"].append(r)
+        extra = (f"  {r['packets_per_tick']:.1f} packets, {r['continue_stop_cycles_per_tick']:.2f} continue/stop a "
+                 f"tick" if link == "gdb" else "")
+        print(f"  {link:5s} {option or '(default)':36s} {r['ticks']:5d} ticks {r['ticks_per_s']:7.0f} ticks/s "
+              f"{r['real_time_factor']:5.2f}x  QEMU {r['qemu_cpu_us_per_tick']:5.0f} us CPU/tick, plant "
+              f"{r['plant_cpu_us_per_tick']:4.0f} us CPU/tick{extra}")
+    results["gdb_pieces"] = pieces = gdb_pieces(settings, workdir)
+    print(f"gdb link pieces: an m round trip {pieces['m_round_trip_us']:.0f} us; a round of the loop with one "
+          f"ignored line {pieces['round_us']:.0f} us (QEMU {pieces['round_qemu_cpu_us']:.0f} us CPU)")
+    results["usart"] = usart = usart_intake(settings, workdir)
+    print(f"QEMU's USART takes {usart['bytes_per_s']:.0f} bytes/s ({usart['us_per_byte']:.1f} us a byte): SLCAN "
+          f"{usart['slcan_bytes_per_tick']:.0f} bytes a tick allow at most {usart['slcan_intake_limit_ticks_per_s']:.0f}"
+          f" ticks/s, a binary framing ({usart['binary_bytes_per_tick']:.0f} bytes) "
+          f"{usart['binary_intake_limit_ticks_per_s']:.0f} ticks/s; real time at 2 kHz needs 2000")
+    if not args.quick:
+        for impl, link in (("qemu", "gdb"), ("c", None)):
+            started = time.perf_counter()
+            out = run_campaign(ROOT / "config" / "scenarios" / "drop_tower.toml", impl, "virtual",
+                               workdir / f"campaign-{impl}", progress=False, qemu_link=link)
+            runs = out["runs"]
+            rtf = sorted(r["real_time_factor"] for r in runs)
+            entry = {"impl": impl, "qemu_link": link, "runs": len(runs), "wall_s": time.perf_counter() - started,
+                     "real_time_factor_min": rtf[0], "real_time_factor_median": rtf[len(rtf) // 2],
+                     "real_time_factor_max": rtf[-1], "checks_passed": out["campaign"]["checks_passed"],
+                     "errors": out["campaign"]["errors"],
+                     "qemu_cpu_s": sum(r["qemu_link"]["qemu_cpu_s"] or 0.0 for r in runs) if impl == "qemu" else None}
+            results.setdefault("campaign", []).append(entry)
+            print(f"drop_tower.toml --impl {impl}{' --qemu-link ' + link if link else ''}: {len(runs)} runs in "
+                  f"{entry['wall_s']:.1f} s, real-time factor {rtf[0]:.2f}-{rtf[-1]:.2f}x (median "
+                  f"{entry['real_time_factor_median']:.2f}x), checks {'passed' if entry['checks_passed'] else 'FAILED'}")
+    results["load_average_after"] = os.getloadavg()
+    results["note"] = ("a shared 2-core machine (other engineers' builds and tests ran meanwhile): figures vary by "
+                       "about +-30 % between runs; CPU times per tick are the steadier measure")
+    print(f"load average {results['load_average_after'][0]:.2f} (1 min) after")
+    path = ROOT / "bench" / "results" / "qemu_link.json"
+    path.write_text(json.dumps(results, indent=2, default=str))
+    print(f"written {path}")
+
+
+if __name__ == "__main__":
+    main()

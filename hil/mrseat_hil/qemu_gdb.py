@@ -1,0 +1,591 @@
+"""The image under QEMU fed through QEMU's gdbstub: a debugger-driven mailbox (issue 17, part 1).
+
+QEMU 7.2's stm32f2xx USART hands the image one received byte per round of QEMU's main loop (55-85 us), and a
+lockstep tick carries 55-77 bytes of SLCAN: the SLCAN link runs at about 0.1x real time (docs/QEMU_LINK.md).
+Its transmit side is not slow: a write to USARTx_DR goes to the chardev at once. So this link leaves the
+image's output where it is (SLCAN lines on USART1, over the TCP chardev) and replaces only the input:
+
+  1. The VM is stopped at the end of a main-loop round: a write watchpoint on `mrs_loop_count` (main.c counts
+     its rounds there for a debugger), which ARM QEMU reports before the store. By then the round has read
+     every byte of USART1's receive ring and drained its transmit ring: both are empty. There the plant
+     writes the tick's SLCAN lines (the bytes the USART would have delivered) into `can_link.rx` and sets
+     `can_link.rx_head` past them, the rings' indices rewound to 0 (the same empty rings), in one `M` packet:
+     what the receive interrupt would have done, byte for byte.
+  2. The watched store (`str rT, [rN]`, checked in the disassembly and the registers) is done by the debugger,
+     `mrs_loop_count = rT`, and `c ADDR` resumes after it, so the watchpoint is not hit again at once. The
+     next round parses the lines (mrs_slcan_feed), steps on SYNC, writes STATUS and COMMAND to USART1 (to the
+     TCP socket) and stops at the same store: the stop packet says "command ready".
+  3. The plant reads the round's output from the transmit ring `can_link.tx` (one `m` of the rings' words and
+     the ring up to its tail), and parses it as SLCAN lines. The SLCAN socket is closed after the set-up, so
+     QEMU drops what USART1 transmits at no cost (over TCP it costs a system call and a segment a byte). With
+     the VM stopped nothing more can come: the plant never waits for an answer that cannot come.
+
+Why a watchpoint and not a breakpoint: QEMU 7.2 flushes all translated code at every breakpoint stop
+(gdb_vm_state_change) and translates the breakpoint's page one instruction at a time, which made a tick cost
+~3 ms; a watchpoint stop flushes nothing. The packets of steps 1-2 (the ring, the store, the continue) go in one write (QEMU
+parses its input in order; a byte that arrives while the VM runs would stop it, so nothing follows the `c`):
+one continue/stop cycle a tick. The flashed image is unchanged: its addresses come from arm-none-eabi-nm and
+-objdump at run time, the ring's layout from compiling a probe against port/stm32f405/mrs_usart.h (checked
+against the symbol's size). The way SEGGER RTT moves data through a debug probe.
+"""
+from __future__ import annotations
+
+import os
+import re
+import select
+import socket
+import subprocess
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import can
+
+from .qemu import QemuNode, QemuUnavailable
+from .slcan_tcp import SlcanTcpBus
+
+LINKS = ("gdb", "slcan")
+DEFAULT_LINK = "gdb"  # docs/QEMU_LINK.md: several times the SLCAN link's ticks per second, same ticks
+RING_SYMBOL = "can_link"  # main.c: USART1's mrs_usart_t, the SLCAN link
+COUNTER_SYMBOL = "mrs_loop_count"  # main.c: written once at the end of every main-loop round
+FIELDS = ("rx_head", "rx_tail", "tx_head", "tx_tail", "rx_overflows", "tx_overflows", "rx", "tx")
+HEADER = FIELDS[:6]  # the words before rx, in this order: written in one packet with the tick's bytes
+OUT_WINDOW = 64  # bytes of the transmit ring read with its tail: a tick's STATUS and COMMAND lines (44)
+CHECK_EVERY = 64  # rounds between reads of the registers at the stop (the store's place and value checked)
+PC = 15  # the program counter's place in a `g` reply (r0-r15 first)
+
+
+class GdbLinkError(can.CanOperationError):
+    """The gdbstub mailbox cannot go on (QEMU gone, a protocol error, the image not as expected)."""
+
+
+# ---------------------------------------------------------------- where things are in the image
+
+@dataclass(frozen=True)
+class MailboxLayout:
+    ring_address: int  # can_link
+    offsets: dict[str, int]  # of FIELDS in mrs_usart_t
+    rx_size: int
+    tx_size: int
+    counter_address: int  # mrs_loop_count
+    disassembly: str = field(repr=False)  # objdump -d of the image: the watched store is checked in it
+
+    def address(self, name: str) -> int:
+        return self.ring_address + self.offsets[name]
+
+
+def _tool(name: str) -> str:
+    from shutil import which
+
+    if which(name) is None:
+        raise QemuUnavailable(f"{name} is not installed (apt-get install gcc-arm-none-eabi binutils-arm-none-eabi)")
+    return name
+
+
+def symbol_and_size(elf: Path, name: str) -> tuple[int, int]:
+    """(address, size) of a data symbol, static ones too (arm-none-eabi-nm -S); exactly one of that name."""
+    out = subprocess.run([_tool("arm-none-eabi-nm"), "-S", str(elf)], capture_output=True, text=True,
+                         check=True).stdout
+    found = [parts for parts in (line.split() for line in out.splitlines()) if len(parts) == 4 and parts[3] == name]
+    if len(found) != 1:
+        raise QemuUnavailable(f"{elf}: expected one sized symbol {name!r}, found {len(found)}")
+    return int(found[0][0], 16), int(found[0][1], 16)
+
+
+def instruction_at(disassembly: str, address: int) -> tuple[int, str, str]:
+    """(size in bytes, mnemonic, operands) of the instruction at address in `objdump -d` text."""
+    m = re.search(rf"^\s*{address:x}:\s+([0-9a-f]{{4}}(?: [0-9a-f]{{4}})?)\s+(\S+)\s*([^;@\n]*)", disassembly,
+                  re.MULTILINE)
+    if m is None:
+        raise QemuUnavailable(f"no instruction at {address:#x} in the image's disassembly")
+    return len(m.group(1).replace(" ", "")) // 2, m.group(2), m.group(3).strip()
+
+
+def watched_store(disassembly: str, pc: int, registers: list[int], target: int) -> int:
+    """The source register T of the instruction at pc, when it is a 16-bit `str rT, [rN]` (or `[rN, #0]`) with
+    rN = target: the one store the debugger can do in the image's place (it writes rT to target, nothing else);
+    anything else is refused."""
+    size, mnemonic, operands = instruction_at(disassembly, pc)
+    m = re.fullmatch(r"r(\d+), \[r(\d+)(?:, #0)?\]", operands)
+    if size != 2 or mnemonic != "str" or m is None or int(m.group(2)) > 12 or int(m.group(1)) > 12:
+        raise QemuUnavailable(f"the write of {COUNTER_SYMBOL} at {pc:#x} is `{mnemonic} {operands}` ({size} bytes), "
+                              "not a 16-bit `str rT, [rN]` the gdb link can do itself; use --qemu-link slcan")
+    if registers[int(m.group(2))] != target:
+        raise QemuUnavailable(f"the store at {pc:#x} writes {registers[int(m.group(2))]:#x}, not {target:#x}")
+    return int(m.group(1))
+
+
+def ring_offsets(include_dir: Path) -> tuple[dict[str, int], int, int, int]:
+    """(offsets of FIELDS, MRS_USART_RX_SIZE, MRS_USART_TX_SIZE, sizeof(mrs_usart_t)) as the cross compiler
+    lays out port/stm32f405/mrs_usart.h: a probe compiled to assembly whose comments carry the constants."""
+    probe = ["#include <stddef.h>", '#include "mrs_usart.h"', "void mrs_probe(void);", "void mrs_probe(void) {"]
+    items = [(f, f"offsetof(mrs_usart_t, {f})") for f in FIELDS] + [
+        ("RX_SIZE", "MRS_USART_RX_SIZE"), ("TX_SIZE", "MRS_USART_TX_SIZE"), ("SIZEOF", "sizeof(mrs_usart_t)")]
+    probe += [f'    __asm__ volatile("@MRSPROBE {k} %0" :: "i"({expr}));' for k, expr in items] + ["}"]
+    proc = subprocess.run([_tool("arm-none-eabi-gcc"), "-mcpu=cortex-m4", "-mthumb", "-std=c99", "-S", "-o", "-",
+                           "-I", str(include_dir), "-x", "c", "-"], input="\n".join(probe) + "\n",
+                          capture_output=True, text=True)
+    if proc.returncode != 0:
+        raise QemuUnavailable(f"the mrs_usart.h layout probe did not compile: {proc.stderr[-400:]}")
+    values = {m.group(1): int(m.group(2)) for m in re.finditer(r"@MRSPROBE (\w+) #?(\d+)", proc.stdout)}
+    missing = [k for k, _ in items if k not in values]
+    if missing:
+        raise QemuUnavailable(f"the layout probe gave no value for {missing}")
+    return {f: values[f] for f in FIELDS}, values["RX_SIZE"], values["TX_SIZE"], values["SIZEOF"]
+
+
+def mailbox_layout(elf: Path, include_dir: Path | None = None) -> MailboxLayout:
+    from mrseat.control.cimpl import FIRMWARE_DIR
+
+    include_dir = include_dir if include_dir is not None else FIRMWARE_DIR / "port" / "stm32f405"
+    address, size = symbol_and_size(elf, RING_SYMBOL)
+    counter, counter_size = symbol_and_size(elf, COUNTER_SYMBOL)
+    if counter_size != 4:
+        raise QemuUnavailable(f"{elf}: {COUNTER_SYMBOL} is {counter_size} bytes, not 4")
+    offsets, rx_size, tx_size, sizeof = ring_offsets(include_dir)
+    if size != sizeof:
+        raise QemuUnavailable(f"{elf}: {RING_SYMBOL} is {size} bytes, mrs_usart.h says {sizeof}: rebuild the image")
+    if [offsets[f] for f in (*HEADER, "rx")] != [offsets["rx_head"] + 4 * i for i in range(len(HEADER) + 1)]:
+        raise QemuUnavailable(f"mrs_usart_t is not laid out as {', '.join((*HEADER, 'rx'))}: {offsets}")
+    for name, ring in (("RX", rx_size), ("TX", tx_size)):
+        if ring <= 0 or ring & (ring - 1):
+            raise QemuUnavailable(f"MRS_USART_{name}_SIZE {ring} is not a power of two")
+    disassembly = subprocess.run([_tool("arm-none-eabi-objdump"), "-d", str(elf)], capture_output=True, text=True,
+                                 check=True).stdout
+    return MailboxLayout(address, offsets, rx_size, tx_size, counter, disassembly)
+
+
+# ---------------------------------------------------------------- the remote protocol
+
+def frame(payload: str) -> bytes:
+    """One remote-protocol packet: $payload#checksum (payloads here never need escaping)."""
+    data = payload.encode("ascii")
+    return b"$" + data + b"#%02x" % (sum(data) & 0xFF)
+
+
+@dataclass
+class GdbStats:
+    packets: int = 0  # sent to the gdbstub
+    replies: int = 0
+    batches: int = 0  # writes of one or more packets
+    continues: int = 0
+    stops: int = 0  # at the watched store, after a continue
+    interrupts: int = 0  # ^C: the image did not come round its loop in time
+    ring_bytes: int = 0  # SLCAN bytes written into the receive ring
+    out_bytes: int = 0  # SLCAN bytes read from the transmit ring
+    stop_wait_s: float = 0.0  # wall time from the write of a batch to its stop packet
+
+    def as_dict(self) -> dict[str, Any]:
+        return dict(self.__dict__)
+
+
+class GdbRemote:
+    """A minimal GDB remote-protocol client over a Unix socket (QEMU's -gdb unix:PATH,server=on,wait=off):
+    packets in batches, replies read in order. QEMU 7.2 has no no-ack mode: its '+' acks are skipped, and
+    each batch starts with a '+' for its last reply (else a later ^C would be taken for a bad ack)."""
+
+    def __init__(self, path: Path, timeout_s: float):
+        self.timeout_s = timeout_s
+        self.stats = GdbStats()
+        self._buffer = b""
+        deadline = time.monotonic() + timeout_s
+        while True:
+            sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+            try:
+                sock.connect(str(path))
+                break
+            except OSError as exc:
+                sock.close()
+                if time.monotonic() > deadline:
+                    raise QemuUnavailable(f"QEMU's gdbstub at {path} did not accept a connection: {exc}") from exc
+                time.sleep(0.02)
+        self.sock = sock
+
+    def send(self, payloads: list[str]) -> None:
+        data = b"+" + b"".join(frame(p) for p in payloads)
+        self.stats.packets += len(payloads)
+        self.stats.batches += 1
+        try:
+            self.sock.sendall(data)
+        except OSError as exc:
+            raise GdbLinkError(f"gdbstub: {exc}") from exc
+
+    def reply(self, timeout_s: float | None = None) -> str | None:
+        """The next reply's payload; None when none came within timeout_s (default: the client's)."""
+        deadline = time.monotonic() + (self.timeout_s if timeout_s is None else timeout_s)
+        while True:
+            start = self._buffer.find(b"$")
+            end = self._buffer.find(b"#", start) if start >= 0 else -1
+            if start >= 0 and end >= 0 and len(self._buffer) >= end + 3:
+                body, check = self._buffer[start + 1:end], self._buffer[end + 1:end + 3]
+                junk = self._buffer[:start].replace(b"+", b"")
+                self._buffer = self._buffer[end + 3:]
+                if junk:
+                    raise GdbLinkError(f"gdbstub: unexpected {junk[:40]!r} before a reply")
+                if int(check, 16) != sum(body) & 0xFF:
+                    raise GdbLinkError(f"gdbstub: bad checksum on {body[:40]!r}")
+                self.stats.replies += 1
+                return body.decode("ascii", errors="replace")
+            try:
+                chunk = self.sock.recv(65536, socket.MSG_DONTWAIT)  # mostly there already: one system call
+            except BlockingIOError:
+                remaining = deadline - time.monotonic()
+                if remaining <= 0:
+                    return None
+                ready, _, _ = select.select([self.sock], [], [], remaining)
+                if not ready:
+                    return None
+                continue
+            except OSError as exc:
+                raise GdbLinkError(f"gdbstub: {exc}") from exc
+            if not chunk:
+                raise GdbLinkError("gdbstub: QEMU closed the connection (did it exit?)")
+            self._buffer += chunk
+
+    def expect(self, what: str, timeout_s: float | None = None) -> str:
+        wait = self.timeout_s if timeout_s is None else timeout_s
+        got = self.reply(wait)
+        if got is None:
+            raise GdbLinkError(f"gdbstub: no answer to {what} within {wait:g} s")
+        if got.startswith("E") and len(got) == 3:
+            raise GdbLinkError(f"gdbstub: {what} refused: {got}")
+        return got
+
+    def interrupt(self) -> str:
+        """Stop the VM (^C); its stop packet."""
+        self.stats.interrupts += 1
+        try:
+            self.sock.sendall(b"+\x03")
+        except OSError as exc:
+            raise GdbLinkError(f"gdbstub: {exc}") from exc
+        while True:
+            got = self.expect("an interrupt")
+            if got[:1] in ("T", "S"):
+                return got
+            if got[:1] in ("W", "X"):
+                raise GdbLinkError(f"gdbstub: the VM ended ({got})")
+
+    def close(self) -> None:
+        self.sock.close()
+
+
+def hex_word(value: int) -> str:
+    return (value & 0xFFFFFFFF).to_bytes(4, "little").hex()
+
+
+def words(reply: str, n: int) -> list[int]:
+    """The first n little-endian 32-bit words of an `m` or `g` reply."""
+    try:
+        raw = bytes.fromhex(reply[:8 * n])
+    except ValueError as exc:
+        raise GdbLinkError(f"gdbstub: {reply[:40]!r} is not memory") from exc
+    if len(raw) != 4 * n:
+        raise GdbLinkError(f"gdbstub: read {len(raw)} bytes for {4 * n}")
+    return [int.from_bytes(raw[4 * i:4 * i + 4], "little") for i in range(n)]
+
+
+# ---------------------------------------------------------------- the plant's bus
+
+def slcan_line(msg: can.Message) -> bytes:
+    """The SLCAN line of a frame, as SlcanTcpBus.send writes it."""
+    if msg.is_fd or msg.dlc > 8:
+        raise can.CanError("SLCAN carries classic frames of at most 8 bytes")
+    if msg.is_extended_id:
+        head = ("R" if msg.is_remote_frame else "T") + f"{msg.arbitration_id:08X}"
+    else:
+        head = ("r" if msg.is_remote_frame else "t") + f"{msg.arbitration_id:03X}"
+    data = "" if msg.is_remote_frame else bytes(msg.data[:msg.dlc]).hex().upper()
+    return f"{head}{msg.dlc}{data}\r".encode("ascii")
+
+
+@dataclass
+class _State:
+    head: int = 0  # can_link.rx_head as this side wrote it last (before the round)
+    tx_pos: int = 0  # can_link.tx_tail when the transmit ring was last read: what is after it is new
+    at_store: bool = False  # stopped before the watched store (else: stopped by ^C, anywhere)
+    store_pc: int | None = None  # the store's address (learnt at the first stop there)
+    store_reg: int = 0  # its source register
+    count: int = 0  # the value it stores at the present stop (mrs_loop_count of this round)
+    overflows: tuple[int, int] = (0, 0)  # can_link.rx_overflows, tx_overflows at the last read
+    rx: tuple[int, int] = (0, 0)  # can_link.rx_head, rx_tail at the last read
+    empty: bool = False  # both rings empty at the last read
+    steady: bool = False  # the last round began on rewound rings at the store: it must end with them empty
+    rounds: int = 0  # continues since attach
+
+
+class GdbMailboxBus(can.BusABC):
+    """The plant's bus to the image: frames in and out through the gdbstub mailbox (USART1's two rings).
+    slcan: the plant's SlcanTcpBus to USART1, opened (C, S8, O) and answered 'V' already: its socket is closed
+    once attached (no 'C': the image's SLCAN channel stays open), so QEMU drops what USART1 transmits at no
+    cost, and the lines are read from the transmit ring instead; its parser is kept. gdb: the client;
+    stop_timeout_s: how long a round of the image's loop may take before the VM is interrupted (the tick's
+    COMMAND then counts as lost, as a timeout does on the other links)."""
+
+    def __init__(self, slcan: SlcanTcpBus, gdb: GdbRemote, layout: MailboxLayout, stop_timeout_s: float,
+                 **kwargs):
+        self.slcan = slcan
+        self.gdb = gdb
+        self.layout = layout
+        self.stop_timeout_s = stop_timeout_s
+        self.mailbox = _State()
+        self._pending = bytearray()
+        self._replies: list[str] = []
+        self.channel_info = f"gdbstub mailbox on {RING_SYMBOL} (was {slcan.channel_info})"
+        super().__init__(channel=slcan.channel_info, **kwargs)
+        self._attach()
+
+    # -- set up
+    def _attach(self) -> None:
+        gdb, layout, state = self.gdb, self.layout, self.mailbox
+        gdb.interrupt()
+        gdb.send([f"Z2,{layout.counter_address:x},4"])
+        if gdb.expect("the watchpoint") != "OK":
+            raise GdbLinkError(f"gdbstub refused a write watchpoint on {COUNTER_SYMBOL}")
+        self._run(["c"], gdb.timeout_s)  # from wherever ^C stopped it to the end of a round (1 ms: its SysTick)
+        if not state.at_store:
+            raise GdbLinkError(f"the image did not come round its main loop within {gdb.timeout_s:g} s")
+        self._learn_store(self._registers())
+        head, tail, tx_head, tx_tail, *overflows = self._indices()
+        state.overflows = (overflows[0], overflows[1])
+        if head != tail or tx_head != tx_tail:
+            raise GdbLinkError(f"the image ends a round with rings not empty (rx {head}/{tail}, tx {tx_head}/{tx_tail})")
+        state.head, state.tx_pos = head, tx_tail
+        state.rx, state.empty = (head, tail), True
+        self.slcan.sock.close()  # what the setup's replies left on it is not read: the ring's tail is the start
+
+    def _registers(self) -> list[int]:
+        self.gdb.send(["g"])
+        return words(self.gdb.expect("a read of the registers"), PC + 1)
+
+    def _learn_store(self, regs: list[int]) -> None:
+        """At a watch stop: the store's place, its register and the value it stores (read, not assumed)."""
+        state = self.mailbox
+        state.store_reg = watched_store(self.layout.disassembly, regs[PC], regs, self.layout.counter_address)
+        state.store_pc, state.count = regs[PC], regs[state.store_reg]
+
+    def _indices(self) -> list[int]:
+        """The words of HEADER (rx_head ... tx_overflows)."""
+        self.gdb.send([f"m{self.layout.address('rx_head'):x},{4 * len(HEADER):x}"])  # lengths are hex
+        return words(self.gdb.expect("a read of the rings"), len(HEADER))
+
+    # -- the stopped VM runs one round of its loop
+    def _run(self, packets: list[str], timeout_s: float | None = None) -> None:
+        """Send packets ending with a continue; their replies; then the stop packet, or ^C after timeout_s
+        (default stop_timeout_s)."""
+        gdb, state = self.gdb, self.mailbox
+        started = time.perf_counter()
+        gdb.send(packets)
+        gdb.stats.continues += 1
+        state.rounds += 1
+        self._replies = [gdb.expect(p[:12]) for p in packets[:-1]]
+        stop = gdb.reply(self.stop_timeout_s if timeout_s is None else timeout_s)
+        gdb.stats.stop_wait_s += time.perf_counter() - started
+        if stop is None:
+            # the round overran: stopped by ^C, or by the watchpoint when its stop crossed the ^C; either way
+            # the place is read again (a hit as the VM resumed on the store stops past it)
+            stop = gdb.interrupt()
+            state.store_pc = None
+        if f"watch:{self.layout.counter_address:x};" in stop:
+            gdb.stats.stops += 1
+            state.at_store = True  # unless its place, read when store_pc is None, says otherwise
+        elif stop[:1] in ("T", "S"):
+            state.at_store = False
+        elif stop[:1] in ("W", "X"):
+            raise GdbLinkError(f"gdbstub: the VM ended ({stop})")
+        else:
+            raise GdbLinkError(f"gdbstub: {stop!r} where the watchpoint's stop was due")
+        if any(r != "OK" for r in self._replies):
+            raise GdbLinkError(f"gdbstub refused a write: {self._replies}")
+
+    def _deliver(self) -> None:
+        """The pending lines into the receive ring, one round of the loop for each ring's worth."""
+        layout, state = self.layout, self.mailbox
+        data = bytes(self._pending)
+        self._pending.clear()
+        mask = layout.rx_size - 1
+        while data:
+            at_store = state.at_store and state.store_pc is not None
+            rewind = at_store and state.empty
+            head, tail = state.rx
+            used = 0 if rewind else (head - tail) & mask
+            room = layout.rx_size - 1 - used
+            chunk, data = data[:room], data[room:]
+            packets = []
+            if rewind:
+                # both rings are empty at a round's end: rewound to 0 (the same empty rings), the bytes at rx[0..n):
+                # the header and the bytes in one packet (the overflow counts as read at this stop)
+                new_head = len(chunk)
+                header = (new_head, 0, 0, 0, *state.overflows)
+                packets.append(f"M{layout.address('rx_head'):x},{4 * len(HEADER) + len(chunk):x}:"
+                               + "".join(hex_word(w) for w in header) + chunk.hex())
+                state.tx_pos = 0
+            else:  # after a ^C (anywhere) or a round cut short: appended behind what is still unread
+                pos = head & mask
+                first = min(len(chunk), layout.rx_size - pos)
+                if chunk:
+                    packets.append(f"M{layout.address('rx') + pos:x},{first:x}:{chunk[:first].hex()}")
+                if first < len(chunk):
+                    packets.append(f"M{layout.address('rx'):x},{len(chunk) - first:x}:{chunk[first:].hex()}")
+                new_head = (head + len(chunk)) & mask
+                packets.append(f"M{layout.address('rx_head'):x},4:{hex_word(new_head)}")
+            if at_store:
+                assert state.store_pc is not None
+                # the watched store, done here, and on after it; QEMU takes bit 0 of the address as the Thumb bit
+                packets.append(f"M{layout.counter_address:x},4:{hex_word(state.count)}")
+                packets.append(f"c{(state.store_pc + 2) | 1:x}")
+                state.count = (state.count + 1) & 0xFFFFFFFF  # the next round's (checked against rT now and then)
+            else:
+                packets.append("c")
+                state.store_pc = None  # the next stop's place is read again
+            state.head, state.steady = new_head, rewind
+            self._run(packets)
+            self.gdb.stats.ring_bytes += len(chunk)
+            self._collect()  # the round's output, the rings as it left them
+
+    def _collect(self) -> None:
+        """After a round: the rings read (and, in the steady state, checked: a round that began on rewound rings
+        ends with both empty, rx where this side left it), the store checked now and then (or learnt), and the
+        round's output read from the transmit ring (a window past the last tail; more when it was longer)."""
+        gdb, layout, state = self.gdb, self.layout, self.mailbox
+        mask = layout.tx_size - 1
+        pos = state.tx_pos & mask
+        window = min(OUT_WINDOW, layout.tx_size - pos)
+        regs_due = state.at_store and (state.store_pc is None or state.rounds % CHECK_EVERY == 0)
+        skip = layout.offsets["tx"] - layout.offsets["rx_head"] + pos  # one read: the header, rx, tx to the window
+        gdb.send([f"m{layout.address('rx_head'):x},{skip + window:x}"] + (["g"] if regs_due else []))
+        raw = bytes.fromhex(gdb.expect("a read of the rings"))
+        head, tail, tx_head, tx_tail, rx_overflows, tx_overflows = words(raw[:4 * len(HEADER)].hex(), len(HEADER))
+        data = raw[skip:]
+        state.rx, state.overflows = (head, tail), (rx_overflows, tx_overflows)
+        state.empty = head == tail and tx_head == tx_tail
+        if regs_due:
+            regs = words(gdb.expect("a read of the registers"), PC + 1)
+            if state.store_pc is None:
+                try:
+                    self._learn_store(regs)
+                except QemuUnavailable:  # not at the store (its form was checked at attach): anywhere
+                    state.at_store = False
+            elif (regs[PC], regs[state.store_reg]) != (state.store_pc, state.count):
+                raise GdbLinkError(f"stopped at {regs[PC]:#x} storing {regs[state.store_reg]}, not at "
+                                   f"{state.store_pc:#x} storing {state.count}")
+        if state.steady and state.at_store and not (state.empty and head == state.head):
+            raise GdbLinkError(f"can_link after a round: rx {head}/{tail} (this side wrote {state.head}), tx "
+                               f"{tx_head}/{tx_tail}: not a finished round, or something else fed USART1")
+        n = (tx_tail - state.tx_pos) & mask
+        while len(data) < n:
+            at = (state.tx_pos + len(data)) & mask
+            more = min(n - len(data), layout.tx_size - at)
+            gdb.send([f"m{layout.address('tx') + at:x},{more:x}"])
+            data += bytes.fromhex(gdb.expect("a read of the transmit ring"))
+        state.tx_pos = tx_tail
+        gdb.stats.out_bytes += n
+        if n:
+            self.slcan.feed(data[:n])
+
+    # -- can.BusABC
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._pending += slcan_line(msg)  # delivered when the plant next reads: one round a tick
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        """One answer or None, at once (BusABC.recv would call again until the timeout: here nothing can come
+        while the VM is stopped, so the plant's wait for a lost COMMAND costs nothing)."""
+        return self._recv_internal(timeout)[0]
+
+    def _recv_internal(self, timeout: float | None):
+        """A frame of the image's output; None at once when there is none: the VM is stopped, nothing more can
+        come (waiting for the timeout would only cost time)."""
+        if self._pending:
+            self._deliver()
+        frames = self.slcan._frames  # the parser's queue, filled by feed()
+        return (frames.popleft(), False) if frames else (None, False)
+
+    def link_stats(self) -> dict[str, Any]:
+        store = self.mailbox.store_pc
+        return {"link": "gdb", **self.gdb.stats.as_dict(),
+                "watchpoint": f"{COUNTER_SYMBOL} at {self.layout.counter_address:#x}"
+                              + (f", store at {store:#x}" if store is not None else ""),
+                "ring": f"{RING_SYMBOL} at {self.layout.ring_address:#x} (rx {self.layout.rx_size}, tx "
+                        f"{self.layout.tx_size} bytes)"}
+
+    def shutdown(self) -> None:
+        """Take the watchpoint out and let the VM go (best effort: QEMU may be gone already)."""
+        try:
+            self.gdb.send([f"z2,{self.layout.counter_address:x},4"])
+            self.gdb.reply(0.5)
+            self.gdb.send(["D"])
+            self.gdb.reply(0.5)
+        except can.CanError:
+            pass
+        self.gdb.close()
+        self.slcan.sock.close()
+        can.BusABC.shutdown(self.slcan)  # its socket is closed: no 'C' to send
+        super().shutdown()
+
+
+# ---------------------------------------------------------------- the node and its bus
+
+def qemu_cpu_s(pid: int) -> float | None:
+    """User + system CPU seconds of a process so far (/proc/PID/stat), None where it cannot be read."""
+    try:
+        fields = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+def check_link(link: str) -> str:
+    if link not in LINKS:
+        from mrseat.physics.scenarios import InputError
+
+        raise InputError("--qemu-link", f"{link!r} is not one of {list(LINKS)}")
+    return link
+
+
+def start_qemu(params, lut, workdir: Path, ready_timeout_s: float, link: str = DEFAULT_LINK,
+               stop_timeout_s: float = 1.0, **node_kwargs) -> tuple[QemuNode, can.BusABC]:
+    """The image under QEMU and the plant's bus to it: SLCAN both ways (link "slcan") or the gdbstub mailbox in
+    and SLCAN out (link "gdb"). The gdbstub listens on a Unix socket in a fresh directory (no port to race for;
+    a short path, as sun_path holds 108 bytes), unlinked once connected."""
+    check_link(link)
+    if link == "slcan":
+        node = QemuNode(params, lut, workdir, ready_timeout_s, **node_kwargs)
+        try:
+            return node, node.open_plant_bus()
+        except BaseException:
+            node.stop()
+            raise
+    from .qemu import image_path
+
+    image = node_kwargs.pop("image", None)
+    elf = Path(image) if image is not None else image_path()
+    layout = mailbox_layout(elf)
+    sockdir = Path(tempfile.mkdtemp(prefix="mrseat-gdb-"))
+    path = sockdir / "gdb.sock"
+    extra = (*node_kwargs.pop("extra_args", ()), "-gdb", f"unix:{path},server=on,wait=off")
+    node = QemuNode(params, lut, workdir, ready_timeout_s, image=elf, extra_args=extra, **node_kwargs)
+    slcan = gdb = None
+    try:
+        slcan = node.open_plant_bus()
+        gdb = GdbRemote(path, ready_timeout_s)
+        return node, GdbMailboxBus(slcan, gdb, layout, stop_timeout_s)
+    except BaseException:
+        if gdb is not None:
+            gdb.close()
+        if slcan is not None:
+            slcan.shutdown()
+        node.stop()
+        raise
+    finally:
+        path.unlink(missing_ok=True)  # QEMU holds the listening socket; the name is no longer needed
+        try:
+            sockdir.rmdir()
+        except OSError:
+            pass
+
+
+def link_record(node: QemuNode, bus: can.BusABC) -> dict[str, Any]:
+    """What a run's record says of the link: which, its gdbstub counts, and the QEMU process's CPU time so far."""
+    stats = bus.link_stats() if isinstance(bus, GdbMailboxBus) else {"link": "slcan"}
+    return {**stats, "qemu_cpu_s": qemu_cpu_s(node.proc.pid)}

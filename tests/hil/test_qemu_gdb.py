@@ -1,0 +1,213 @@
+"""The gdbstub mailbox to the image under QEMU (issue 17, part 1): the same ticks as the host C build and as
+--impl c over the campaign, faults included; the pieces it rests on (the remote protocol's framing, the ring's
+layout as the cross compiler sees it, the watched store) checked on their own."""
+from __future__ import annotations
+
+import socket
+import threading
+
+import can
+import numpy as np
+import pytest
+
+from mrseat.physics.scenarios import InputError
+from mrseat_hil import qemu_gdb
+from mrseat_hil.qemu import qemu_available
+
+ok, reason = qemu_available()
+needs_qemu = pytest.mark.skipif(not ok, reason=reason)
+
+
+# ---- pieces without QEMU ----------------------------------------------------------------------------------------
+
+def test_frame_checksum_is_the_byte_sum_mod_256():
+    assert qemu_gdb.frame("OK") == b"$OK#9a"  # 'O' 0x4f + 'K' 0x4b = 0x9a
+    assert qemu_gdb.frame("m2000003c,4") == b"$m2000003c,4#" + b"%02x" % (sum(b"m2000003c,4") & 0xFF)
+
+
+def test_words_are_little_endian_and_short_reads_refused():
+    assert qemu_gdb.words("0b0000000a000000", 2) == [11, 10]
+    assert qemu_gdb.hex_word(0x12345678) == "78563412"
+    with pytest.raises(qemu_gdb.GdbLinkError):
+        qemu_gdb.words("0b00", 1)
+    with pytest.raises(qemu_gdb.GdbLinkError):
+        qemu_gdb.words("E14", 1)
+
+
+def test_remote_client_skips_acks_and_refuses_a_bad_checksum(tmp_path):
+    path = tmp_path / "gdb.sock"
+    server = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
+    server.bind(str(path))
+    server.listen(1)
+    got = []
+
+    def serve():
+        conn, _ = server.accept()
+        got.append(conn.recv(100))
+        conn.sendall(b"+$OK#9a+$T05thread:01;#07$OK#00")
+        conn.recv(100)
+        conn.close()
+
+    thread = threading.Thread(target=serve)
+    thread.start()
+    client = qemu_gdb.GdbRemote(path, 2.0)
+    client.send(["M20000000,1:00"])
+    assert client.reply() == "OK" and client.reply() == "T05thread:01;"
+    with pytest.raises(qemu_gdb.GdbLinkError, match="checksum"):
+        client.reply()
+    client.close()
+    thread.join()
+    server.close()
+    assert got[0] == b"+" + qemu_gdb.frame("M20000000,1:00")
+
+
+def test_slcan_line_is_what_the_slcan_bus_writes():
+    from mrseat_hil.slcan_tcp import SlcanTcpBus
+
+    server = socket.socket()
+    server.bind(("127.0.0.1", 0))
+    server.listen(1)
+    bus = SlcanTcpBus(f"127.0.0.1:{server.getsockname()[1]}")
+    conn, _ = server.accept()
+    conn.settimeout(2.0)
+    msgs = [can.Message(arbitration_id=0x123, data=bytes(range(8)), is_extended_id=False),
+            can.Message(arbitration_id=0x1ABCDE, data=b"\x01", is_extended_id=True),
+            can.Message(arbitration_id=0x10, is_remote_frame=True, dlc=2, is_extended_id=False)]
+    expected = b"C\rS8\rO\r" + b"".join(qemu_gdb.slcan_line(m) for m in msgs)
+    for m in msgs:
+        bus.send(m)
+    seen = b""
+    while len(seen) < len(expected):
+        seen += conn.recv(1000)
+    bus.shutdown()
+    conn.close()
+    server.close()
+    assert seen[:len(expected)] == expected
+
+
+def test_watched_store_accepts_only_a_plain_16_bit_str():
+    text = (" 80005fa:\t6813      \tldr\tr3, [r2, #0]\n 80005fc:\t3301      \tadds\tr3, #1\n"
+            " 80005fe:\t6013      \tstr\tr3, [r2, #0]\n 8000600:\tb672      \tcpsid\ti\n"
+            " 8000602:\tf8c2 3004 \tstr.w\tr3, [r2, #4]\n")
+    regs = [0] * 16
+    regs[2] = 0x2000003C
+    assert qemu_gdb.watched_store(text, 0x80005FE, regs, 0x2000003C) == 3
+    with pytest.raises(qemu_gdb.QemuUnavailable, match="16-bit"):
+        qemu_gdb.watched_store(text, 0x8000602, regs, 0x2000003C)
+    with pytest.raises(qemu_gdb.QemuUnavailable, match="not 0x20000040"):
+        qemu_gdb.watched_store(text, 0x80005FE, regs, 0x20000040)
+    with pytest.raises(qemu_gdb.QemuUnavailable, match="no instruction"):
+        qemu_gdb.watched_store(text, 0x8000700, regs, 0x2000003C)
+
+
+def test_unknown_link_is_refused_naming_the_flag():
+    with pytest.raises(InputError, match="--qemu-link"):
+        qemu_gdb.check_link("dma")
+
+
+@needs_qemu
+def test_ring_layout_matches_the_image():
+    """The probe's offsets against the header's declaration order and the symbol's size in the built image."""
+    from mrseat_hil.qemu import image_path
+
+    layout = qemu_gdb.mailbox_layout(image_path())
+    offsets = layout.offsets
+    assert offsets["rx_head"] + 4 == offsets["rx_tail"] and offsets["tx_tail"] == offsets["rx_head"] + 12
+    assert offsets["tx"] == offsets["rx"] + layout.rx_size
+    assert layout.ring_address % 4 == 0 and layout.counter_address % 4 == 0
+
+
+# ---- the image under QEMU ---------------------------------------------------------------------------------------
+
+@needs_qemu
+def test_gdb_link_reproduces_the_host_c_tick_for_tick(drop_ttc, settings, tmp_path):
+    from mrseat.analysis.firmware import run_loop
+    from mrseat.control.impl import make_controller
+    from mrseat_hil.link import PlantLink
+
+    fw, params, lut, tick_s = drop_ttc
+    host = run_loop(fw, make_controller("c", params, lut), settings, tick_s, 0.03)
+    node, bus = qemu_gdb.start_qemu(params, lut, tmp_path, 10.0, "gdb")
+    try:
+        link = PlantLink(bus, tick_s, 1.0, None)
+        image = run_loop(fw, link, settings, tick_s, 0.03)
+        stats = qemu_gdb.link_record(node, bus)
+    finally:
+        node.stop()
+        bus.shutdown()
+    assert len(image.tick_t_s) == len(host.tick_t_s) > 200
+    for key in host.ticks:
+        np.testing.assert_array_equal(image.ticks[key], host.ticks[key], err_msg=key)
+    assert link.stats.frames_lost == 0 and link.stats.frames_late == 0
+    ticks = len(image.tick_t_s)
+    assert stats["link"] == "gdb" and stats["stops"] >= ticks and stats["interrupts"] == 1  # the attach's ^C only
+    assert stats["ring_bytes"] >= 22 * 2 * ticks  # SENSORS and SYNC lines every tick
+
+
+@pytest.fixture(scope="module")
+def drop_ttc(settings):
+    from mrseat.analysis.firmware import prepare
+    from mrseat.physics.scenarios import build
+    from mrseat.units import INCH, LB
+
+    scenario = build("drop-tower", {"payload_mass": 340 * LB, "drop_height": 35 * INCH})
+    fw, params, lut = prepare(scenario, "ttc", settings)
+    return fw, params, lut, 1.0 / float(params.ctl_rate_hz)
+
+
+def _spec(text: str, tmp_path, name: str):
+    from mrseat_hil.campaign import load_campaign
+
+    path = tmp_path / f"{name}.toml"
+    path.write_text('[campaign]\nname = "one"\ndescription = "one"\nscenario = "drop-tower"\n' + text)
+    return load_campaign(path).runs[0]
+
+
+@needs_qemu
+@pytest.mark.parametrize("fault", [
+    "",  # a whole drop, impact to settled
+    'fault = { kind = "lost-frames", message = "SENSORS", start = "10 ms", duration = "20 ms" }\n',
+    'fault = { kind = "corrupt-crc", message = "SYNC", start = "5 ms", duration = "3 ms" }\n',
+], ids=["whole-drop", "lost-sensors-burst", "corrupt-sync"])
+def test_campaign_run_over_gdb_equals_impl_c(fault, tmp_path):
+    """A campaign run with --impl qemu over the gdb link has the records and ticks of --impl c: a whole drop, a
+    burst of lost SENSORS (stale ticks, then FAULT) and corrupt SYNCs (no step: the plant holds its command)."""
+    from mrseat_hil.campaign import run_traced
+
+    spec = _spec('[[runs]]\nname = "r"\npayload_mass = "240 lb"\ndrop_height = "60 in"\ncontroller = "ttc"\n'
+                 + fault, tmp_path, "r")
+    rec_c, trace_c = run_traced(spec, "c", "virtual", None, write_files=False)
+    rec_q, trace_q = run_traced(spec, "qemu", "virtual", tmp_path / "q", write_files=False, qemu_link="gdb")
+    assert rec_q["ticks"] == rec_c["ticks"] > 400
+    for key in trace_c.ticks:
+        np.testing.assert_array_equal(trace_q.ticks[key], trace_c.ticks[key], err_msg=key)
+    for key in ("stroke_m", "peak_stroking_load_N", "final_mode", "fault_codes", "frames_lost", "commands_held",
+                "end_stop_impact"):
+        assert rec_q[key] == rec_c[key], key
+    assert rec_q["qemu_link"]["link"] == "gdb" and rec_q["qemu_link"]["qemu_cpu_s"] > 0
+    if fault:
+        assert rec_q["fault_codes"] != 0 or rec_q["commands_held"] > 0  # the fault did something
+
+
+@needs_qemu
+def test_a_round_that_overruns_its_time_is_interrupted_and_the_run_goes_on(drop_ttc, settings, tmp_path):
+    """With no time for a round (stop timeout 0) the VM is stopped by ^C wherever it is: the tick's COMMAND may
+    be lost or late, as on a slow bus, but the link goes on from there (the rings read again, the watched store
+    learnt again) and the image keeps answering."""
+    from mrseat.analysis.firmware import run_loop
+    from mrseat_hil.link import PlantLink
+
+    fw, params, lut, tick_s = drop_ttc
+    node, bus = qemu_gdb.start_qemu(params, lut, tmp_path, 10.0, "gdb", stop_timeout_s=0.0)
+    try:
+        link = PlantLink(bus, tick_s, 1.0, None)
+        image = run_loop(fw, link, settings, tick_s, 0.005)
+        stats = qemu_gdb.link_record(node, bus)
+    finally:
+        node.stop()
+        bus.shutdown()
+    ticks = len(image.tick_t_s)
+    assert ticks > 900  # the whole run, to 5 ms after the impact
+    assert stats["interrupts"] > 10  # the attach's, and rounds cut short
+    assert link.stats.frames_received > 0.9 * ticks  # the image still answers, in time or late
+    assert link.stats.commands_held < ticks // 2
