@@ -58,19 +58,22 @@ def controller_for(impl, url, params, lut, tick_s, workdir):
 
 
 class NullPlant:
-    """Constant sensor readings: the bus and the controller node without the physics."""
+    """Constant sensor readings: the bus and the controller node without the physics. The supply reads what the
+    parameter set says it is (CUR_VBUS_V): no SUPPLY fault, nothing to re-plan."""
 
-    def __init__(self, k):
+    def __init__(self, k, bus_voltage_V):
         self.inputs = core.Inputs(load_N=1000.0, stroke_m=0.0, seat_accel_ms2=9.81, coil_current_A=0.5,
-                                  fresh=core.FRESH_SENSORS | (core.FRESH_AUX if k % 2 == 0 else 0))
+                                  fresh=core.FRESH_SENSORS | (core.FRESH_AUX if k % 2 == 0 else 0),
+                                  bus_voltage_V=bus_voltage_V)
 
 
 def time_bus_only(impl, url, params, lut, tick_s, ticks, workdir):
     ctl, close = controller_for(impl, url, params, lut, tick_s, workdir)
     try:
+        bus_voltage_V = float(params.cur_vbus_v)
         started = time.perf_counter()
         for k in range(ticks):
-            ctl.step(NullPlant(k).inputs)
+            ctl.step(NullPlant(k, bus_voltage_V).inputs)
         return ticks / (time.perf_counter() - started)
     finally:
         close()

@@ -3,7 +3,8 @@
  * byte, the output of mrs_mav_poll is parsed back with the generated parser. The parameter protocol (list
  * stream, read by index and name, set accepted and refused with the STATUSTEXT of each reason, while STROKING),
  * HEARTBEAT and MRSEAT_STATUS timing, commands (AUTOPILOT_VERSION with the build id, PREFLIGHT_STORAGE and the
- * port's answers), bad checksums and garbage, the output bound, the reply queue bound, %g formatting.
+ * port's answers), bad checksums and garbage, the output bound, the reply queue bound, %g formatting, the boot
+ * notices (never cut).
  * Built and run by `make -C firmware host-tests` under AddressSanitizer + UndefinedBehaviorSanitizer. */
 #include <math.h>
 #include <stdint.h>
@@ -993,6 +994,80 @@ static void test_store_writer_round_trip(void)
     CHECK_EQ_U(mrs_store_write(&p, &lut, image, (uint32_t)sizeof image), 0u);
 }
 
+/* ------------------------------------------------------------------ boot notices */
+
+/* The port's boot report comes whole: the reset cause and the store's refusal, one STATUSTEXT each, the longest
+ * refusal (a 16-character parameter name out of range) included; both only once a ground station talks. */
+static void test_boot_notices_are_never_cut(void)
+{
+    static const mrs_store_status_t statuses[] = {MRS_STORE_BAD_MAGIC, MRS_STORE_BAD_VERSION,    MRS_STORE_BAD_SIZE,
+                                                  MRS_STORE_BAD_TABLE, MRS_STORE_BAD_CRC,        MRS_STORE_BAD_VALUE,
+                                                  MRS_STORE_BAD_RANGE, MRS_STORE_BAD_PARAMS_CRC, MRS_STORE_BAD_LUT};
+    char reason[MRS_MAV_TEXT_MAX + 1u];
+    char longest[MRS_MAV_TEXT_MAX + 1u];
+    char expected[2u * MRS_MAV_TEXT_MAX];
+    char text[MRS_MAV_TEXT_MAX + 1u];
+    uint8_t severity = 0u;
+    mavlink_message_t msg;
+    uint32_t k;
+    uint32_t i;
+    uint16_t bad;
+    longest[0] = '\0';
+    /* every refusal, with every parameter for the two that name one: the longest reason */
+    for (k = 0u; k < sizeof statuses / sizeof statuses[0]; k++) {
+        for (bad = 0u; bad <= (uint16_t)MRS_PARAM_COUNT; bad++) {
+            const uint32_t n = mrs_store_reason(reason, (uint32_t)sizeof reason, statuses[k], bad);
+            CHECK(n < MRS_MAV_TEXT_MAX); /* never cut by the buffer itself */
+            if (n > (uint32_t)strlen(longest)) {
+                memcpy(longest, reason, n + 1u);
+            }
+        }
+    }
+    CHECK(strncmp(longest, "BAD_", 4u) == 0 && strchr(longest, ' ') != NULL); /* one that names a parameter */
+    snprintf(expected, sizeof expected, "%s%s", MRS_MAV_STORE_REFUSED, longest);
+    CHECK((uint32_t)strlen(expected) <= MRS_MAV_TEXT_MAX);
+
+    setup();
+    mrs_mav_boot_notice(&mav, "brown-out reset", longest);
+    (void)drain(0u);
+    CHECK_EQ_U(count_of(MAVLINK_MSG_ID_STATUSTEXT), 0u); /* nobody is listening yet */
+    rx_reset(&rx);
+    (void)mavlink_msg_heartbeat_pack(GCS_SYS, GCS_COMP, &msg, MAV_TYPE_GCS, MAV_AUTOPILOT_INVALID, 0u, 0u, 0u);
+    feed_msg(&msg);
+    (void)drain(1u);
+    CHECK_EQ_U(count_of(MAVLINK_MSG_ID_STATUSTEXT), 2u);
+    CHECK(statustext(0u, text, &severity) && strcmp(text, "brown-out reset") == 0);
+    CHECK_EQ_U(severity, MAV_SEVERITY_CRITICAL);
+    CHECK(statustext(1u, text, &severity) && strcmp(text, expected) == 0);
+    CHECK_EQ_U(severity, MAV_SEVERITY_CRITICAL);
+    rx_reset(&rx); /* sent once */
+    feed_msg(&msg);
+    (void)drain(2u);
+    CHECK_EQ_U(count_of(MAVLINK_MSG_ID_STATUSTEXT), 0u);
+
+    /* only a refusal (a power-on reset), only a reset (a good store), nothing */
+    for (i = 0u; i < 3u; i++) {
+        setup();
+        mrs_mav_boot_notice(&mav, (i == 1u) ? "watchdog reset" : "", (i == 0u) ? "BAD_CRC" : NULL);
+        feed_msg(&msg);
+        (void)drain(1u);
+        CHECK_EQ_U(count_of(MAVLINK_MSG_ID_STATUSTEXT), (i < 2u) ? 1u : 0u);
+        (void)statustext(0u, text, NULL);
+        CHECK(strcmp(text, (i == 0u) ? "store refused: BAD_CRC" : ((i == 1u) ? "watchdog reset" : "")) == 0);
+    }
+    /* beyond MRS_MAV_NOTICES the last waiting one is replaced; NULL safety */
+    setup();
+    mrs_mav_notice(&mav, MAV_SEVERITY_INFO, "one");
+    mrs_mav_notice(&mav, MAV_SEVERITY_INFO, "two");
+    mrs_mav_notice(&mav, MAV_SEVERITY_INFO, "three");
+    mrs_mav_boot_notice(NULL, "watchdog reset", "BAD_CRC");
+    feed_msg(&msg);
+    (void)drain(1u);
+    CHECK_EQ_U(count_of(MAVLINK_MSG_ID_STATUSTEXT), 2u);
+    CHECK(statustext(0u, text, NULL) && strcmp(text, "one") == 0);
+    CHECK(statustext(1u, text, NULL) && strcmp(text, "three") == 0);
+}
+
 int main(void)
 {
     RUN(test_heartbeat_and_status_timing);
@@ -1007,5 +1082,6 @@ int main(void)
     RUN(test_build_id_note);
     RUN(test_format_f32);
     RUN(test_store_writer_round_trip);
+    RUN(test_boot_notices_are_never_cut);
     return mrs_test_summary();
 }

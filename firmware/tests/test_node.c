@@ -1,5 +1,6 @@
 /* Unit tests of the CAN node (firmware/port/common/mrs_node.c): frame checks (CRC, length, id), the
- * rolling-counter gaps, the "not available" codes, SYNC, the COMMAND/STATUS schedule, NULL safety.
+ * rolling-counter gaps and the exact missed-step counts, the "not available" codes, SYNC, the COMMAND/STATUS
+ * schedule, the driver latch across a restart, NULL safety.
  * Built and run by `make -C firmware host-tests` under AddressSanitizer + UndefinedBehaviorSanitizer. */
 #include <math.h>
 #include <stdint.h>
@@ -570,6 +571,102 @@ static void test_repeatable(void)
     CHECK(memcmp(&node, &reference, sizeof node) == 0);
 }
 
+/* The exact loss: sensors_missed / aux_missed count the steps without the message once it has come, where the
+ * 4-bit counters see a 40-frame gap as 8. */
+static void test_missed_counts_are_exact(void)
+{
+    mrs_frame_t out[2];
+    mrs_frame_t f;
+    mrs_node_stats_t s;
+    uint32_t k;
+    init_node(&node);
+    for (k = 0u; k < 3u; k++) { /* SYNC alone before any SENSORS: nothing has come, nothing is missed */
+        f = sync_frame((uint16_t)k, (uint8_t)k);
+        CHECK(mrs_node_receive(&node, &f) == 1);
+        (void)mrs_node_step(&node, out, 2u);
+    }
+    s = stats_of(&node);
+    CHECK_EQ_U(s.sensors_missed, 0u);
+    CHECK_EQ_U(s.aux_missed, 0u);
+    for (k = 3u; k < 43u; k++) { /* every tick complete */
+        (void)rest_tick(&node, k, out, 2u);
+    }
+    s = stats_of(&node);
+    CHECK_EQ_U(s.sensors_missed, 0u);
+    CHECK_EQ_U(s.aux_missed, 0u);
+    for (k = 43u; k < 83u; k++) { /* 40 ticks of SYNC only: the sensor frames lost on the bus */
+        f = sync_frame((uint16_t)k, (uint8_t)(k & 0xFu));
+        CHECK(mrs_node_receive(&node, &f) == 1);
+        (void)mrs_node_step(&node, out, 2u);
+    }
+    (void)rest_tick(&node, 83u, out, 2u);
+    s = stats_of(&node);
+    CHECK_EQ_U(s.sensors_missed, 40u);
+    CHECK_EQ_U(s.aux_missed, 40u);
+    CHECK_EQ_U(s.rx_lost, 16u); /* 40 mod 16 = 8 for SENSORS and for SENSORS_AUX: why the exact count exists */
+    CHECK_EQ_U(s.steps, 84u);
+    /* SENSORS_AUX alone missing: only aux_missed counts */
+    f = sensors_rest(4u);
+    (void)mrs_node_receive(&node, &f);
+    f = sync_frame(84u, 4u);
+    CHECK(mrs_node_receive(&node, &f) == 1);
+    (void)mrs_node_step(&node, out, 2u);
+    s = stats_of(&node);
+    CHECK_EQ_U(s.sensors_missed, 40u);
+    CHECK_EQ_U(s.aux_missed, 41u);
+    init_node(&node); /* a re-init starts them again */
+    CHECK_EQ_U(stats_of(&node).sensors_missed, 0u);
+}
+
+/* A driver fault survives mrs_node_restart (a PARAM_SET or reload in FAULT); STORE / RESET are flagged on top;
+ * other latched faults (a stale link) are the node's and start clean. */
+static void test_restart_keeps_the_driver_latch(void)
+{
+    mrs_params_t p;
+    mrs_frame_t out[2];
+    mrs_frame_t f;
+    uint32_t k;
+    mrs_params_defaults(&p);
+    memset(&node, 0, sizeof node); /* as a port's static node before its first init */
+    mrs_node_restart(&node, &p, mrs_params_crc(&p), &MRS_LUT, (uint16_t)MRS_FAULT_RESET);
+    CHECK_EQ_U(node.core.faults, MRS_FAULT_RESET);
+    for (k = 0u; k < 5u; k++) {
+        (void)rest_tick(&node, k, out, 2u);
+    }
+    f = aux_raw(mrs_can_sensors_aux_coil_current_a_encode(p.fs_oc_a + 0.5f), 5u); /* a short reads high */
+    (void)mrs_node_receive(&node, &f);
+    f = sensors_rest(5u);
+    (void)mrs_node_receive(&node, &f);
+    f = sync_frame(5u, 5u);
+    CHECK(mrs_node_receive(&node, &f) == 1);
+    (void)mrs_node_step(&node, out, 2u);
+    CHECK((node.core.faults & MRS_FAULT_OVERCURRENT) != 0u);
+    node.core.faults |= MRS_FAULT_STALE;
+    /* the ground station changes a parameter: the port re-initialises the node */
+    p.ff_g1 = p.ff_g1 * 0.5f;
+    mrs_node_restart(&node, &p, mrs_params_crc(&p), &MRS_LUT, (uint16_t)MRS_FAULT_STORE);
+    CHECK_EQ_U(node.core.faults, MRS_FAULT_OVERCURRENT | MRS_FAULT_STORE);
+    CHECK_EQ_U(node.stats.steps, 0u); /* otherwise a fresh node */
+    for (k = 0u; k < 20u; k++) {      /* good readings again: the bridge stays off, the mode FAULT */
+        (void)rest_tick(&node, k, out, 2u);
+        CHECK(node.duty == 0.0f);
+    }
+    CHECK_EQ_U(node.core.mode, MRS_MODE_FAULT);
+    /* an open coil too; a plain mrs_node_init is the power-cycle that clears it */
+    node.core.faults |= MRS_FAULT_COIL_OPEN;
+    mrs_node_restart(&node, &p, mrs_params_crc(&p), &MRS_LUT, 0u);
+    CHECK_EQ_U(node.core.faults, MRS_FAULT_OVERCURRENT | MRS_FAULT_COIL_OPEN);
+    mrs_node_init(&node, &p, mrs_params_crc(&p), &MRS_LUT);
+    CHECK_EQ_U(node.core.faults, 0u);
+    /* NULL arguments: nothing is done */
+    node.core.faults = MRS_FAULT_OVERCURRENT;
+    node.stats.steps = 7u;
+    mrs_node_restart(NULL, &p, 0u, &MRS_LUT, 0u);
+    mrs_node_restart(&node, NULL, 0u, &MRS_LUT, 0u);
+    mrs_node_restart(&node, &p, 0u, NULL, 0u);
+    CHECK_EQ_U(node.stats.steps, 7u);
+}
+
 static void test_null_safety(void)
 {
     mrs_params_t p;
@@ -610,6 +707,8 @@ int main(void)
     RUN(test_max_out_defers_status);
     RUN(test_encoder_bounds);
     RUN(test_repeatable);
+    RUN(test_missed_counts_are_exact);
+    RUN(test_restart_keeps_the_driver_latch);
     RUN(test_null_safety);
     return mrs_test_summary();
 }

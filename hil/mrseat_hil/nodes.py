@@ -118,12 +118,18 @@ class ResettingNode(InProcessNode):
 
 def restart_from_store(impl: str, params: Params, lut: Lut, config: Path | None = None):
     """A factory of fresh nodes as a board boots them: the run's set and table written as the store image and
-    read back by the reader mirror (mrseat.link.store), whose refusal would run the defaults, as the board would."""
+    read back by the reader mirror (mrseat.link.store). A refusal runs the defaults and the generated table with
+    FAULT_STORE flagged after init, as the board does (main.c); the caller flags RESET on top."""
+    from mrseat.control.core import FAULT_STORE
+
     image = store.store_image(params, lut, config)
 
     def restart():
         loaded = store.load_store_image(image, config)
-        return make_node(impl, loaded.params, loaded.lut, config)
+        node = make_node(impl, loaded.params, loaded.lut, config)
+        if loaded.refused:
+            node.flag_faults(FAULT_STORE)
+        return node
 
     return restart
 

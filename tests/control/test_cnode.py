@@ -222,7 +222,7 @@ def test_binding_counts_bad_frames_and_faults_on_not_available(library):
     assert [fid for fid, _ in frames] == [STATUS, COMMAND]
     assert unpack("STATUS", frames[0][1])["faults"] & core.FAULT_LOAD
     assert node.stats() == {"rx_frames": 7, "rx_crc_errors": 1, "rx_bad_length": 2, "rx_ignored": 1, "rx_lost": 3,
-                            "steps": 2, "tx_command": 2, "tx_status": 1}
+                            "steps": 2, "tx_command": 2, "tx_status": 1, "sensors_missed": 1, "aux_missed": 0}
     node.reset()
     assert node.stats()["rx_frames"] == 0
     with pytest.raises(ValueError):
@@ -230,6 +230,29 @@ def test_binding_counts_bad_frames_and_faults_on_not_available(library):
 
 
 # ---------------------------------------------------------------------------------------- executable
+
+def test_missed_steps_count_the_loss_exactly_where_the_counters_wrap(library):
+    """A 40-tick outage of SENSORS and SENSORS_AUX: the 4-bit counters see 8 of each (40 mod 16), sensors_missed
+    and aux_missed the 40 steps; the Python mirror (mrseat.control.node) counts the same."""
+    from mrseat.control.node import Node
+
+    c = CNode(None, library=library)
+    py = Node(load_defaults(), Lut.from_toml())
+    rest = {"load_N": 1068, "seat_accel_ms2": 196}
+    lost = range(20, 60)
+    for k in range(80):
+        frames = [] if k in lost else [(SENSORS_AUX, pack("SENSORS_AUX", {"coil_current_A": 0, "bus_voltage_V": VBUS_RAW},
+                                                          k & 0xF)),
+                                       (SENSORS, pack("SENSORS", rest, k & 0xF))]
+        for fid, data in frames + [(SYNC, pack("SYNC", {"tick": k}, k & 0xF))]:
+            assert c.receive(fid, data) == py.receive(fid, data)
+        assert c.step() == py.step(), k
+    stats = c.stats()
+    assert stats == py.stats()
+    assert stats["sensors_missed"] == stats["aux_missed"] == len(lost)
+    assert stats["rx_lost"] == 2 * (len(lost) % 16)  # what the counters alone say
+    assert stats["steps"] == 80
+
 
 def write_store(path: Path, values: dict, lut: Lut | None = None) -> Path:
     """The store image (mrseat.link.store) of the defaults with values (upper-case names) and lut (None = the

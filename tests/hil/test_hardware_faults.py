@@ -148,6 +148,20 @@ def test_sensor_drift_changes_the_outcome_of_a_scheme_that_reads_it():
     assert high["difference"]["stroke_m"] > 0.01 and low["difference"]["stroke_m"] < -0.01
 
 
+def aux_steps_between(ticks: int) -> int:
+    """Steps after the first SENSORS_AUX (tick 0) that have none by the schedule (every_ticks): what aux_missed
+    counts in a run without loss."""
+    every = load_schedule().every_ticks["SENSORS_AUX"]
+    return sum(1 for k in range(1, ticks) if k % every != 0)
+
+
+def test_a_run_without_loss_misses_nothing(baseline):
+    rec = baseline[0]
+    node = rec["controller_node"]
+    assert node["sensors_missed"] == 0 and node["rx_lost"] == 0
+    assert node["aux_missed"] == aux_steps_between(rec["ticks"])
+
+
 def test_babbling_node_floods_the_bus_and_the_firmware_keeps_stepping():
     rec, trace, window, tick_s = run("babbling-node")
     node, wire = rec["controller_node"], rec["wire"]
@@ -159,7 +173,11 @@ def test_babbling_node_floods_the_bus_and_the_firmware_keeps_stepping():
     assert node["steps"] == rec["ticks"] == len(trace.tick_t_s)  # SYNC went on: a step every tick
     assert wire["lost_arbitration"] == n_window + n_window // 2  # SENSORS every tick, SENSORS_AUX every 2nd
     assert wire["answers_lost_arbitration"] >= n_window  # no COMMAND got through the flood
-    assert node["rx_lost"] > 0  # the counter gaps after the window (mod 16)
+    # the exact loss: every SENSORS of the window, and the SENSORS_AUX of it on top of the steps between two
+    # SENSORS_AUX (it comes every 2nd tick) -- where the 4-bit counters see 40 mod 16 + 20 mod 16 = 12
+    assert node["sensors_missed"] == n_window
+    assert node["aux_missed"] == aux_steps_between(rec["ticks"]) + n_window // 2
+    assert node["rx_lost"] == n_window % 16 + (n_window // 2) % 16 < wire["lost_arbitration"]
     assert rec["frames_lost"] >= wire["lost_arbitration"]
     outcome = rec["outcome"]
     assert outcome["first_fault_after_start_s"] == pytest.approx(PARAMS["FS_STALE_TICKS"] * tick_s)
@@ -174,6 +192,9 @@ def test_bus_off_loses_the_plants_frames_through_its_recovery():
     aux = sum(1 for k in range(window.first_tick, window.first_tick + off) if k % 2 == 0)
     assert wire["bus_off_dropped"] == off + aux
     assert node["steps"] == rec["ticks"] and node["rx_lost"] > 0
+    # the exact loss, from the wire's own count: SENSORS through the window and the recovery, SENSORS_AUX too
+    assert node["sensors_missed"] == off
+    assert node["aux_missed"] == aux_steps_between(rec["ticks"]) + wire["bus_off_dropped"] - off
     assert "STALE" in rec["outcome"]["faults"] and rec["final_mode"] == "FAULT"
 
 
@@ -232,12 +253,16 @@ def test_within_bounds_follow_their_derivations():
 
 
 def test_coil_open_detection_fits_the_coil_time_constant():
-    """A healthy coil passes FS_OPEN_A within tau ln(4/3) when driven at >= 4 FS_OPEN_A, far inside the count."""
+    """A healthy coil passes FS_OPEN_A within tau ln(4/3) when driven at >= 4 FS_OPEN_A, far inside the count: the
+    count is of current readings (one per SENSORS_AUX), so the shortest it can last is the count on the fastest
+    reading path, one a tick (the board's own ADC when it runs free)."""
     scenario = build("drop-tower", RUNS["baseline"].inputs)
     coil = scenario.system.device.coil
     rise_s = coil.inductance_H / coil.resistance_ohm * math.log(4.0 / 3.0)
     assert rise_s == pytest.approx(2.4e-3, abs=0.05e-3)
-    assert rise_s < PARAMS["FS_OPEN_READS"] / PARAMS["CTL_RATE_HZ"]
+    tick_s = 1.0 / PARAMS["CTL_RATE_HZ"]
+    aux_s = load_schedule().every_ticks["SENSORS_AUX"] * tick_s
+    assert 2.0 * rise_s < PARAMS["FS_OPEN_READS"] * tick_s < PARAMS["FS_OPEN_READS"] * aux_s
 
 
 # ---- the native loop and bad input ----------------------------------------------------------------------------

@@ -35,6 +35,33 @@ def test_controller_reset_in_the_host_build(reset_spec):
     assert rec["expected_outcome_met"], rec["outcome"]
 
 
+@pytest.mark.parametrize("impl", ["c", "python"])
+def test_restart_from_a_refused_store_flags_store_and_runs_the_defaults(impl):
+    """The reader mirror refuses the image (a parameter out of range): the restarted node runs the defaults with
+    FAULT_STORE in its first STATUS, as the board does; a good image restarts without it."""
+    from mrseat_hil.nodes import restart_from_store
+
+    defaults, lut = load_defaults(), Lut.from_toml()
+    ms = canmsg.message_set()
+
+    def first_status(node) -> dict:
+        sig = ms["SENSORS"].signals
+        sensors = ms["SENSORS"].pack({"load_N": sig["load_N"].fw_raw(1068.0),
+                                      "seat_accel_ms2": sig["seat_accel_ms2"].fw_raw(9.81)}, 0)
+        node.receive(canmsg.SENSORS, sensors)
+        node.receive(canmsg.SYNC, ms["SYNC"].pack({"tick": 0}, 0))
+        frames = dict(node.step())
+        return ms["STATUS"].unpack(frames[canmsg.STATUS])
+
+    assert first_status(restart_from_store(impl, defaults, lut)())["faults"] & core.FAULT_STORE == 0
+    bad = defaults.replace(ff_g1=1e6)  # outside [min, max]: BAD_RANGE FF_G1
+    node = restart_from_store(impl, bad, lut)()
+    status = first_status(node)
+    assert status["faults"] & core.FAULT_STORE and status["mode"] != core.MODE_FAULT  # not critical
+    if impl == "python":
+        assert node.core.p.ff_g1 == pytest.approx(defaults.ff_g1)  # the defaults, never a part of the image
+
+
 def test_controller_reset_needs_an_in_process_node(reset_spec):
     with pytest.raises(InputError):
         run_one(reset_spec, "c-process", "udp://127.0.0.1:0", None, write_files=False)

@@ -37,13 +37,20 @@ def _resealed(image: bytes, offset: int, fmt: str, value) -> bytes:
     return store.seal(bytes(data[:-4]))
 
 
+def _lut_with_first_current(current_A: float) -> Lut:
+    """The generated table with its first current replaced, and the CRC of the new table (Lut.build): a table
+    that fails mrs_lut_valid only by its range (0..6 A) when current_A is out of it."""
+    good = Lut.from_toml()
+    grid = good.grid().copy()
+    grid[0, 0] = current_A
+    return Lut.build(good.v0_min_m_s, good.v0_step_m_s, good.mass_min_kg, good.mass_step_kg, grid)
+
+
 def corruptions() -> dict[str, tuple[bytes, str]]:
     """name -> (image, the reason the node must give)."""
     image = _image()
     n = len(METADATA)
     off_params_crc = store.HEADER_SIZE + 4 * n
-    off_currents = off_params_crc + 4 + 4 + 16
-    bad_lut = Lut.from_toml()
     return {
         "bad-crc": (image[:20] + bytes([image[20] ^ 1]) + image[21:], "BAD_CRC"),
         "bad-magic": (b"MRS0" + image[4:], "BAD_MAGIC"),
@@ -51,8 +58,21 @@ def corruptions() -> dict[str, tuple[bytes, str]]:
         "table-crc": (_resealed(image, 8, "I", store.table_crc() ^ 1), "BAD_TABLE"),
         "out-of-range": (_resealed(image, store.HEADER_SIZE + 4 * INDEX["FF_G1"], "f", 90.0), "BAD_RANGE FF_G1"),
         "params-crc": (_resealed(image, off_params_crc, "I", params_crc(STORED) ^ 1), "BAD_PARAMS_CRC"),
-        "bad-lut": (_resealed(store.store_image(STORED, bad_lut), off_currents, "f", 7.0), "BAD_LUT"),
+        "bad-lut": (store.store_image(STORED, _lut_with_first_current(7.0)), "BAD_LUT"),  # 7 A > 6 A, CRC right
     }
+
+
+def test_bad_lut_case_fails_only_by_its_range():
+    """The bad-lut image carries a table whose CRC is right: BAD_LUT comes from the 7 A current alone (the same
+    table at 6 A, its CRC recomputed, is accepted)."""
+    from mrseat.control.lut import lut_crc, lut_valid
+
+    bad = _lut_with_first_current(7.0)
+    assert bad.crc == lut_crc(bad) and not lut_valid(bad)
+    loaded = store.load_store_image(corruptions()["bad-lut"][0])
+    assert loaded.status == "BAD_LUT"
+    edge = _lut_with_first_current(6.0)
+    assert lut_valid(edge) and store.load_store_image(store.store_image(STORED, edge)).status == "OK"
 
 
 @pytest.fixture(scope="module")
@@ -168,3 +188,24 @@ def test_image_refuses_a_corrupt_store(tmp_path, what):
     defaults = load_defaults()
     assert abs(ff_g1 - defaults.ff_g1) < 1e-6 and scheme == defaults.ctl_scheme
     assert any(t.startswith(f"store refused: {reason}") for t in texts), texts  # sent once the link was up
+
+
+@pytest.mark.skipif(not _qemu_ok()[0], reason=_qemu_ok()[1])
+def test_image_keeps_store_flagged_when_a_save_only_reaches_ram(tmp_path):
+    """QEMU cannot program the flash: a save on a refused store is kept in RAM (COMMAND_ACK FAILED), the sector is
+    still the one refused at boot, so STORE stays through the next re-init of the node (a PARAM_SET)."""
+    from mrseat.link.mavlink import ParamLink
+    from mrseat_hil.qemu import QemuNode
+
+    image, _ = corruptions()["bad-crc"]
+    node = QemuNode(STORED, Lut.from_toml(), tmp_path, store=image)
+    try:
+        with ParamLink(f"tcp:127.0.0.1:{node.mavlink_port}", timeout_s=TIMEOUT_S) as link:
+            assert link.status()["faults"] & core.FAULT_STORE
+            saved = link.save()
+            assert (saved.result, saved.persisted) == ("FAILED", False)
+            assert link.set("FF_G1", 1.25).accepted  # the port re-initialises the node with the new set
+            assert link.get("FF_G1") == 1.25
+            assert link.status()["faults"] & core.FAULT_STORE
+    finally:
+        node.stop()

@@ -602,9 +602,12 @@ void mrs_mav_feed(mrs_mav_t *m, uint8_t byte)
     m->stats.rx_parse_errors += seen.packet_rx_drop_count;
     if (framing == MAVLINK_FRAMING_OK) {
         m->stats.rx_messages++;
-        if (m->notice_pending != 0u) {
-            m->notice_pending = 0u; /* a ground station is there: the notice first, then the answer */
-            queue_message(m, m->notice_severity, m->notice);
+        if (m->notice_count != 0u) {
+            uint32_t k;
+            for (k = 0u; k < m->notice_count; k++) { /* a ground station is there: the notices first, then the answer */
+                queue_message(m, m->notice_severity[k], m->notice[k]);
+            }
+            m->notice_count = 0u;
         }
         handle(m, &m->rx_done);
     } else if (framing == MAVLINK_FRAMING_BAD_CRC || framing == MAVLINK_FRAMING_BAD_SIGNATURE) {
@@ -829,16 +832,39 @@ uint32_t mrs_mav_poll(mrs_mav_t *m, uint32_t now_ms, const mrs_node_t *node, uin
 void mrs_mav_notice(mrs_mav_t *m, uint8_t severity, const char *text)
 {
     text_t t;
+    uint32_t slot;
     if (m == NULL || text == NULL) {
         return;
     }
-    t.buf = m->notice;
-    t.size = (uint32_t)sizeof m->notice;
+    slot = (m->notice_count < MRS_MAV_NOTICES) ? m->notice_count : MRS_MAV_NOTICES - 1u;
+    t.buf = m->notice[slot];
+    t.size = (uint32_t)sizeof m->notice[slot];
     t.len = 0u;
-    m->notice[0] = '\0';
+    m->notice[slot][0] = '\0';
     put_str(&t, text, MRS_MAV_TEXT_MAX);
-    m->notice_severity = severity;
-    m->notice_pending = 1u;
+    m->notice_severity[slot] = severity;
+    m->notice_count = (uint8_t)(slot + 1u);
+}
+
+void mrs_mav_boot_notice(mrs_mav_t *m, const char *reset, const char *store_reason)
+{
+    char text[MRS_MAV_TEXT_MAX + 1u];
+    text_t t;
+    if (m == NULL) {
+        return;
+    }
+    if (reset != NULL && reset[0] != '\0') {
+        mrs_mav_notice(m, MAV_SEVERITY_CRITICAL, reset);
+    }
+    if (store_reason != NULL) {
+        t.buf = text;
+        t.size = (uint32_t)sizeof text;
+        t.len = 0u;
+        text[0] = '\0';
+        put_str(&t, MRS_MAV_STORE_REFUSED, MRS_MAV_TEXT_MAX);
+        put_str(&t, store_reason, MRS_MAV_TEXT_MAX);
+        mrs_mav_notice(m, MAV_SEVERITY_CRITICAL, text);
+    }
 }
 
 void mrs_mav_note_frames(mrs_mav_t *m, const mrs_frame_t *frames, uint32_t count)

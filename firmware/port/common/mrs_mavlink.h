@@ -23,8 +23,8 @@
  * ("CTL_SCHEME=2.5 not an integer"), or when the controller is STROKING ("FF_G1=1 refused while stroking");
  * an unknown name gets only the STATUSTEXT ("unknown parameter FOO"). An accepted set writes the live set
  * given to mrs_mav_init and raises params_changed when the value changed: the port then re-initialises the
- * node (mrs_node_init with the set and its mrs_params_crc) once the controller is not STROKING. The mode is the
- * one seen by the last mrs_mav_poll.
+ * node (mrs_node_restart with the set and its mrs_params_crc: a latched COIL_OPEN / OVERCURRENT stays) once the
+ * controller is not STROKING. The mode is the one seen by the last mrs_mav_poll.
  *
  * Commands (COMMAND_LONG, each answered by COMMAND_ACK to its sender):
  *   MAV_CMD_PREFLIGHT_STORAGE  param1 = 1: save the live set (raises save_requested; the port writes the store
@@ -42,8 +42,9 @@
  * Telemetry: HEARTBEAT every MRS_MAV_HEARTBEAT_MS and MRSEAT_STATUS every MRS_MAV_STATUS_MS of the now_ms given
  * to mrs_mav_poll (the first of each at the first poll).
  *
- * Boot notices (mrs_mav_notice): a STATUSTEXT the port leaves for the first ground station that talks to it; the
- * image reports a refused store so (severity CRITICAL), and MRSEAT_STATUS.faults carries MRS_FAULT_STORE.
+ * Boot notices (mrs_mav_notice, mrs_mav_boot_notice): STATUSTEXTs the port leaves for the first ground station
+ * that talks to it; the image reports a watchdog or brown-out reset and a refused store so (severity CRITICAL),
+ * and MRSEAT_STATUS.faults carries MRS_FAULT_RESET and MRS_FAULT_STORE.
  *
  * Messages addressed to another system or component (target not 0 and not ours) are ignored. */
 #ifndef MRS_MAVLINK_H
@@ -85,6 +86,7 @@
 #define MRS_MAV_QUEUE 8u           /* replies waiting for room in the output */
 #define MRS_MAV_STREAM_PER_POLL 2u /* PARAM_VALUE of a PARAM_REQUEST_LIST per mrs_mav_poll at most */
 #define MRS_MAV_TEXT_MAX 50u       /* STATUSTEXT characters */
+#define MRS_MAV_NOTICES 2u         /* boot notices waiting for a ground station: the reset cause, the store */
 #define MRS_MAV_BUILD_ID_LEN 8u
 /* 0.1.0, FIRMWARE_VERSION_TYPE_DEV: (major << 24) | (minor << 16) | (patch << 8) | type */
 #define MRS_MAV_SW_VERSION 0x00010000u
@@ -148,11 +150,11 @@ typedef struct {
     uint8_t params_changed; /* the live set changed: re-initialise the node when not STROKING */
     uint8_t save_requested; /* write the store sector, then mrs_mav_store_done */
     uint8_t load_requested; /* reload the live set from the store, then mrs_mav_load_done */
-    /* a boot notice (mrs_mav_notice): queued at the first good frame received, i.e. once a ground station is
-     * there to read it */
-    uint8_t notice_pending;
-    uint8_t notice_severity;
-    char notice[MRS_MAV_TEXT_MAX + 1u];
+    /* boot notices (mrs_mav_notice), in order: queued at the first good frame received, i.e. once a ground
+     * station is there to read them */
+    uint8_t notice_count;
+    uint8_t notice_severity[MRS_MAV_NOTICES];
+    char notice[MRS_MAV_NOTICES][MRS_MAV_TEXT_MAX + 1u];
 } mrs_mav_t;
 
 /* A fresh endpoint on the live set params. build_id: the image's GNU build id (at least
@@ -175,10 +177,18 @@ void mrs_mav_store_done(mrs_mav_t *m, mrs_mav_stored_t how);
 void mrs_mav_load_done(mrs_mav_t *m, int ok, const char *what);
 
 /* A STATUSTEXT (text cut at MRS_MAV_TEXT_MAX characters) for whoever connects: the port's report of how it
- * booted (main.c: "store refused: BAD_CRC; on defaults"). Sent once, when the link is up: queued at the first
- * frame with a good checksum received after this call (before the reply to that frame), since bytes sent
- * before a ground station listens are lost. A later call replaces a notice not yet sent. */
+ * booted. Sent once, when the link is up: queued at the first frame with a good checksum received after this
+ * call (before the reply to that frame), since bytes sent before a ground station listens are lost. Up to
+ * MRS_MAV_NOTICES wait, sent in the order given; a call beyond that replaces the last one not yet sent. */
 void mrs_mav_notice(mrs_mav_t *m, uint8_t severity, const char *text);
+
+/* The boot report of a port, one STATUSTEXT each (severity CRITICAL), so that neither is cut: reset, when not
+ * NULL or "" (main.c: "watchdog reset", "brown-out reset"), then, when store_reason is not NULL, "store refused: "
+ * and the reason (mrs_store_reason: "BAD_CRC", "BAD_RANGE TTC_MIN_LEFT_M"; at most 26 characters with a parameter
+ * name of 16, so the longest is 41 of MRS_MAV_TEXT_MAX). A refused store means the node runs on the compiled-in
+ * defaults and table (MRS_FAULT_STORE). */
+#define MRS_MAV_STORE_REFUSED "store refused: "
+void mrs_mav_boot_notice(mrs_mav_t *m, const char *reset, const char *store_reason);
 
 /* The descriptor of a GNU build-id note (ELF note: namesz, descsz, type NT_GNU_BUILD_ID = 3, "GNU\0", then
  * the descriptor; little-endian words), read within size bytes: its length with *desc pointing at it, or 0

@@ -10,8 +10,9 @@
 
 #define MRS_NODE_STD_ID_MAX 0x7FFu
 
-/* "Not available" raw codes (DBC comments): the lowest raw value of a signed sensor signal, the highest
- * of the unsigned occupant mass and bus voltage. They decode to NaN, which the core faults on (or ignores, for VEHICLE). */
+/* "Not available" raw codes (DBC comments): the lowest raw value of a signed sensor signal, the highest of the
+ * unsigned occupant mass and bus voltage. They decode to NaN, which the core faults on (or ignores, for
+ * VEHICLE). */
 #define MRS_NA_LOAD (-65536)
 #define MRS_NA_I16 (-32768)
 #define MRS_NA_MASS 65535u
@@ -193,6 +194,13 @@ uint32_t mrs_node_step(mrs_node_t *n, mrs_frame_t *out, uint32_t max_out)
     memset(&o, 0, sizeof o);
     mrs_step(&n->core, &n->inputs, &o);
     n->duty = o.duty;
+    /* the exact loss: a step without the message, once it has come (rx_seen: a valid frame was taken) */
+    if (n->rx_seen[MRS_NODE_RX_SENSORS] != 0u && (n->inputs.fresh & MRS_FRESH_SENSORS) == 0u) {
+        n->stats.sensors_missed++;
+    }
+    if (n->rx_seen[MRS_NODE_RX_AUX] != 0u && (n->inputs.fresh & MRS_FRESH_AUX) == 0u) {
+        n->stats.aux_missed++;
+    }
     n->inputs.fresh = 0u;
     n->stats.steps++;
 
@@ -244,4 +252,18 @@ void mrs_node_stats(const mrs_node_t *n, mrs_node_stats_t *stats)
         return;
     }
     *stats = n->stats;
+}
+
+void mrs_node_restart(mrs_node_t *n, const mrs_params_t *params, uint32_t params_crc, const mrs_lut_t *lut,
+                      uint16_t bits)
+{
+    uint16_t latched;
+    if (n == NULL || params == NULL || lut == NULL) {
+        return;
+    }
+    latched = (uint16_t)(n->core.faults & MRS_NODE_DRIVER_LATCH);
+    mrs_node_init(n, params, params_crc, lut);
+    if ((latched | bits) != 0u) {
+        mrs_flag_faults(&n->core, (uint16_t)(latched | bits));
+    }
 }

@@ -1,9 +1,9 @@
 /* The parameter store: the image of the flash sector that holds the parameter set and the TTC lookup table
  * (STM32F405 sector 11, MRS_STORE_SECTOR_ADDR, MRS_STORE_SECTOR_SIZE bytes; under QEMU the host loads it there
  * with -device loader,file=store.bin,addr=0x080E0000). Written by the host (host/mrseat/link/store.py, which
- * also mirrors the reader); this file parses it, and writes it for the board's own save (mrs_store_write). Port-independent: a pure function over bytes, no I/O, no heap,
- * no globals. Every multi-byte value is little-endian and read byte by byte (no unaligned access, the buffer is
- * never cast to a struct).
+ * also mirrors the reader); this file parses it, and writes it for the board's own save (mrs_store_write).
+ * Port-independent: a pure function over bytes, no I/O, no heap, no globals. Every multi-byte value is
+ * little-endian and read byte by byte (no unaligned access, the buffer is never cast to a struct).
  *
  *   offset  size
  *   0       4          magic "MRS1"
@@ -40,11 +40,11 @@ typedef enum {
     MRS_STORE_BAD_MAGIC = 2,       /* not "MRS1" */
     MRS_STORE_BAD_VERSION = 3,     /* a format version other than MRS_STORE_VERSION */
     MRS_STORE_BAD_SIZE = 4,        /* n_params != MRS_PARAM_COUNT, n_v or n_m out of 2..MAX, or the image is
-                                * shorter than its content */
+                                    * shorter than its content */
     MRS_STORE_BAD_TABLE = 5,       /* the table CRC is not that of this firmware's parameter table */
     MRS_STORE_BAD_CRC = 6,         /* the image CRC does not match */
-    MRS_STORE_BAD_VALUE = 7,       /* a non-finite float32 (parameter or table), or an integer parameter whose value
-                                * is not an integer or does not fit its C type */
+    MRS_STORE_BAD_VALUE = 7,       /* a non-finite float32 (parameter or table), or an integer parameter whose
+                                    * value is not an integer or does not fit its C type */
     MRS_STORE_BAD_ARG = 8,         /* a NULL pointer argument */
     MRS_STORE_BAD_RANGE = 9,       /* a parameter outside [min, max] of MRS_PARAM_META (mrs_params_check) */
     MRS_STORE_BAD_PARAMS_CRC = 10, /* the stored params_crc is not mrs_params_crc of the stored values */
@@ -84,9 +84,9 @@ uint32_t mrs_store_reason(char *buf, uint32_t size, mrs_store_status_t status, u
 /* Write the store image of a parameter set and a lookup table into image (the content only: mrs_store_size
  * bytes; the rest of a sector is not touched), as host/mrseat/link/store.py's store_image writes it:
  * params_crc = mrs_params_crc(params), the lut's crc as it is. Ranges are not checked (so a test can write
- * what mrs_store_load then refuses as BAD_RANGE or BAD_LUT); what its format cannot hold is not written: a NULL argument, n_v or n_m out of 2..MAX, size smaller than
- * the content, a non-finite parameter or table value. Returns the bytes written, or 0 (image untouched but
- * for a partial write when a value is not finite). */
+ * what mrs_store_load then refuses as BAD_RANGE or BAD_LUT); what its format cannot hold is not written: a NULL
+ * argument, n_v or n_m out of 2..MAX, size smaller than the content, a non-finite parameter or table value.
+ * Returns the bytes written, or 0 (image untouched but for a partial write when a value is not finite). */
 uint32_t mrs_store_write(const mrs_params_t *params, const mrs_lut_t *lut, uint8_t *image, uint32_t size);
 
 /* The size in bytes of the content of an image with an n_v x n_m table and MRS_PARAM_COUNT parameters

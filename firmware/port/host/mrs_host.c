@@ -90,6 +90,8 @@ static const mrs_host_field_t LAYOUT[] = {
     MRS_FIELD(mrs_node_stats_t, steps),
     MRS_FIELD(mrs_node_stats_t, tx_command),
     MRS_FIELD(mrs_node_stats_t, tx_status),
+    MRS_FIELD(mrs_node_stats_t, sensors_missed),
+    MRS_FIELD(mrs_node_stats_t, aux_missed),
 };
 
 const mrs_host_field_t *mrs_host_layout(uint32_t *count)

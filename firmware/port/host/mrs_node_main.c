@@ -605,11 +605,13 @@ int main(int argc, char **argv)
     mrs_node_stats(&node, &st);
     printf("{\"steps\":%" PRIu32 ",\"rx_frames\":%" PRIu32 ",\"rx_crc_errors\":%" PRIu32 ",\"rx_bad_length\":%" PRIu32
            ",\"rx_ignored\":%" PRIu32 ",\"rx_lost\":%" PRIu32 ",\"tx_command\":%" PRIu32 ",\"tx_status\":%" PRIu32
-           ",\"bad_datagrams\":%" PRIu32 ",\"exit\":\"%s\",\"store\":\"%s\",\"store_reason\":\"%s\""
+           ",\"sensors_missed\":%" PRIu32 ",\"aux_missed\":%" PRIu32 ",\"bad_datagrams\":%" PRIu32
+           ",\"exit\":\"%s\",\"store\":\"%s\",\"store_reason\":\"%s\""
            ",\"params_crc\":%" PRIu32 ",\"lut_crc\":%" PRIu32 "}\n",
            st.steps, st.rx_frames, st.rx_crc_errors, st.rx_bad_length, st.rx_ignored, st.rx_lost, st.tx_command,
-           st.tx_status, bad_datagrams, reasons[reason], mrs_store_status_name(store_status), store_reason,
-           mrs_params_crc(&node.core.p), node.core.lut != NULL ? node.core.lut->crc : 0u);
+           st.tx_status, st.sensors_missed, st.aux_missed, bad_datagrams, reasons[reason],
+           mrs_store_status_name(store_status), store_reason, mrs_params_crc(&node.core.p),
+           node.core.lut != NULL ? node.core.lut->crc : 0u);
     (void)fflush(stdout);
     return (reason == EXIT_ERROR) ? EXIT_BUS : 0;
 }

@@ -13,8 +13,10 @@
  * How it came up is part of its state. A store sector mrs_store_load_why refuses (any status but OK and EMPTY)
  * is refused whole: the node runs on the compiled-in defaults and MRS_LUT with MRS_FAULT_STORE; a watchdog or
  * brown-out reset (RCC_CSR) sets MRS_FAULT_RESET. Both are flagged after every mrs_node_init (mrs_flag_faults,
- * so they are in STATUS on CAN and MRSEAT_STATUS on MAVLink) and told in one STATUSTEXT to the first ground
- * station that talks (mrs_mav_notice); STORE is dropped once a save or a reload gives the sector a valid image.
+ * so they are in STATUS on CAN and MRSEAT_STATUS on MAVLink) and told, one STATUSTEXT each, to the first ground
+ * station that talks (mrs_mav_boot_notice); STORE is dropped once a save puts a valid image in the flash sector
+ * or a reload accepts one. A latched driver fault (COIL_OPEN, OVERCURRENT) survives every re-init
+ * (mrs_node_restart): a PARAM_SET in FAULT must not let the bridge drive a short again.
  * The boot is timed with SysTick from the reset vector (mrs_boot_counts, for a debugger or QEMU's monitor). */
 #include <stddef.h>
 #include <stdint.h>
@@ -184,13 +186,12 @@ static void service_bus(void)
     }
 }
 
-/* The node with the live set and table, and the tick at its control rate. */
+/* The node with the live set and table, and the tick at its control rate. A re-init (PARAM_SET, reload) keeps
+ * the driver's latch: COIL_OPEN and OVERCURRENT are flagged again with STORE / RESET, as a real H-bridge driver
+ * keeps its over-current latch until power-cycle; a new parameter set does not mend a shorted coil. */
 static void start_control(uint32_t crc)
 {
-    mrs_node_init(&node, &params, crc, &lut);
-    if (mrs_boot_faults != 0u) {
-        mrs_flag_faults(&node.core, (uint16_t)mrs_boot_faults);
-    }
+    mrs_node_restart(&node, &params, crc, &lut, (uint16_t)mrs_boot_faults);
     if (mrs_step_source != (uint32_t)STEP_ON_SYNC) {
         (void)mrs_tick_start(MRS_TIM2, clocks.apb1_timer_hz, (uint32_t)(params.ctl_rate_hz + 0.5f));
     }
@@ -229,11 +230,13 @@ static void save_store(void)
         if (mrs_flash_status == (uint32_t)MRS_FLASH_OK) {
             how = MRS_MAV_STORED_FLASH;
             store_ram_length = 0u;
+            /* the sector holds a valid image again (from the next init); one kept in RAM does not count: the
+             * next boot still finds the refused sector */
+            mrs_boot_faults &= ~(uint32_t)MRS_FAULT_STORE;
         } else {
             how = MRS_MAV_STORED_RAM;
             store_ram_length = length;
         }
-        mrs_boot_faults &= ~(uint32_t)MRS_FAULT_STORE; /* the store holds a valid image again (from the next init) */
     }
     mrs_store_saved = (uint32_t)how + 1u;
     mrs_mav_store_done(&mav, how);
@@ -295,31 +298,17 @@ static void service_mav(void)
     }
 }
 
-/* The STATUSTEXT of how the board came up ("" when there is nothing to tell): the reset cause, the store's
- * refusal. */
-static void boot_notice(char *text, uint32_t size, uint32_t cause, mrs_store_status_t status, uint16_t bad)
+/* The STATUSTEXTs of how the board came up, one each so neither is cut: the reset cause, the store's refusal
+ * ("store refused: BAD_RANGE TTC_MIN_LEFT_M"). Nothing when there is nothing to tell. */
+static void boot_notice(mrs_mav_t *m, uint32_t cause, mrs_store_status_t status, uint16_t bad)
 {
-    static const char *const causes[3] = {"", "watchdog reset; ", "brown-out reset; "};
-    char reason[40];
-    const char *parts[4] = {NULL, NULL, NULL, NULL};
-    uint32_t used = 0u;
-    uint32_t k;
-    parts[0] = causes[cause < 3u ? cause : 0u];
-    if (status != MRS_STORE_OK && status != MRS_STORE_EMPTY) {
+    static const char *const causes[3] = {"", "watchdog reset", "brown-out reset"};
+    char reason[MRS_MAV_TEXT_MAX + 1u];
+    const int refused = status != MRS_STORE_OK && status != MRS_STORE_EMPTY;
+    if (refused) {
         (void)mrs_store_reason(reason, (uint32_t)sizeof reason, status, bad);
-        parts[1] = "store refused: ";
-        parts[2] = reason;
-        parts[3] = "; on defaults";
     }
-    for (k = 0u; k < 4u; k++) {
-        const char *p = parts[k];
-        while (p != NULL && *p != '\0' && used + 1u < size) {
-            text[used] = *p;
-            used++;
-            p++;
-        }
-    }
-    text[used] = '\0';
+    mrs_mav_boot_notice(m, causes[cause < 3u ? cause : 0u], refused ? reason : NULL);
 }
 
 int main(void)
@@ -329,7 +318,6 @@ int main(void)
     uint32_t crc = 0u;
     uint32_t cause;
     uint16_t bad_param = 0u;
-    char notice[MRS_MAV_TEXT_MAX + 1u];
     const uint32_t store_size = (uint32_t)((uintptr_t)_mrs_store_end - (uintptr_t)_mrs_store_start);
     mrs_reset_csr = mrs_board_reset_flags();
     cause = mrs_board_reset_cause(mrs_reset_csr);
@@ -354,10 +342,7 @@ int main(void)
     mrs_slcan_init(&slcan);
     build_id_length = mrs_mav_build_id_note(_mrs_build_id, MRS_BUILD_ID_NOTE_SIZE, &build_id);
     mrs_mav_init(&mav, &params, build_id, build_id_length);
-    boot_notice(notice, (uint32_t)sizeof notice, cause, (mrs_store_status_t)mrs_store_status, bad_param);
-    if (notice[0] != '\0') {
-        mrs_mav_notice(&mav, MAV_SEVERITY_CRITICAL, notice);
-    }
+    boot_notice(&mav, cause, (mrs_store_status_t)mrs_store_status, bad_param);
     mrs_usart_init(&can_link, MRS_USART1_BASE, MRS_USART1_IRQN, clocks.apb2_hz, MRS_BAUD);
     mrs_usart_init(&mav_link, MRS_USART2_BASE, MRS_USART2_IRQN, clocks.apb1_hz, MRS_BAUD);
     mrs_boot_counts[3] = mrs_board_boot_counts(); /* the loop is next: from here SysTick counts milliseconds */

@@ -1,6 +1,7 @@
 /* ADC1 for the coil current: the current-sense amplifier on PA0 (channel 0), 12 bits, one software-started
- * conversion per control step; and the H-bridge supply through a 49k/1k divider on PA1 (channel 1), 0-165 V. Bidirectional sense: MRS_ADC_ZERO_V at 0 A, MRS_ADC_V_PER_A (a 10 mOhm shunt
- * and a gain-20 amplifier), 3.3 V reference: +-8.25 A full scale, above the coil's 5.5 A. A conversion that
+ * conversion per control step; and the H-bridge supply through a 49k/1k divider on PA1 (channel 1), 0-165 V.
+ * Bidirectional sense: MRS_ADC_ZERO_V at 0 A, MRS_ADC_V_PER_A (a 10 mOhm shunt and a gain-20 amplifier), 3.3 V
+ * reference: +-8.25 A full scale, above the coil's 5.5 A. A conversion that
  * does not finish within a bounded wait reads as NaN, which the core flags as MRS_FAULT_CURRENT (QEMU's ADC
  * model never raises EOC: under QEMU the bench's coil current comes over CAN instead). */
 #ifndef MRS_ADC_H

@@ -134,7 +134,7 @@ class MrsFrame(ctypes.Structure):
 
 
 NODE_STATS = ("rx_frames", "rx_crc_errors", "rx_bad_length", "rx_ignored", "rx_lost", "steps", "tx_command",
-              "tx_status")
+              "tx_status", "sensors_missed", "aux_missed")
 
 
 class MrsNodeStats(ctypes.Structure):

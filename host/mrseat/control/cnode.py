@@ -71,8 +71,9 @@ class CNode:
         self._lib.mrs_flag_faults(self._node, int(bits) & 0xFFFF)
 
     def stats(self) -> dict[str, int]:
-        """mrs_node_stats: rx_frames, rx_crc_errors, rx_bad_length, rx_ignored, rx_lost, steps, tx_command,
-        tx_status."""
+        """mrs_node_stats: rx_frames, rx_crc_errors, rx_bad_length, rx_ignored, rx_lost (by the 4-bit counters),
+        steps, tx_command, tx_status, sensors_missed and aux_missed (steps without a fresh SENSORS / SENSORS_AUX
+        since the first one: the exact loss)."""
         stats = MrsNodeStats()
         self._lib.mrs_node_stats(self._node, ctypes.byref(stats))
         return {name: int(getattr(stats, name)) for name in NODE_STATS}

@@ -19,7 +19,8 @@ from .params import Params, load_metadata, params_crc
 
 STATUS_FIELDS = ("mode", "scheme", "v0_source", "faults", "v0_est_m_s", "mass_est_kg")
 RX_IDS = (SYNC, SENSORS, SENSORS_AUX, VEHICLE)
-STATS = ("rx_frames", "rx_crc_errors", "rx_bad_length", "rx_ignored", "rx_lost", "steps", "tx_command", "tx_status")
+STATS = ("rx_frames", "rx_crc_errors", "rx_bad_length", "rx_ignored", "rx_lost", "steps", "tx_command", "tx_status",
+         "sensors_missed", "aux_missed")
 
 
 class Node:
@@ -81,6 +82,11 @@ class Node:
         self.inputs.fresh = self.fresh
         out = core.step(self.core, self.inputs)
         self.duty = out.duty  # mrs_node_t.duty: what a board's PWM applies
+        # the exact loss (the 4-bit counters wrap at 16): a step without the message, once a valid one has come
+        if SENSORS in self.last_counter and not self.fresh & core.FRESH_SENSORS:
+            self.counts["sensors_missed"] += 1
+        if SENSORS_AUX in self.last_counter and not self.fresh & core.FRESH_AUX:
+            self.counts["aux_missed"] += 1
         self.fresh = 0
         self.counts["steps"] += 1
         frames = []

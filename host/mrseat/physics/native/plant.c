@@ -145,37 +145,34 @@ static double clip(double x, double lo, double hi)
  * the double nearest 1 / (1 + (i + 1/2) / 32), LOG2_OF_CENTRE[i] = -log2(LOG_INVERSE[i]), EXP2_FRACTION[j] =
  * 2^(j / 32), each correctly rounded (tests/physics/test_native_power.py recomputes them with decimal). */
 static const double LOG_INVERSE[32] = {
-    0x1.f81f81f81f820p-1, 0x1.e9131abf0b767p-1, 0x1.dae6076b981dbp-1, 0x1.cd85689039b0bp-1,
-    0x1.c0e070381c0e0p-1, 0x1.b4e81b4e81b4fp-1, 0x1.a98ef606a63bep-1, 0x1.9ec8e951033d9p-1,
-    0x1.948b0fcd6e9e0p-1, 0x1.8acb90f6bf3aap-1, 0x1.8181818181818p-1, 0x1.78a4c8178a4c8p-1,
-    0x1.702e05c0b8170p-1, 0x1.6816816816817p-1, 0x1.6058160581606p-1, 0x1.58ed2308158edp-1,
-    0x1.51d07eae2f815p-1, 0x1.4afd6a052bf5bp-1, 0x1.446f86562d9fbp-1, 0x1.3e22cbce4a902p-1,
-    0x1.3813813813814p-1, 0x1.323e34a2b10bfp-1, 0x1.2c9fb4d812ca0p-1, 0x1.27350b8812735p-1,
-    0x1.21fb78121fb78p-1, 0x1.1cf06ada2811dp-1, 0x1.1811811811812p-1, 0x1.135c81135c811p-1,
-    0x1.0ecf56be69c90p-1, 0x1.0a6810a6810a7p-1, 0x1.0624dd2f1a9fcp-1, 0x1.0204081020408p-1,
+    0x1.f81f81f81f820p-1, 0x1.e9131abf0b767p-1, 0x1.dae6076b981dbp-1, 0x1.cd85689039b0bp-1, 0x1.c0e070381c0e0p-1,
+    0x1.b4e81b4e81b4fp-1, 0x1.a98ef606a63bep-1, 0x1.9ec8e951033d9p-1, 0x1.948b0fcd6e9e0p-1, 0x1.8acb90f6bf3aap-1,
+    0x1.8181818181818p-1, 0x1.78a4c8178a4c8p-1, 0x1.702e05c0b8170p-1, 0x1.6816816816817p-1, 0x1.6058160581606p-1,
+    0x1.58ed2308158edp-1, 0x1.51d07eae2f815p-1, 0x1.4afd6a052bf5bp-1, 0x1.446f86562d9fbp-1, 0x1.3e22cbce4a902p-1,
+    0x1.3813813813814p-1, 0x1.323e34a2b10bfp-1, 0x1.2c9fb4d812ca0p-1, 0x1.27350b8812735p-1, 0x1.21fb78121fb78p-1,
+    0x1.1cf06ada2811dp-1, 0x1.1811811811812p-1, 0x1.135c81135c811p-1, 0x1.0ecf56be69c90p-1, 0x1.0a6810a6810a7p-1,
+    0x1.0624dd2f1a9fcp-1, 0x1.0204081020408p-1,
 };
 static const double LOG2_OF_CENTRE[32] = {
-    0x1.6e79685c2d212p-6, 0x1.0eb389fa29f9dp-4, 0x1.bc84240adabb9p-4, 0x1.32ae9e278ae19p-3,
-    0x1.84c2bd02f03b6p-3, 0x1.d49ee4c32596cp-3, 0x1.11307dad30b74p-2, 0x1.37124cea4cdedp-2,
-    0x1.5c01a39fbd689p-2, 0x1.800a563161c53p-2, 0x1.a33760a7f6051p-2, 0x1.c592fad295b57p-2,
-    0x1.e726aa1e754d3p-2, 0x1.03fda8b97997ep-1, 0x1.140c9faa1e543p-1, 0x1.23c41d42727c8p-1,
-    0x1.3327c6ab49ca7p-1, 0x1.423b07e986aa8p-1, 0x1.510118708a8f9p-1, 0x1.5f7cff41e09b0p-1,
-    0x1.6db196a761949p-1, 0x1.7ba18f93502e5p-1, 0x1.894f74b06ef8bp-1, 0x1.96bdad2acb5f6p-1,
-    0x1.a3ee7f38e181fp-1, 0x1.b0e4126bcc86cp-1, 0x1.bda071cc67e6cp-1, 0x1.ca258dca93317p-1,
-    0x1.d6753e032ea0fp-1, 0x1.e29142e0e013fp-1, 0x1.ee7b471b3a950p-1, 0x1.fa34e1177c234p-1,
+    0x1.6e79685c2d212p-6, 0x1.0eb389fa29f9dp-4, 0x1.bc84240adabb9p-4, 0x1.32ae9e278ae19p-3, 0x1.84c2bd02f03b6p-3,
+    0x1.d49ee4c32596cp-3, 0x1.11307dad30b74p-2, 0x1.37124cea4cdedp-2, 0x1.5c01a39fbd689p-2, 0x1.800a563161c53p-2,
+    0x1.a33760a7f6051p-2, 0x1.c592fad295b57p-2, 0x1.e726aa1e754d3p-2, 0x1.03fda8b97997ep-1, 0x1.140c9faa1e543p-1,
+    0x1.23c41d42727c8p-1, 0x1.3327c6ab49ca7p-1, 0x1.423b07e986aa8p-1, 0x1.510118708a8f9p-1, 0x1.5f7cff41e09b0p-1,
+    0x1.6db196a761949p-1, 0x1.7ba18f93502e5p-1, 0x1.894f74b06ef8bp-1, 0x1.96bdad2acb5f6p-1, 0x1.a3ee7f38e181fp-1,
+    0x1.b0e4126bcc86cp-1, 0x1.bda071cc67e6cp-1, 0x1.ca258dca93317p-1, 0x1.d6753e032ea0fp-1, 0x1.e29142e0e013fp-1,
+    0x1.ee7b471b3a950p-1, 0x1.fa34e1177c234p-1,
 };
 static const double EXP2_FRACTION[32] = {
-    0x1.0000000000000p+0, 0x1.059b0d3158574p+0, 0x1.0b5586cf9890fp+0, 0x1.11301d0125b51p+0,
-    0x1.172b83c7d517bp+0, 0x1.1d4873168b9aap+0, 0x1.2387a6e756238p+0, 0x1.29e9df51fdee1p+0,
-    0x1.306fe0a31b715p+0, 0x1.371a7373aa9cbp+0, 0x1.3dea64c123422p+0, 0x1.44e086061892dp+0,
-    0x1.4bfdad5362a27p+0, 0x1.5342b569d4f82p+0, 0x1.5ab07dd485429p+0, 0x1.6247eb03a5585p+0,
-    0x1.6a09e667f3bcdp+0, 0x1.71f75e8ec5f74p+0, 0x1.7a11473eb0187p+0, 0x1.82589994cce13p+0,
-    0x1.8ace5422aa0dbp+0, 0x1.93737b0cdc5e5p+0, 0x1.9c49182a3f090p+0, 0x1.a5503b23e255dp+0,
-    0x1.ae89f995ad3adp+0, 0x1.b7f76f2fb5e47p+0, 0x1.c199bdd85529cp+0, 0x1.cb720dcef9069p+0,
-    0x1.d5818dcfba487p+0, 0x1.dfc97337b9b5fp+0, 0x1.ea4afa2a490dap+0, 0x1.f50765b6e4540p+0,
+    0x1.0000000000000p+0, 0x1.059b0d3158574p+0, 0x1.0b5586cf9890fp+0, 0x1.11301d0125b51p+0, 0x1.172b83c7d517bp+0,
+    0x1.1d4873168b9aap+0, 0x1.2387a6e756238p+0, 0x1.29e9df51fdee1p+0, 0x1.306fe0a31b715p+0, 0x1.371a7373aa9cbp+0,
+    0x1.3dea64c123422p+0, 0x1.44e086061892dp+0, 0x1.4bfdad5362a27p+0, 0x1.5342b569d4f82p+0, 0x1.5ab07dd485429p+0,
+    0x1.6247eb03a5585p+0, 0x1.6a09e667f3bcdp+0, 0x1.71f75e8ec5f74p+0, 0x1.7a11473eb0187p+0, 0x1.82589994cce13p+0,
+    0x1.8ace5422aa0dbp+0, 0x1.93737b0cdc5e5p+0, 0x1.9c49182a3f090p+0, 0x1.a5503b23e255dp+0, 0x1.ae89f995ad3adp+0,
+    0x1.b7f76f2fb5e47p+0, 0x1.c199bdd85529cp+0, 0x1.cb720dcef9069p+0, 0x1.d5818dcfba487p+0, 0x1.dfc97337b9b5fp+0,
+    0x1.ea4afa2a490dap+0, 0x1.f50765b6e4540p+0,
 };
 
-#define MRS_LOG2E 0x1.71547652b82fep0  /* 1 / ln 2 */
+#define MRS_LOG2E 0x1.71547652b82fep0 /* 1 / ln 2 */
 #define MRS_LN2 0x1.62e42fefa39efp-1
 
 static double power_general(double x, double q)
@@ -207,11 +204,11 @@ static double power_general(double x, double q)
     memcpy(&shifted_bits, &shifted, sizeof shifted_bits);
     memcpy(&shifter_bits, &shifter, sizeof shifter_bits);
     const int64_t n = (int64_t)(shifted_bits - shifter_bits); /* round(32 y) */
-    const double t = (y - (shifted - shifter)) * MRS_LN2;   /* |t| <= ln2 / 64 */
+    const double t = (y - (shifted - shifter)) * MRS_LN2;     /* |t| <= ln2 / 64 */
     const double t2 = t * t;
     const double t4 = t2 * t2;
-    const double exp_t = ((1.0 + t) + t2 * (0.5 + t * (1.0 / 6.0))) +
-                         t4 * ((1.0 / 24.0 + t * (1.0 / 120.0)) + t2 * (1.0 / 720.0));
+    const double exp_t =
+        ((1.0 + t) + t2 * (0.5 + t * (1.0 / 6.0))) + t4 * ((1.0 / 24.0 + t * (1.0 / 120.0)) + t2 * (1.0 / 720.0));
     const uint64_t scale_bits = (uint64_t)((n >> 5) + 1023) << 52; /* 2^floor(y) */
     double scale;
     memcpy(&scale, &scale_bits, sizeof scale);
@@ -267,8 +264,8 @@ static void power_pair(double x0, double q0, double x1, double q1, double *y0, d
     const mrs_v2d t = (y - (shifted - shifter)) * MRS_LN2;
     const mrs_v2d t2 = t * t;
     const mrs_v2d t4 = t2 * t2;
-    const mrs_v2d exp_t = ((1.0 + t) + t2 * (0.5 + t * (1.0 / 6.0))) +
-                          t4 * ((1.0 / 24.0 + t * (1.0 / 120.0)) + t2 * (1.0 / 720.0));
+    const mrs_v2d exp_t =
+        ((1.0 + t) + t2 * (0.5 + t * (1.0 / 6.0))) + t4 * ((1.0 / 24.0 + t * (1.0 / 120.0)) + t2 * (1.0 / 720.0));
     const mrs_v2u scale_bits = (n_biased >> 5) << 52;
     mrs_v2d scale;
     memcpy(&scale, &scale_bits, sizeof scale);
@@ -314,8 +311,8 @@ static double saturating_tanh(double x)
  * the table look-ups found last (where the next search starts: the answer does not depend on it). */
 typedef struct {
     const mrs_plant *p;
-    double inverse_mass[MRS_MAX_BODIES]; /* 1 / m, as plant.py's inverse_masses */
-    double weight_N[MRS_MAX_BODIES];     /* m g, as plant.py's weights */
+    double inverse_mass[MRS_MAX_BODIES];  /* 1 / m, as plant.py's inverse_masses */
+    double weight_N[MRS_MAX_BODIES];      /* m g, as plant.py's weights */
     int32_t elastic_power[MRS_MAX_LINKS]; /* LAW_PROPOSED: power_kind(gamma), power_kind(psi) */
     int32_t damping_power[MRS_MAX_LINKS];
     int32_t viscous_segment;
@@ -381,8 +378,7 @@ static double viscous_force_N(mrs_run *run, double velocity_m_s, int32_t *status
         if (speed > p->viscous_speed[p->viscous_n - 1]) {
             *status = MRS_BEYOND_TABLE;
         }
-        return interp(speed, p->viscous_speed, p->viscous_force, p->viscous_n, p->viscous_step,
-                      &run->viscous_segment);
+        return interp(speed, p->viscous_speed, p->viscous_force, p->viscous_n, p->viscous_step, &run->viscous_segment);
     }
 }
 
@@ -443,8 +439,8 @@ static double floor_accel_ms2(const mrs_plant *p, double t_s)
 }
 
 /* Elastic and damping force of link l (occupant.py's laws); delta = z_upper - z_lower. */
-static void link_forces(const mrs_run *run, int32_t l, double delta, double rate, double upper_mass,
-                        double *elastic, double *damping)
+static void link_forces(const mrs_run *run, int32_t l, double delta, double rate, double upper_mass, double *elastic,
+                        double *damping)
 {
     const mrs_plant *p = run->p;
     const double *q = p->link_param[l];
