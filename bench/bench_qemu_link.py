@@ -1,10 +1,11 @@
 """Issue 17, part 1: the links to the image under QEMU, measured on this machine.
 
-    .venv/bin/python bench/bench_qemu_link.py [--quick]
+    .venv/bin/python bench/bench_qemu_link.py [--quick] [--repeat N]
 
 For each link (--qemu-link gdb | slcan) and each QEMU option tried: one lockstep drop (340 lb from 35 in, TTC, to
 the end of the stroke), its ticks per second and real-time factor at 2 kHz, the CPU time of the QEMU process and
-of this one per tick, and (gdb) the packets and continue/stop cycles a tick; then the pieces: an `m` round trip,
+of this one per tick, and (gdb) the packets and continue/stop cycles a tick, each drop the best (least wall
+time) of --repeat runs (3), the others kept in the JSON; then the pieces: an `m` round trip,
 a round of the image's loop with nothing to do, QEMU's USART intake in bytes/s (what a binary framing on the same
 USART could reach); and (without --quick) the drop-tower campaign with --impl qemu over the gdb link beside
 --impl c. The load average is recorded with the figures: the machine is shared. Prints a table, writes
@@ -35,6 +36,17 @@ SLCAN_LINE_BYTES = 22  # 't' + 3 id + 1 dlc + 16 hex + CR
 BINARY_FRAME_BYTES = 12  # a binary framing's frame: start, id (2), dlc, 8 data bytes; no escaping counted
 OPTIONS = {"": (), "-accel tcg,thread=single": ("-accel", "tcg,thread=single"),
            "-icount shift=0,align=off,sleep=off": ("-icount", "shift=0,align=off,sleep=off")}
+
+
+def best_drop(link: str, extra: tuple[str, ...], settings, workdir: Path, repeat: int) -> dict:
+    """one_drop `repeat` times: the run of least wall time, with the wall and CPU figures of every run beside it
+    (the machine is shared: the best run is the one least disturbed)."""
+    runs = [one_drop(link, extra, settings, workdir) for _ in range(repeat)]
+    best = dict(min(runs, key=lambda r: r["wall_s"]))
+    best["repeat"] = repeat
+    best["runs"] = [{k: r[k] for k in ("wall_us_per_tick", "real_time_factor", "qemu_cpu_us_per_tick",
+                                       "plant_cpu_us_per_tick")} for r in runs]
+    return best
 
 
 def one_drop(link: str, extra: tuple[str, ...], settings, workdir: Path) -> dict:
@@ -92,7 +104,7 @@ def gdb_pieces(settings, workdir: Path, n: int = 500) -> dict:
         bus.shutdown()
     return {"m_round_trip_us": read_us, "round_us": round_us,
             "round_qemu_cpu_us": 1e6 * (qemu1 - qemu0) / n if qemu0 is not None and qemu1 is not None else None,
-            "round": "M (ring words + 22 bytes), M (mrs_loop_count), c ADDR, stop, m (rings + transmit window)"}
+            "round": "M (ring words + 22 bytes), M (mrs_loop_count), c ADDR, stop, m (ring words), m (transmit window)"}
 
 
 def usart_intake(settings, workdir: Path) -> dict:
@@ -113,22 +125,26 @@ def usart_intake(settings, workdir: Path) -> dict:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="no campaign, no QEMU options, no slcan drop")
+    parser.add_argument("--repeat", type=int, default=3, help="runs of each drop, the best kept (default 3)")
     args = parser.parse_args()
     settings = load_step_settings()
     workdir = Path(tempfile.mkdtemp(prefix="mrseat-bench-qemu-link-"))
+    if args.repeat < 1:
+        parser.error("--repeat must be at least 1")
     results = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
                "load_average_before": os.getloadavg(), "control_rate_hz": 2000.0, "drops": []}
     print(f"load average {results['load_average_before'][0]:.2f} (1 min) on {os.cpu_count()} cores")
     cases = [("gdb", "")] if args.quick else [("gdb", o) for o in OPTIONS] + [("slcan", "")]
     print("one drop, 340 lb from 35 in, TTC, to the end of the stroke:")
     for link, option in cases:
-        r = one_drop(link, OPTIONS[option], settings, workdir)
+        r = best_drop(link, OPTIONS[option], settings, workdir, args.repeat)
         results["drops"].append(r)
         extra = (f"  {r['packets_per_tick']:.1f} packets, {r['continue_stop_cycles_per_tick']:.2f} continue/stop a "
                  f"tick" if link == "gdb" else "")
         print(f"  {link:5s} {option or '(default)':36s} {r['ticks']:5d} ticks {r['ticks_per_s']:7.0f} ticks/s "
               f"{r['real_time_factor']:5.2f}x  QEMU {r['qemu_cpu_us_per_tick']:5.0f} us CPU/tick, plant "
-              f"{r['plant_cpu_us_per_tick']:4.0f} us CPU/tick{extra}")
+              f"{r['plant_cpu_us_per_tick']:4.0f} us CPU/tick{extra} (best of {r['repeat']}: "
+              f"{min(x['real_time_factor'] for x in r['runs']):.2f}-{r['real_time_factor']:.2f}x)")
     results["gdb_pieces"] = pieces = gdb_pieces(settings, workdir)
     print(f"gdb link pieces: an m round trip {pieces['m_round_trip_us']:.0f} us; a round of the loop with one "
           f"ignored line {pieces['round_us']:.0f} us (QEMU {pieces['round_qemu_cpu_us']:.0f} us CPU)")

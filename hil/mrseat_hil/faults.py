@@ -229,6 +229,9 @@ class Wire:
 
     def outgoing(self, tick: int, frames: list[can.Message]) -> list[can.Message]:
         f = self.fault
+        if f is None and not self.queue:  # no fault (most runs, every tick): all pass, SYNC last, as below
+            self.bits_left = math.inf
+            return [m for m in frames if m.arbitration_id != SYNC] + [m for m in frames if m.arbitration_id == SYNC]
         rate = f.rate if f is not None else 0.0
         delay_s = f.delay_s if f is not None else 0.0
         out = []

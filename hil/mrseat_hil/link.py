@@ -74,34 +74,46 @@ class PlantLink:
         self.ticks_without_command = 0
         self.floor_accel_ms2 = 0.0
         self.steps_asked = 0  # intact SYNCs sent: the node's COMMAND counter is (steps_asked - 1) mod 16
+        # the codecs of every tick's frames, looked up once (frames_for runs each tick)
+        ms = self.messages
+        self._aux, self._vehicle, self._sensors, self._sync = (ms["SENSORS_AUX"], ms["VEHICLE"], ms["SENSORS"],
+                                                               ms["SYNC"])
+        aux, veh, sen = self._aux.signals, self._vehicle.signals, self._sensors.signals
+        self._aux_sig = (aux["coil_current_A"], aux["floor_accel_ms2"], aux["bus_voltage_V"])
+        self._vehicle_sig = (veh["sink_rate_m_s"], veh["occupant_mass_kg"])
+        self._sensors_sig = (sen["load_N"], sen["stroke_m"], sen["seat_accel_ms2"])
 
     # -- frames out
-    def _frame(self, frame_id: int, name: str, values: dict[str, float], extra: dict[str, int] | None = None):
-        codec = self.messages[name]
-        raw = {key: codec.signals[key].raw_of(value) for key, value in values.items()}
-        raw.update(extra or {})
+    def _message(self, frame_id: int, codec: canmsg.MessageCodec, raw: dict[str, int]) -> can.Message:
         count = self.tx_counter[frame_id]
         self.tx_counter[frame_id] = (count + 1) & 0xF
         return can.Message(arbitration_id=frame_id, data=codec.pack(raw, count), is_extended_id=False)
 
     def frames_for(self, inputs: core.Inputs) -> list[can.Message]:
+        """The tick's frames (SENSORS_AUX and VEHICLE when fresh, SENSORS when fresh, then SYNC): each reading through
+        its signal's raw_of, packed with the frame's counter and CRC (the codecs looked up once, in __post_init__)."""
         frames = []
-        if inputs.fresh & core.FRESH_AUX:
-            frames.append(self._frame(SENSORS_AUX, "SENSORS_AUX", {"coil_current_A": float(inputs.coil_current_A),
-                                                                   "floor_accel_ms2": self.floor_accel_ms2,
-                                                                   "bus_voltage_V": float(inputs.bus_voltage_V)},
-                                      {"status": 0x3F}))
-        if inputs.fresh & core.FRESH_VEHICLE:
+        fresh = inputs.fresh
+        if fresh & core.FRESH_AUX:
+            current, floor, volts = self._aux_sig
+            frames.append(self._message(SENSORS_AUX, self._aux, {
+                "coil_current_A": current.raw_of(float(inputs.coil_current_A)),
+                "floor_accel_ms2": floor.raw_of(self.floor_accel_ms2),
+                "bus_voltage_V": volts.raw_of(float(inputs.bus_voltage_V)), "status": 0x3F}))
+        if fresh & core.FRESH_VEHICLE:
             flags = inputs.vehicle_flags
-            frames.append(self._frame(VEHICLE, "VEHICLE", {"sink_rate_m_s": float(inputs.sink_rate_m_s),
-                                                           "occupant_mass_kg": float(inputs.vehicle_mass_kg)},
-                                      {"arm_request": 1, "sink_valid": int(bool(flags & core.VEH_SINK_VALID)),
-                                       "mass_valid": int(bool(flags & core.VEH_MASS_VALID))}))
-        if inputs.fresh & core.FRESH_SENSORS:
-            frames.append(self._frame(SENSORS, "SENSORS", {"load_N": float(inputs.load_N),
-                                                           "stroke_m": float(inputs.stroke_m),
-                                                           "seat_accel_ms2": float(inputs.seat_accel_ms2)}))
-        frames.append(self._frame(SYNC, "SYNC", {}, {"tick": self.tick & 0xFFFF}))
+            sink, mass = self._vehicle_sig
+            frames.append(self._message(VEHICLE, self._vehicle, {
+                "sink_rate_m_s": sink.raw_of(float(inputs.sink_rate_m_s)),
+                "occupant_mass_kg": mass.raw_of(float(inputs.vehicle_mass_kg)), "arm_request": 1,
+                "sink_valid": int(bool(flags & core.VEH_SINK_VALID)),
+                "mass_valid": int(bool(flags & core.VEH_MASS_VALID))}))
+        if fresh & core.FRESH_SENSORS:
+            load, stroke, accel = self._sensors_sig
+            frames.append(self._message(SENSORS, self._sensors, {
+                "load_N": load.raw_of(float(inputs.load_N)), "stroke_m": stroke.raw_of(float(inputs.stroke_m)),
+                "seat_accel_ms2": accel.raw_of(float(inputs.seat_accel_ms2))}))
+        frames.append(self._message(SYNC, self._sync, {"tick": self.tick & 0xFFFF}))
         return frames
 
     def observe(self, floor_accel_ms2: float) -> None:

@@ -15,16 +15,19 @@ image's output where it is (SLCAN lines on USART1, over the TCP chardev) and rep
      `mrs_loop_count = rT`, and `c ADDR` resumes after it, so the watchpoint is not hit again at once. The
      next round parses the lines (mrs_slcan_feed), steps on SYNC, writes STATUS and COMMAND to USART1 (to the
      TCP socket) and stops at the same store: the stop packet says "command ready".
-  3. The plant reads the round's output from the transmit ring `can_link.tx` (one `m` of the rings' words and
-     the ring up to its tail), and parses it as SLCAN lines. The SLCAN socket is closed after the set-up, so
-     QEMU drops what USART1 transmits at no cost (over TCP it costs a system call and a segment a byte). With
-     the VM stopped nothing more can come: the plant never waits for an answer that cannot come.
+  3. The plant reads the round's output from the transmit ring `can_link.tx` (two `m` in one write: the rings'
+     words, and the ring up to a window past its tail), and parses it as SLCAN lines. The SLCAN socket is
+     closed after the set-up, so QEMU drops what USART1 transmits at no cost (over TCP it costs a system call
+     and a segment a byte). With the VM stopped nothing more can come: the plant never waits for an answer
+     that cannot come.
 
 Why a watchpoint and not a breakpoint: QEMU 7.2 flushes all translated code at every breakpoint stop
 (gdb_vm_state_change) and translates the breakpoint's page one instruction at a time, which made a tick cost
 ~3 ms; a watchpoint stop flushes nothing. The packets of steps 1-2 (the ring, the store, the continue) go in one write (QEMU
 parses its input in order; a byte that arrives while the VM runs would stop it, so nothing follows the `c`):
-one continue/stop cycle a tick. The flashed image is unchanged: its addresses come from arm-none-eabi-nm and
+one continue/stop cycle a tick. Where the answers' length is known (the OKs and a stop as long as the last one;
+the two reads), the plant waits for all of them in one blocking read (GdbRemote.fill): 4 system calls a tick on
+the socket. The flashed image is unchanged: its addresses come from arm-none-eabi-nm and
 -objdump at run time, the ring's layout from compiling a probe against port/stm32f405/mrs_usart.h (checked
 against the symbol's size). The way SEGGER RTT moves data through a debug probe.
 """
@@ -34,17 +37,19 @@ import os
 import re
 import select
 import socket
+import struct
 import subprocess
 import tempfile
 import time
 from dataclasses import dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
 import can
 
 from .qemu import QemuNode, QemuUnavailable
-from .slcan_tcp import SlcanTcpBus
+from .slcan_tcp import SlcanTcpBus, slcan_line
 
 LINKS = ("gdb", "slcan")
 DEFAULT_LINK = "gdb"  # docs/QEMU_LINK.md: several times the SLCAN link's ticks per second, same ticks
@@ -165,6 +170,14 @@ def frame(payload: str) -> bytes:
     return b"$" + data + b"#%02x" % (sum(data) & 0xFF)
 
 
+_framed = lru_cache(maxsize=64)(frame)  # the packets sent every tick unchanged (m, c ADDR, g): framed once
+
+
+def reply_bytes(payload: str) -> int:
+    """Bytes on the wire of the gdbstub's answer to one packet: its '+' ack, then $payload#cs."""
+    return 1 + len(payload) + 4
+
+
 @dataclass
 class GdbStats:
     packets: int = 0  # sent to the gdbstub
@@ -190,6 +203,8 @@ class GdbRemote:
         self.timeout_s = timeout_s
         self.stats = GdbStats()
         self._buffer = b""
+        self._recv_timeout_s = -1.0  # SO_RCVTIMEO as last set (fill's blocking read)
+        self._can_fill = True  # False where SO_RCVTIMEO cannot be set (then reply() alone waits, as it can)
         deadline = time.monotonic() + timeout_s
         while True:
             sock = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
@@ -204,13 +219,39 @@ class GdbRemote:
         self.sock = sock
 
     def send(self, payloads: list[str]) -> None:
-        data = b"+" + b"".join(frame(p) for p in payloads)
+        data = b"+" + b"".join(frame(p) if p[:1] == "M" else _framed(p) for p in payloads)
         self.stats.packets += len(payloads)
         self.stats.batches += 1
         try:
             self.sock.sendall(data)
         except OSError as exc:
             raise GdbLinkError(f"gdbstub: {exc}") from exc
+
+    def fill(self, n: int, timeout_s: float) -> None:
+        """Wait in the kernel until n bytes are buffered (or timeout_s passes, or the peer closes): one blocking
+        read with MSG_WAITALL for a batch whose answers' length is known, where reply() would wake for each
+        answer as it comes (a system call or three and a trip through Python each). Only a wait: reply() parses
+        what came, and reads on as before when the answers were not as long as expected (a slower tick, never
+        another result). Nothing is read past n bytes."""
+        want = n - len(self._buffer)
+        if want <= 0 or timeout_s < 1e-3 or not self._can_fill:  # SO_RCVTIMEO 0 is "forever": reply() polls
+            return
+        if timeout_s != self._recv_timeout_s:
+            seconds = int(timeout_s)
+            try:  # struct timeval of Linux (two longs)
+                self.sock.setsockopt(socket.SOL_SOCKET, socket.SO_RCVTIMEO,
+                                     struct.pack("ll", seconds, int(1e6 * (timeout_s - seconds))))
+            except OSError:
+                self._can_fill = False
+                return
+            self._recv_timeout_s = timeout_s
+        try:
+            chunk = self.sock.recv(want, socket.MSG_WAITALL)
+        except BlockingIOError:  # nothing at all within the timeout
+            return
+        except OSError as exc:
+            raise GdbLinkError(f"gdbstub: {exc}") from exc
+        self._buffer += chunk  # b"" when QEMU closed the socket: reply() says so
 
     def reply(self, timeout_s: float | None = None) -> str | None:
         """The next reply's payload; None when none came within timeout_s (default: the client's)."""
@@ -275,6 +316,22 @@ def hex_word(value: int) -> str:
     return (value & 0xFFFFFFFF).to_bytes(4, "little").hex()
 
 
+def hex_words(values: tuple[int, ...] | list[int]) -> str:
+    """Little-endian 32-bit words as `M` writes them: hex_word of each, joined."""
+    return struct.pack(f"<{len(values)}I", *(v & 0xFFFFFFFF for v in values)).hex()
+
+
+def memory(reply: str, n: int) -> bytes:
+    """The n bytes of an `m` reply (an error reply or a short read refused)."""
+    try:
+        raw = bytes.fromhex(reply)
+    except ValueError as exc:
+        raise GdbLinkError(f"gdbstub: {reply[:40]!r} is not memory") from exc
+    if len(raw) != n:
+        raise GdbLinkError(f"gdbstub: read {len(raw)} bytes for {n}")
+    return raw
+
+
 def words(reply: str, n: int) -> list[int]:
     """The first n little-endian 32-bit words of an `m` or `g` reply."""
     try:
@@ -283,22 +340,10 @@ def words(reply: str, n: int) -> list[int]:
         raise GdbLinkError(f"gdbstub: {reply[:40]!r} is not memory") from exc
     if len(raw) != 4 * n:
         raise GdbLinkError(f"gdbstub: read {len(raw)} bytes for {4 * n}")
-    return [int.from_bytes(raw[4 * i:4 * i + 4], "little") for i in range(n)]
+    return list(struct.unpack(f"<{n}I", raw))
 
 
 # ---------------------------------------------------------------- the plant's bus
-
-def slcan_line(msg: can.Message) -> bytes:
-    """The SLCAN line of a frame, as SlcanTcpBus.send writes it."""
-    if msg.is_fd or msg.dlc > 8:
-        raise can.CanError("SLCAN carries classic frames of at most 8 bytes")
-    if msg.is_extended_id:
-        head = ("R" if msg.is_remote_frame else "T") + f"{msg.arbitration_id:08X}"
-    else:
-        head = ("r" if msg.is_remote_frame else "t") + f"{msg.arbitration_id:03X}"
-    data = "" if msg.is_remote_frame else bytes(msg.data[:msg.dlc]).hex().upper()
-    return f"{head}{msg.dlc}{data}\r".encode("ascii")
-
 
 @dataclass
 class _State:
@@ -311,6 +356,7 @@ class _State:
     overflows: tuple[int, int] = (0, 0)  # can_link.rx_overflows, tx_overflows at the last read
     rx: tuple[int, int] = (0, 0)  # can_link.rx_head, rx_tail at the last read
     empty: bool = False  # both rings empty at the last read
+    stop_bytes: int = 0  # bytes of the continue's ack and the last watch stop: what the next round waits for
     steady: bool = False  # the last round began on rewound rings at the store: it must end with them empty
     rounds: int = 0  # continues since attach
 
@@ -375,12 +421,16 @@ class GdbMailboxBus(can.BusABC):
         """Send packets ending with a continue; their replies; then the stop packet, or ^C after timeout_s
         (default stop_timeout_s)."""
         gdb, state = self.gdb, self.mailbox
+        wait_s = self.stop_timeout_s if timeout_s is None else timeout_s
         started = time.perf_counter()
         gdb.send(packets)
         gdb.stats.continues += 1
         state.rounds += 1
+        if state.stop_bytes and packets[-1][:1] == "c" and all(p[:1] == "M" for p in packets[:-1]):
+            # the writes' OKs and a stop as long as the last watch stop: one wait in the kernel for all of them
+            gdb.fill(len(packets[:-1]) * reply_bytes("OK") + state.stop_bytes, wait_s)
         self._replies = [gdb.expect(p[:12]) for p in packets[:-1]]
-        stop = gdb.reply(self.stop_timeout_s if timeout_s is None else timeout_s)
+        stop = gdb.reply(max(0.0, wait_s - (time.perf_counter() - started)) if state.stop_bytes else wait_s)
         gdb.stats.stop_wait_s += time.perf_counter() - started
         if stop is None:
             # the round overran: stopped by ^C, or by the watchpoint when its stop crossed the ^C; either way
@@ -390,8 +440,10 @@ class GdbMailboxBus(can.BusABC):
         if f"watch:{self.layout.counter_address:x};" in stop:
             gdb.stats.stops += 1
             state.at_store = True  # unless its place, read when store_pc is None, says otherwise
+            state.stop_bytes = reply_bytes(stop)  # the continue's '+', then the stop: the next round's as long
         elif stop[:1] in ("T", "S"):
             state.at_store = False
+            state.stop_bytes = 0
         elif stop[:1] in ("W", "X"):
             raise GdbLinkError(f"gdbstub: the VM ended ({stop})")
         else:
@@ -419,7 +471,7 @@ class GdbMailboxBus(can.BusABC):
                 new_head = len(chunk)
                 header = (new_head, 0, 0, 0, *state.overflows)
                 packets.append(f"M{layout.address('rx_head'):x},{4 * len(HEADER) + len(chunk):x}:"
-                               + "".join(hex_word(w) for w in header) + chunk.hex())
+                               + hex_words(header) + chunk.hex())
                 state.tx_pos = 0
             else:  # after a ^C (anywhere) or a round cut short: appended behind what is still unread
                 pos = head & mask
@@ -453,11 +505,14 @@ class GdbMailboxBus(can.BusABC):
         pos = state.tx_pos & mask
         window = min(OUT_WINDOW, layout.tx_size - pos)
         regs_due = state.at_store and (state.store_pc is None or state.rounds % CHECK_EVERY == 0)
-        skip = layout.offsets["tx"] - layout.offsets["rx_head"] + pos  # one read: the header, rx, tx to the window
-        gdb.send([f"m{layout.address('rx_head'):x},{skip + window:x}"] + (["g"] if regs_due else []))
-        raw = bytes.fromhex(gdb.expect("a read of the rings"))
-        head, tail, tx_head, tx_tail, rx_overflows, tx_overflows = words(raw[:4 * len(HEADER)].hex(), len(HEADER))
-        data = raw[skip:]
+        # the header and the transmit window in two `m` packets of one write (the receive ring between them,
+        # 512 bytes, is not wanted: reading it cost both sides more than the second packet does)
+        gdb.send([f"m{layout.address('rx_head'):x},{4 * len(HEADER):x}", f"m{layout.address('tx') + pos:x},{window:x}"]
+                 + (["g"] if regs_due else []))
+        # (the stop's timeout as the wait's, so SO_RCVTIMEO is set once: a slower answer is read on by expect)
+        gdb.fill(reply_bytes("0" * 8 * len(HEADER)) + reply_bytes("0" * 2 * window), self.stop_timeout_s)
+        head, tail, tx_head, tx_tail, rx_overflows, tx_overflows = words(gdb.expect("a read of the rings"), len(HEADER))
+        data = memory(gdb.expect("a read of the transmit ring"), window)
         state.rx, state.overflows = (head, tail), (rx_overflows, tx_overflows)
         state.empty = head == tail and tx_head == tx_tail
         if regs_due:
@@ -478,7 +533,7 @@ class GdbMailboxBus(can.BusABC):
             at = (state.tx_pos + len(data)) & mask
             more = min(n - len(data), layout.tx_size - at)
             gdb.send([f"m{layout.address('tx') + at:x},{more:x}"])
-            data += bytes.fromhex(gdb.expect("a read of the transmit ring"))
+            data += memory(gdb.expect("a read of the transmit ring"), more)
         state.tx_pos = tx_tail
         gdb.stats.out_bytes += n
         if n:

@@ -51,14 +51,7 @@ class SlcanTcpBus(can.BusABC):
                 raise can.CanOperationError(f"SLCAN socket: {exc}") from exc
 
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
-        if msg.is_fd or msg.dlc > 8:
-            raise can.CanError("SLCAN carries classic frames of at most 8 bytes")
-        if msg.is_extended_id:
-            head = ("R" if msg.is_remote_frame else "T") + f"{msg.arbitration_id:08X}"
-        else:
-            head = ("r" if msg.is_remote_frame else "t") + f"{msg.arbitration_id:03X}"
-        data = "" if msg.is_remote_frame else bytes(msg.data[:msg.dlc]).hex().upper()
-        self._write(f"{head}{msg.dlc}{data}\r".encode("ascii"))
+        self._write(slcan_line(msg))
 
     def _parse(self, line: bytes) -> None:
         try:
@@ -134,3 +127,19 @@ class SlcanTcpBus(can.BusABC):
             pass
         self.sock.close()
         super().shutdown()
+
+
+def slcan_line(msg: can.Message) -> bytes:
+    """The SLCAN line of a frame (Lawicel: t/T/r/R, id, dlc, data in hex, CR): what SlcanTcpBus.send writes and
+    the gdbstub link puts in the image's receive ring."""
+    dlc = msg.dlc
+    if not (msg.is_extended_id or msg.is_remote_frame or msg.is_fd) and dlc <= 8:  # every plant frame: one format
+        return b"t%03X%d%s\r" % (msg.arbitration_id, dlc, bytes(msg.data[:dlc]).hex().upper().encode("ascii"))
+    if msg.is_fd or msg.dlc > 8:
+        raise can.CanError("SLCAN carries classic frames of at most 8 bytes")
+    if msg.is_extended_id:
+        head = ("R" if msg.is_remote_frame else "T") + f"{msg.arbitration_id:08X}"
+    else:
+        head = ("r" if msg.is_remote_frame else "t") + f"{msg.arbitration_id:03X}"
+    data = "" if msg.is_remote_frame else bytes(msg.data[:msg.dlc]).hex().upper()
+    return f"{head}{msg.dlc}{data}\r".encode("ascii")

@@ -1,7 +1,10 @@
 """The CAN message set (config/can/mrseat.dbc) and its schedule (config/can/bus.toml), as both ends use it.
 
-Bits are packed and unpacked by cantools (raw values, scaling=False); the scaling is done here, in two
-forms, because the two ends of the bus do different arithmetic:
+Bits are packed and unpacked as cantools does (raw values, scaling=False): for this message set (plain
+little-endian integer signals, no multiplexing) with precomputed shifts and masks, byte for byte what cantools
+gives (tests/hil/test_canmsg.py checks it over every signal's raw range), and through cantools itself for
+anything else (a raw value out of its field or not an int, a frame not 8 bytes long, a message of another
+form). The scaling is done here, in two forms, because the two ends of the bus do different arithmetic:
   plant side   raw_of(value): round(value / scale) in float64, saturated at the raw field (a sensor
                saturates); non-finite values become the signal's "not available" raw code
   firmware     value_f32(raw): float32(raw) * float32(scale), as the cantools-generated C decodes
@@ -60,6 +63,7 @@ def _crc_table() -> tuple[int, ...]:
 
 
 _CRC_TABLE = _crc_table()
+_INF = math.inf
 
 
 def crc8_j1850(data: bytes | bytearray) -> int:
@@ -118,6 +122,7 @@ class SignalCodec:
     _minimum_f: float = field(init=False, repr=False, compare=False)
     _maximum_f: float = field(init=False, repr=False, compare=False)
     _finite_range: tuple[int, int] = field(init=False, repr=False, compare=False)
+    _fast_raw: bool = field(init=False, repr=False, compare=False)
 
     def __post_init__(self):
         # float32 constants of the generated C, made once (numpy scalar construction costs per tick)
@@ -129,6 +134,7 @@ class SignalCodec:
         if self.not_available is not None:
             lo, hi = (lo + 1, hi) if self.not_available == lo else (lo, hi - 1)
         object.__setattr__(self, "_finite_range", (lo, hi))
+        object.__setattr__(self, "_fast_raw", self.scale != 0.0)  # a zero scale: the general path's errors
 
     @property
     def raw_min(self) -> int:
@@ -141,6 +147,11 @@ class SignalCodec:
     def raw_of(self, value: float) -> int:
         """Plant side: the raw field carrying value (saturating; non-finite -> not available)."""
         lo, hi = self._finite_range
+        if type(value) is float and self._fast_raw:  # the plant's case, each tick: the same arithmetic, fewer steps
+            scaled = (value - self.offset) / self.scale  # NaN or inf when value is (or overflows): the general path
+            if -_INF < scaled < _INF:
+                raw = round(scaled)
+                return lo if raw < lo else (hi if raw > hi else raw)
         if not math.isfinite(value):
             if self.not_available is not None:
                 return self.not_available
@@ -189,7 +200,11 @@ class SignalCodec:
 
 
 class MessageCodec:
-    """One message: pack raw values (with counter and CRC) and unpack them, with cantools."""
+    """One message: pack raw values (with counter and CRC) and unpack them, bit for bit as cantools does.
+
+    A message of plain little-endian integer signals that do not overlap (all of config/can/mrseat.dbc) is packed
+    and unpacked with shifts and masks made once here (cantools costs ~15 us a frame; these ~2 us, each tick
+    several times); any other message, and any value the fast form does not cover, goes through cantools."""
 
     def __init__(self, message: Any):
         self.message = message
@@ -202,16 +217,62 @@ class MessageCodec:
                                  (-(1 << (s.length - 1)) if s.is_signed else (1 << s.length) - 1)))
             for s in message.signals}
         self._zero = {name: 0 for name in self.signals}
+        self._layout = _bit_layout(message)
 
     def pack(self, raw: dict[str, int], count: int) -> bytes:
         values = dict(self._zero)
         values.update(raw)
         values["counter"] = count & 0xF
         values["crc"] = 0
+        layout = self._layout
+        if layout is None:
+            return self._pack_cantools(values)
+        word = 0
+        for name, start, mask, lo, hi, _ in layout:
+            v = values[name]
+            if type(v) is not int or not lo <= v <= hi:  # cantools rounds a float, refuses a value out of range
+                return self._pack_cantools(values)
+            word |= (v & mask) << start
+        crc = 0xFF  # crc8_j1850 of bytes 0..6, byte 7 (the crc field, 0 here) then set to it
+        table = _CRC_TABLE
+        for shift in (0, 8, 16, 24, 32, 40, 48):
+            crc = table[crc ^ ((word >> shift) & 0xFF)]
+        return (word | ((crc ^ 0xFF) << 56)).to_bytes(FRAME_LENGTH, "little")
+
+    def _pack_cantools(self, values: dict[str, Any]) -> bytes:
         return seal(self.message.encode(values, scaling=False, strict=False))
 
     def unpack(self, data: bytes) -> dict[str, int]:
-        return self.message.decode(bytes(data), scaling=False, decode_choices=False)
+        layout = self._layout
+        if layout is None or len(data) != FRAME_LENGTH:  # cantools' answer (a DecodeError for a wrong length)
+            return self.message.decode(bytes(data), scaling=False, decode_choices=False)
+        word = int.from_bytes(data, "little")
+        out = {}
+        for name, start, mask, _, _, sign in layout:
+            v = (word >> start) & mask
+            out[name] = v - ((v & sign) << 1) if sign else v  # two's complement of a signed field
+        return out
+
+
+def _bit_layout(message: Any) -> tuple[tuple[str, int, int, int, int, int], ...] | None:
+    """(name, start bit, mask, lowest raw, highest raw, sign bit or 0) of each signal in cantools' order, when the
+    message is one the shifts and masks pack exactly as cantools (8 bytes, plain little-endian integers, no
+    multiplexer, no container, no two signals on one bit); else None."""
+    if (message.length != FRAME_LENGTH or getattr(message, "is_container", False) or message.is_multiplexed()
+            or any(s.is_multiplexer or s.multiplexer_ids for s in message.signals)):
+        return None
+    layout = []
+    used = 0
+    for s in message.signals:
+        if s.byte_order != "little_endian" or s.conversion.is_float or s.length < 1 or s.start + s.length > 64:
+            return None
+        mask = (1 << s.length) - 1
+        if used & (mask << s.start):
+            return None
+        used |= mask << s.start
+        lo, hi = (-(1 << (s.length - 1)), (1 << (s.length - 1)) - 1) if s.is_signed else (0, mask)
+        layout.append((s.name, s.start, mask, lo, hi, (1 << (s.length - 1)) if s.is_signed else 0))
+    return tuple(layout)
 
 
 @dataclass(frozen=True)
