@@ -51,10 +51,16 @@ class InProcessNode:
                 return
             if msg.is_error_frame or msg.is_remote_frame:
                 continue
-            if self.node.receive(msg.arbitration_id | (0x80000000 if msg.is_extended_id else 0), bytes(msg.data)):
-                for frame_id, data in self.node.step():
-                    self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+            if self._deliver(msg):
                 return
+
+    def _deliver(self, msg: can.Message) -> bool:
+        """Hand one frame to the node; on SYNC it steps and its answer goes out (True)."""
+        if not self.node.receive(msg.arbitration_id | (0x80000000 if msg.is_extended_id else 0), bytes(msg.data)):
+            return False
+        for frame_id, data in self.node.step():
+            self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
+        return True
 
     def stats(self) -> dict[str, int]:
         return self.node.stats()
@@ -102,13 +108,10 @@ class ResettingNode(InProcessNode):
                 self.node = self.restart()  # booted: mrs_init from the store, then the port's RESET bit
                 self.node.flag_faults(FAULT_RESET)
                 self.restarted_at = self.tick
-            stepped = self.node.receive(msg.arbitration_id | (0x80000000 if msg.is_extended_id else 0),
-                                        bytes(msg.data))
+            stepped = self._deliver(msg)
             if is_sync:
                 self.tick += 1
             if stepped:
-                for frame_id, data in self.node.step():
-                    self.bus.send(can.Message(arbitration_id=frame_id, data=data, is_extended_id=False))
                 return
 
     def stats(self) -> dict[str, Any]:

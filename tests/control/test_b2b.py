@@ -32,11 +32,13 @@ tick = st.builds(core.Inputs, load_N=floats, stroke_m=st.one_of(floats, st.float
 
 
 @hsettings(max_examples=40, deadline=None)
-@given(ticks=st.lists(tick, min_size=1, max_size=120), scheme=st.integers(0, 5), seed=st.integers(0, 1000))
-def test_arbitrary_inputs_agree(ticks, scheme, seed):
-    """Any sequence of inputs, NaN and infinities included, in any scheme."""
+@given(ticks=st.lists(tick, min_size=1, max_size=120), scheme=st.integers(0, 5), seed=st.integers(0, 1000),
+       replan_m=st.sampled_from([0.04, 0.0, 0.01, 0.1]))
+def test_arbitrary_inputs_agree(ticks, scheme, seed, replan_m):
+    """Any sequence of inputs, NaN and infinities included, in any scheme; a TTC_REPLAN_M the strokes drawn pass
+    or not (the late-latch hand-over to the closed-loop law)."""
     lut = random_lut(np.random.default_rng(seed))
-    params = resolve_params({"CTL_SCHEME": scheme, "IMP_HOLD": 1})
+    params = resolve_params({"CTL_SCHEME": scheme, "IMP_HOLD": 1, "TTC_REPLAN_M": replan_m})
     c_ctl, py_ctl = make_controller("c", params, lut), make_controller("python", params, lut)
     comparison = Comparison()
     for k, inputs in enumerate(ticks):
