@@ -40,10 +40,9 @@ def controller_for(impl, url, params, lut, tick_s, workdir):
     if url is None:
         return make_controller(impl, params, lut), lambda: None
     if impl == "qemu":
-        from mrseat_hil.qemu import QemuNode
+        from mrseat_hil.qemu_gdb import start_qemu
 
-        node = QemuNode(params, lut, workdir / "qemu")
-        plant = node.open_plant_bus()
+        node, plant = start_qemu(params, lut, workdir / "qemu", 10.0, "slcan")  # pinned: --qemu-cpu auto
         return PlantLink(plant, tick_s, 2.0, None), lambda: (plant.shutdown(), node.stop())
     if impl == "c-process":
         plant_url, node_arg = bus_arg_for_process(url)

@@ -53,6 +53,7 @@ from .faults import (
 )
 from .link import PlantLink, StatusTap, hold_ticks_for
 from .nodes import IMPLS, InProcessNode, ProcessNode, ResettingNode, bus_arg_for_process, make_node, restart_from_store
+from .qemu import DEFAULT_CPU as DEFAULT_QEMU_CPU, check_cpu as check_qemu_cpu
 from .qemu_gdb import DEFAULT_LINK as DEFAULT_QEMU_LINK, check_link as check_qemu_link
 
 if TYPE_CHECKING:
@@ -188,15 +189,18 @@ def _check(section: Section) -> dict[str, Any]:
 # ---------------------------------------------------------------- one run
 
 def run_one(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, config: Path | None = None,
-            write_files: bool = True, qemu_link: str = DEFAULT_QEMU_LINK) -> dict[str, Any]:
+            write_files: bool = True, qemu_link: str = DEFAULT_QEMU_LINK,
+            qemu_cpu: str | int = DEFAULT_QEMU_CPU) -> dict[str, Any]:
     """One run over CAN: plant node + controller node in lockstep. Returns the result record."""
-    return run_traced(spec, impl, bus_url, out_dir, config, write_files, qemu_link)[0]
+    return run_traced(spec, impl, bus_url, out_dir, config, write_files, qemu_link, qemu_cpu)[0]
 
 
 def run_traced(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, config: Path | None = None,
-               write_files: bool = True, qemu_link: str = DEFAULT_QEMU_LINK) -> tuple[dict[str, Any], FirmwareTrace]:
+               write_files: bool = True, qemu_link: str = DEFAULT_QEMU_LINK,
+               qemu_cpu: str | int = DEFAULT_QEMU_CPU) -> tuple[dict[str, Any], FirmwareTrace]:
     """run_one, with the run's trace (plant signals, ticks) beside its record. qemu_link (--impl qemu): how the
-    plant reaches the image, "gdb" (the gdbstub mailbox, qemu_gdb.py) or "slcan" (SLCAN on its USART1)."""
+    plant reaches the image, "gdb" (the gdbstub mailbox, qemu_gdb.py) or "slcan" (SLCAN on its USART1);
+    qemu_cpu: the one CPU of the run's plant and QEMU, "auto", "none" or N (qemu.LockstepCpu)."""
     if impl not in IMPLS:
         raise InputError("--impl", f"{impl!r} is not one of {list(IMPLS)}")
     settings = load_step_settings(config)
@@ -234,7 +238,7 @@ def run_traced(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, con
 
             process, plant_bus = start_qemu(params, lut, (run_dir or Path(tempfile.mkdtemp())) / "qemu",
                                             schedule.process_timeout_s, qemu_link,
-                                            schedule.process_command_timeout_s)
+                                            schedule.process_command_timeout_s, qemu_cpu)
             run_bus = process.url
             pump = None
         else:
@@ -346,11 +350,11 @@ def _write_ticks_csv(path: Path, trace) -> None:
 
 # ---------------------------------------------------------------- the campaign
 
-def _worker(job: tuple[RunSpec, str, str, str | None, str | None, str]) -> dict[str, Any]:
-    spec, impl, bus, out, config, qemu_link = job
+def _worker(job: tuple[RunSpec, str, str, str | None, str | None, str, str | int]) -> dict[str, Any]:
+    spec, impl, bus, out, config, qemu_link, qemu_cpu = job
     try:
         return plain(run_one(spec, impl, bus, Path(out) if out else None, Path(config) if config else None,
-                             qemu_link=qemu_link))
+                             qemu_link=qemu_link, qemu_cpu=qemu_cpu))
     except Exception as exc:  # one broken run is reported, the campaign goes on
         return {"name": spec.name, "scheme": spec.controller, "impl": impl, "bus": bus,
                 "error": f"{type(exc).__name__}: {exc}"}
@@ -380,8 +384,10 @@ class Progress:
 
 def run_campaign(path: str | Path, impl: str = "c", bus: str = "virtual", out: Path | None = None,
                  workers: int = 1, config: Path | None = None, progress: bool = True,
-                 qemu_link: str | None = None) -> dict[str, Any]:
-    """qemu_link: with --impl qemu, "gdb" (default) or "slcan" (qemu_gdb.LINKS); None: the default."""
+                 qemu_link: str | None = None, qemu_cpu: str | int | None = None) -> dict[str, Any]:
+    """qemu_link: with --impl qemu, "gdb" (default) or "slcan" (qemu_gdb.LINKS); None: the default.
+    qemu_cpu: with --impl qemu, "auto" (default: each run on a CPU no other lockstep run holds, so --workers 2
+    puts the two on two cores), "none" or a CPU number (qemu.LockstepCpu)."""
     campaign = load_campaign(path, config)
     parse_bus_url(bus)
     if impl not in IMPLS:
@@ -390,6 +396,9 @@ def run_campaign(path: str | Path, impl: str = "c", bus: str = "virtual", out: P
         raise InputError("--qemu-link", f"chooses how the plant reaches the image under QEMU: only with --impl qemu, "
                          f"not {impl!r}")
     qemu_link = check_qemu_link(qemu_link if qemu_link is not None else DEFAULT_QEMU_LINK)
+    if qemu_cpu is not None and impl != "qemu":
+        raise InputError("--qemu-cpu", f"pins the plant and QEMU to one CPU: only with --impl qemu, not {impl!r}")
+    qemu_cpu = check_qemu_cpu(qemu_cpu)
     if parse_bus_url(bus).scheme == "udp" and workers > 1 and parse_bus_url(bus).port != 0:
         raise InputError("--workers", "a fixed udp:// port serves one run at a time; use udp://127.0.0.1:0 "
                          "(free ports per run) or --workers 1")
@@ -401,7 +410,8 @@ def run_campaign(path: str | Path, impl: str = "c", bus: str = "virtual", out: P
     stamp = datetime.now(timezone.utc).strftime("%Y%m%d-%H%M%S")
     out = Path(out) if out is not None else Path("results") / f"{campaign.name}-{stamp}"
     out.mkdir(parents=True, exist_ok=True)
-    jobs = [(spec, impl, bus, str(out), str(config) if config else None, qemu_link) for spec in campaign.runs]
+    jobs = [(spec, impl, bus, str(out), str(config) if config else None, qemu_link, qemu_cpu)
+            for spec in campaign.runs]
     bar = Progress(len(jobs)) if progress else None
     started = time.perf_counter()
     records: dict[str, dict[str, Any]] = {}
@@ -427,7 +437,7 @@ def run_campaign(path: str | Path, impl: str = "c", bus: str = "virtual", out: P
 
     head = {"name": campaign.name, "description": campaign.description, "file": campaign.file,
             "scenario": campaign.scenario, "impl": impl, "bus": bus, "workers": workers, "wall_s": wall,
-            **({"qemu_link": qemu_link} if impl == "qemu" else {}),
+            **({"qemu_link": qemu_link, "qemu_cpu": qemu_cpu} if impl == "qemu" else {}),
             "date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
             "runs": len(runs), "errors": sum(1 for r in runs if "error" in r),
             "expected_outcomes_met": sum(1 for r in runs if r.get("expected_outcome_met") is True),

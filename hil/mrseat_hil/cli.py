@@ -41,6 +41,11 @@ def register(verbs) -> None:
                    help="with --impl qemu: how the plant reaches the image: gdb (default: frames in and out of the "
                    "USART1 rings through QEMU's gdbstub, several times faster) or slcan (SLCAN over the emulated "
                    "USART, as a slcand-style adapter would); docs/QEMU_LINK.md")
+    r.add_argument("--qemu-cpu", default=None, metavar="auto|none|N",
+                   help="with --impl qemu: the one CPU of each run's plant and QEMU (they work in turn; across two "
+                   "CPUs each hand-off is a cross-CPU wake-up): auto (default: a CPU no other lockstep run holds, "
+                   "the caller's own when its mask has one), none (the scheduler's choice) or a CPU number; "
+                   "docs/QEMU_LINK.md")
     r.add_argument("--workers", type=number(1, 64, integer=True), default=1,
                    help="runs in parallel (processes), [1, 64] (default 1)")
     r.add_argument("--json", action="store_true", help="print results.json to stdout")
@@ -68,7 +73,7 @@ def cmd_run(args: argparse.Namespace) -> int:
     from .campaign import campaign_ok, run_campaign
 
     results = run_campaign(input_file("FILE.toml", args.file), args.impl, args.bus, output_dir("--out", args.out),
-                           args.workers, args.config, qemu_link=args.qemu_link)
+                           args.workers, args.config, qemu_link=args.qemu_link, qemu_cpu=args.qemu_cpu)
     head = results["campaign"]
     if args.json:
         emit_json(results)

@@ -9,9 +9,12 @@ as file descriptors (no race for a port between choosing it and QEMU binding it)
 """
 from __future__ import annotations
 
+import os
 import shutil
 import socket
 import subprocess
+import tempfile
+import threading
 import time
 from pathlib import Path
 from typing import Any
@@ -84,6 +87,118 @@ def symbol_address(elf: Path, name: str) -> int:
     raise QemuUnavailable(f"{elf} has no symbol {name}")
 
 
+# ---------------------------------------------------------------- one CPU for the lockstep
+
+CPU_CHOICES = ("auto", "none")  # or a CPU number: --qemu-cpu auto|none|N
+DEFAULT_CPU = "auto"
+CLAIM_DIR = Path(tempfile.gettempdir()) / "mrseat-cpu-claims"  # cpuN.lock: flock-held by the run pinned there
+
+
+def check_cpu(choice: str | int | None) -> str | int:
+    """--qemu-cpu: "auto", "none" or the number of a CPU this process may run on (its affinity mask)."""
+    from mrseat.physics.scenarios import InputError
+
+    if choice is None:
+        return DEFAULT_CPU
+    text = str(choice).strip().lower()
+    if text in CPU_CHOICES:
+        return text
+    allowed = sorted(os.sched_getaffinity(0))
+    try:
+        cpu = int(text)
+    except ValueError:
+        raise InputError("--qemu-cpu", f"{choice!r} is not auto, none or a CPU number (this process may run on "
+                         f"{allowed})") from None
+    if cpu not in allowed:
+        raise InputError("--qemu-cpu", f"CPU {cpu} is not in this process's affinity mask {allowed}")
+    return cpu
+
+
+def _current_cpu() -> int | None:
+    """The CPU this thread runs on now (/proc/thread-self/stat, field 39), None where it cannot be read."""
+    try:
+        return int(Path("/proc/thread-self/stat").read_text().rsplit(")", 1)[1].split()[36])
+    except (OSError, IndexError, ValueError):
+        return None
+
+
+class LockstepCpu:
+    """The CPU a QEMU lockstep run (this thread, the plant, and QEMU, started after the pin: its threads inherit
+    the mask) runs on, and the claim on it. The plant and QEMU work in turn, so one CPU loses nothing, and a
+    wake-up across CPUs (an IPI in a VM) costs more than it saves: docs/QEMU_LINK.md. release() gives the thread
+    back the affinity it had and drops the claim (idempotent)."""
+
+    def __init__(self, choice: str | int = DEFAULT_CPU):
+        self.choice = check_cpu(choice)
+        self.cpu: int | None = None  # the CPU of the run (kept after release, for its record)
+        self.why = ""
+        self._pinned = False
+        self._claim: int | None = None  # the fd of cpuN.lock, flock-held while pinned (-1: unclaimable)
+        self._tid = threading.get_native_id()
+        self._previous = os.sched_getaffinity(0)
+        if self.choice == "none":
+            self.why = "--qemu-cpu none: the scheduler's choice"
+            return
+        allowed = sorted(self._previous)
+        cpu: int | None
+        if isinstance(self.choice, int):
+            cpu, self.why = self.choice, f"--qemu-cpu {self.choice}"
+            self._claim = self._try_claim(cpu)  # an explicit choice is kept even when another run holds it
+        elif len(allowed) == 1:
+            cpu, self.why = allowed[0], "the caller's single-CPU affinity mask"
+            self._claim = self._try_claim(cpu)
+        else:
+            here = _current_cpu()
+            order = sorted(allowed, key=lambda c: (c != here, c))  # the scheduler's pick first, then in order
+            cpu = None
+            for candidate in order:
+                self._claim = self._try_claim(candidate)
+                if self._claim is not None:
+                    cpu, self.why = candidate, (f"auto: the first CPU of {allowed} no other lockstep run holds"
+                                                if self._claim >= 0 else f"auto: {CLAIM_DIR} unusable, no claims")
+                    break
+        if cpu is None:
+            self.why = f"auto: every CPU of {allowed} is held by another lockstep run; not pinned"
+            return
+        os.sched_setaffinity(self._tid, {cpu})
+        self.cpu, self._pinned = cpu, True
+
+    @staticmethod
+    def _try_claim(cpu: int) -> int | None:
+        """The fd of cpuN.lock held with a non-blocking flock (dropped by the kernel if this process dies), None
+        when another process holds it, -1 when it cannot be made (then pinned all the same: a file per CPU is a
+        courtesy between runs, campaign workers, pytest-xdist workers, other users; not a lock on the CPU)."""
+        import fcntl
+
+        try:
+            if not CLAIM_DIR.is_dir():
+                CLAIM_DIR.mkdir(exist_ok=True)
+                os.chmod(CLAIM_DIR, 0o1777)  # any user's runs claim here (the umask took the bits off)
+            fd = os.open(CLAIM_DIR / f"cpu{cpu}.lock", os.O_RDONLY | os.O_CREAT | os.O_CLOEXEC, 0o666)
+        except OSError:
+            return -1
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError:
+            os.close(fd)
+            return None
+        return fd
+
+    def release(self) -> None:
+        if self._pinned:
+            try:
+                os.sched_setaffinity(self._tid, self._previous)
+            except OSError:  # the thread is gone: nothing to give back
+                pass
+            self._pinned = False
+        if self._claim is not None and self._claim >= 0:
+            os.close(self._claim)  # closing the file drops its flock
+        self._claim = None
+
+    def as_dict(self) -> dict[str, Any]:
+        return {"choice": self.choice, "cpu": self.cpu, "why": self.why}
+
+
 class QemuNode:
     """The firmware image under QEMU; `url` is the plant's bus to it (slcan+tcp)."""
 
@@ -115,6 +230,7 @@ class QemuNode:
                         *extra_args]
         self.result: dict[str, Any] | None = None
         self.ready_timeout_s = ready_timeout_s
+        self.cpu_pin: LockstepCpu | None = None  # start_qemu's: released when QEMU stops
         try:
             self.proc = subprocess.Popen(self.command, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
                                          pass_fds=[sock.fileno() for sock in listeners])
@@ -234,7 +350,12 @@ class QemuNode:
             return result
         from .nodes import end_process
 
-        _, err = end_process(self.proc)
+        try:
+            _, err = end_process(self.proc)
+        finally:
+            pin = getattr(self, "cpu_pin", None)
+            if pin is not None:
+                pin.release()  # the caller's affinity back, the CPU's claim dropped
         self.result = {"exit": "stopped", "returncode": self.proc.returncode, "stderr": (err or "")[-500:]}
         return self.result
 

@@ -48,7 +48,7 @@ from typing import Any
 
 import can
 
-from .qemu import QemuNode, QemuUnavailable
+from .qemu import DEFAULT_CPU, LockstepCpu, QemuNode, QemuUnavailable
 from .slcan_tcp import SlcanTcpBus, slcan_line
 
 LINKS = ("gdb", "slcan")
@@ -171,6 +171,7 @@ def frame(payload: str) -> bytes:
 
 
 _framed = lru_cache(maxsize=64)(frame)  # the packets sent every tick unchanged (m, c ADDR, g): framed once
+_OK_REPLY = b"+" + frame("OK")  # an M's ack and its answer
 
 
 def reply_bytes(payload: str) -> int:
@@ -285,6 +286,40 @@ class GdbRemote:
                 raise GdbLinkError("gdbstub: QEMU closed the connection (did it exit?)")
             self._buffer += chunk
 
+    def take(self, expected: bytes, replies: int) -> bool:
+        """Consume `expected`, the acks and replies of a batch byte for byte as an earlier batch's came (so parsed
+        and checked then), when the buffer starts with it: what reply() would give for them, without the parse.
+        False (nothing consumed) otherwise: reply() then reads them as ever."""
+        if self._buffer[:len(expected)] != expected:
+            return False
+        self._buffer = self._buffer[len(expected):]
+        self.stats.replies += replies
+        return True
+
+    def fixed(self, lengths: tuple[int, ...]) -> list[str] | None:
+        """The payloads of replies of known lengths, each '+$payload#cs' with no '$' or '#' inside and its
+        checksum right, consumed from the buffer: what reply() would give for them in one slice each. None
+        (nothing consumed) when the buffer is anything else (an error reply, a short answer): reply() then."""
+        buf, at, out = self._buffer, 0, []
+        for n in lengths:
+            end = at + 2 + n
+            if len(buf) < end + 3 or buf[at:at + 2] != b"+$" or buf[end] != 0x23:  # '#'
+                return None
+            body = buf[at + 2:end]
+            if b"$" in body or b"#" in body:
+                return None
+            try:
+                check = int(buf[end + 1:end + 3], 16)
+            except ValueError:
+                return None
+            if check != sum(body) & 0xFF:
+                return None
+            out.append(body.decode("ascii", errors="replace"))
+            at = end + 3
+        self._buffer = buf[at:]
+        self.stats.replies += len(lengths)
+        return out
+
     def expect(self, what: str, timeout_s: float | None = None) -> str:
         wait = self.timeout_s if timeout_s is None else timeout_s
         got = self.reply(wait)
@@ -357,6 +392,8 @@ class _State:
     rx: tuple[int, int] = (0, 0)  # can_link.rx_head, rx_tail at the last read
     empty: bool = False  # both rings empty at the last read
     stop_bytes: int = 0  # bytes of the continue's ack and the last watch stop: what the next round waits for
+    stop_frame: bytes = b""  # the last watch stop as it came ($...#cs): the next round's, when it is the same
+    stop_payload: str = ""  # and its payload
     steady: bool = False  # the last round began on rewound rings at the store: it must end with them empty
     rounds: int = 0  # continues since attach
 
@@ -426,11 +463,16 @@ class GdbMailboxBus(can.BusABC):
         gdb.send(packets)
         gdb.stats.continues += 1
         state.rounds += 1
+        stop = None
         if state.stop_bytes and packets[-1][:1] == "c" and all(p[:1] == "M" for p in packets[:-1]):
             # the writes' OKs and a stop as long as the last watch stop: one wait in the kernel for all of them
             gdb.fill(len(packets[:-1]) * reply_bytes("OK") + state.stop_bytes, wait_s)
-        self._replies = [gdb.expect(p[:12]) for p in packets[:-1]]
-        stop = gdb.reply(max(0.0, wait_s - (time.perf_counter() - started)) if state.stop_bytes else wait_s)
+            # the usual round: the OKs and the same stop as the last round's, taken as bytes (parsed then)
+            if state.stop_frame and gdb.take(_OK_REPLY * (len(packets) - 1) + b"+" + state.stop_frame, len(packets)):
+                self._replies, stop = ["OK"] * (len(packets) - 1), state.stop_payload
+        if stop is None:
+            self._replies = [gdb.expect(p[:12]) for p in packets[:-1]]
+            stop = gdb.reply(max(0.0, wait_s - (time.perf_counter() - started)) if state.stop_bytes else wait_s)
         gdb.stats.stop_wait_s += time.perf_counter() - started
         if stop is None:
             # the round overran: stopped by ^C, or by the watchpoint when its stop crossed the ^C; either way
@@ -441,9 +483,10 @@ class GdbMailboxBus(can.BusABC):
             gdb.stats.stops += 1
             state.at_store = True  # unless its place, read when store_pc is None, says otherwise
             state.stop_bytes = reply_bytes(stop)  # the continue's '+', then the stop: the next round's as long
+            state.stop_frame, state.stop_payload = frame(stop), stop
         elif stop[:1] in ("T", "S"):
             state.at_store = False
-            state.stop_bytes = 0
+            state.stop_bytes, state.stop_frame = 0, b""
         elif stop[:1] in ("W", "X"):
             raise GdbLinkError(f"gdbstub: the VM ended ({stop})")
         else:
@@ -511,8 +554,11 @@ class GdbMailboxBus(can.BusABC):
                  + (["g"] if regs_due else []))
         # (the stop's timeout as the wait's, so SO_RCVTIMEO is set once: a slower answer is read on by expect)
         gdb.fill(reply_bytes("0" * 8 * len(HEADER)) + reply_bytes("0" * 2 * window), self.stop_timeout_s)
-        head, tail, tx_head, tx_tail, rx_overflows, tx_overflows = words(gdb.expect("a read of the rings"), len(HEADER))
-        data = memory(gdb.expect("a read of the transmit ring"), window)
+        got = gdb.fixed((8 * len(HEADER), 2 * window))  # the two reads as they come, else one by one
+        if got is None:
+            got = [gdb.expect("a read of the rings"), gdb.expect("a read of the transmit ring")]
+        head, tail, tx_head, tx_tail, rx_overflows, tx_overflows = words(got[0], len(HEADER))
+        data = memory(got[1], window)
         state.rx, state.overflows = (head, tail), (rx_overflows, tx_overflows)
         state.empty = head == tail and tx_head == tx_tail
         if regs_due:
@@ -599,13 +645,26 @@ def check_link(link: str) -> str:
 
 
 def start_qemu(params, lut, workdir: Path, ready_timeout_s: float, link: str = DEFAULT_LINK,
-               stop_timeout_s: float = 1.0, **node_kwargs) -> tuple[QemuNode, can.BusABC]:
+               stop_timeout_s: float = 1.0, cpu: str | int = DEFAULT_CPU, **node_kwargs) -> tuple[QemuNode, can.BusABC]:
     """The image under QEMU and the plant's bus to it: SLCAN both ways (link "slcan") or the gdbstub mailbox in
     and SLCAN out (link "gdb"). The gdbstub listens on a Unix socket in a fresh directory (no port to race for;
-    a short path, as sun_path holds 108 bytes), unlinked once connected."""
+    a short path, as sun_path holds 108 bytes), unlinked once connected.
+    cpu (--qemu-cpu auto|none|N): the calling thread (the plant) is pinned to one CPU before QEMU starts, so
+    QEMU's threads inherit it, until node.stop() gives the caller its affinity back (qemu.LockstepCpu)."""
     check_link(link)
+    pin = LockstepCpu(cpu)
+    try:
+        return _start(params, lut, workdir, ready_timeout_s, link, stop_timeout_s, pin, **node_kwargs)
+    except BaseException:
+        pin.release()
+        raise
+
+
+def _start(params, lut, workdir: Path, ready_timeout_s: float, link: str, stop_timeout_s: float, pin: LockstepCpu,
+           **node_kwargs) -> tuple[QemuNode, can.BusABC]:
     if link == "slcan":
         node = QemuNode(params, lut, workdir, ready_timeout_s, **node_kwargs)
+        node.cpu_pin = pin
         try:
             return node, node.open_plant_bus()
         except BaseException:
@@ -620,6 +679,7 @@ def start_qemu(params, lut, workdir: Path, ready_timeout_s: float, link: str = D
     path = sockdir / "gdb.sock"
     extra = (*node_kwargs.pop("extra_args", ()), "-gdb", f"unix:{path},server=on,wait=off")
     node = QemuNode(params, lut, workdir, ready_timeout_s, image=elf, extra_args=extra, **node_kwargs)
+    node.cpu_pin = pin
     slcan = gdb = None
     try:
         slcan = node.open_plant_bus()
@@ -643,4 +703,5 @@ def start_qemu(params, lut, workdir: Path, ready_timeout_s: float, link: str = D
 def link_record(node: QemuNode, bus: can.BusABC) -> dict[str, Any]:
     """What a run's record says of the link: which, its gdbstub counts, and the QEMU process's CPU time so far."""
     stats = bus.link_stats() if isinstance(bus, GdbMailboxBus) else {"link": "slcan"}
-    return {**stats, "qemu_cpu_s": qemu_cpu_s(node.proc.pid)}
+    pin = node.cpu_pin.as_dict() if node.cpu_pin is not None else {"choice": None, "cpu": None, "why": "not pinned"}
+    return {**stats, "qemu_cpu_s": qemu_cpu_s(node.proc.pid), "lockstep_cpu": pin}

@@ -100,6 +100,49 @@ def test_fill_waits_for_the_bytes_asked_and_reads_none_past_them(tmp_path):
     server.close()
 
 
+def _client_with(buffer: bytes) -> qemu_gdb.GdbRemote:
+    """A client whose socket never answers (every reply is in the buffer already)."""
+    a, b = socket.socketpair()
+    b.close()
+    client = qemu_gdb.GdbRemote.__new__(qemu_gdb.GdbRemote)
+    client.timeout_s, client.stats, client._buffer, client.sock = 0.0, qemu_gdb.GdbStats(), buffer, a  # noqa: SLF001
+    client._recv_timeout_s, client._can_fill = -1.0, True  # noqa: SLF001
+    return client
+
+
+@given(payloads=st.lists(st.one_of(st.just("OK"), st.just("E14"), st.text("0123456789abcdef", max_size=40),
+                                   st.text("0123456789abcdef$#T:;", max_size=12)), min_size=1, max_size=3),
+       bad_check=st.booleans(), cut=st.integers(0, 6))
+def test_the_quick_reads_give_what_reply_gives_or_leave_it_to_reply(payloads, bad_check, cut):
+    """take() (a batch byte for byte as one before) and fixed() (replies of known lengths) consume exactly what
+    reply() would parse, with the same payloads, or nothing: any other bytes (an error reply, a '#' or '$'
+    inside, a bad checksum, a short buffer) are left for reply() to read or refuse as before."""
+    wire = b"".join(b"+" + qemu_gdb.frame(p) for p in payloads)
+    if bad_check:
+        wire = wire[:-1] + (b"0" if wire[-1:] != b"0" else b"1")
+    wire = wire[:len(wire) - cut]
+    lengths = tuple(len(p) for p in payloads)
+
+    def by_reply(buffer: bytes) -> list[str] | None:
+        client = _client_with(buffer)
+        try:
+            return [client.reply(0.0) for _ in payloads]
+        except (qemu_gdb.GdbLinkError, OSError, ValueError):  # refused (or, for a '#' in a payload, unparsed)
+            return None
+
+    expected = by_reply(wire)
+    quick = _client_with(wire)
+    got = quick.fixed(lengths)
+    if got is not None:
+        assert got == expected == payloads and quick._buffer == b"" and quick.stats.replies == len(payloads)  # noqa: SLF001
+    else:
+        assert quick._buffer == wire and quick.stats.replies == 0  # noqa: SLF001
+    whole = b"".join(b"+" + qemu_gdb.frame(p) for p in payloads)
+    taker = _client_with(wire)
+    assert taker.take(whole, len(payloads)) == (wire == whole)
+    assert taker._buffer == (b"" if wire == whole else wire)  # noqa: SLF001
+
+
 @given(frame_id=st.integers(0, 0x7FF), data=st.binary(max_size=8))
 def test_slcan_line_of_a_standard_frame_is_the_general_form(frame_id, data):
     msg = can.Message(arbitration_id=frame_id, data=data, is_extended_id=False)
