@@ -5,7 +5,8 @@ sink-rate drop (50th male, study device, TTC, 7.5 m/s) and a drop-tower drop (24
     .venv/bin/python bench/bench_native_loop.py [--repeat N]
 
 Two times per case and impl, each the best of --repeat runs, in CPU seconds of this process (time.process_time:
-one core's work, less disturbed by other processes than the wall clock, which is recorded too):
+one core's work, less disturbed by other processes than the wall clock, which is recorded too), each run on a
+fresh scenario and set-up (built untimed before it: nothing packed or solved by an earlier repeat is reused):
   loop   the closed loop alone (native_loop.run / firmware.run_loop) on a prepared set-up
   run    simulate_firmware whole: prepare (parameters, TTC table), the loop, the record (metrics, injury)
 The real-time factor is the simulated time (ticks x tick) over that time. For --impl native the loop's time is
@@ -18,6 +19,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import time
 from datetime import datetime, timezone
 from functools import partial
@@ -57,10 +59,13 @@ class TimedLibrary:
         return code
 
 
-def best(fn, repeat: int, timed: TimedLibrary | None = None) -> tuple[float, float, Any, float | None]:
-    """(CPU s, wall s, result, CPU s in the C call or None) of the fastest of `repeat` calls (by CPU time)."""
+def best(make, repeat: int, timed: TimedLibrary | None = None) -> tuple[float, float, Any, float | None]:
+    """(CPU s, wall s, result, CPU s in the C call or None) of the fastest of `repeat` calls (by CPU time) of the
+    callable make() returns; make() itself (a fresh scenario and set-up, untimed) runs before each, so no repeat
+    reuses what a previous one packed or solved (an envelope's drops each have their own occupant and device)."""
     cpu, wall, result, in_c = float("inf"), float("inf"), None, None
     for _ in range(repeat):
+        fn = make()
         c0, w0 = time.process_time(), time.perf_counter()
         result = fn()
         c1, w1 = time.process_time(), time.perf_counter()
@@ -91,21 +96,26 @@ def main() -> None:
     print(f"{'case':44s} {'impl':6s} {'ticks':>6s} {'sim s':>6s} {'loop x RT':>10s} {'run x RT':>9s} "
           f"{'loop ms':>8s} {'C ms':>6s} {'Py ms':>6s}")
     for label, (name, inputs, controller) in CASES.items():
-        scenario = build(name, inputs)
-        fw, params, lut = prepare(scenario, controller, settings)
-        tick_s = 1.0 / float(params.ctl_rate_hz)
-        loops = {"c": partial(c_loop, fw, params, lut, settings, tick_s),
-                 "native": partial(native_loop.run, fw, params, lut, settings, tick_s)}
-        traces = {impl: loop() for impl, loop in loops.items()}  # warm (tables cached, libraries loaded)
+
+        def loop_of(impl: str, name=name, inputs=inputs, controller=controller):
+            """A fresh scenario and set-up (untimed), and the loop on it."""
+            fw, params, lut = prepare(build(name, inputs), controller, settings)
+            tick_s = 1.0 / float(params.ctl_rate_hz)
+            return partial(c_loop if impl == "c" else native_loop.run, fw, params, lut, settings, tick_s)
+
+        def run_of(impl: str, name=name, inputs=inputs, controller=controller):
+            return partial(simulate_firmware, build(name, inputs), controller, impl, settings)
+
+        tick_s = 1.0 / float(prepare(build(name, inputs), controller, settings)[1].ctl_rate_hz)
+        traces = {impl: loop_of(impl)() for impl in ("c", "native")}  # warm (tables cached, libraries loaded)
         same = equal(traces["c"], traces["native"])
-        for impl, loop in loops.items():
+        for impl in ("c", "native"):
             watch = timed if impl == "native" else None
-            loop_cpu, loop_wall, trace, loop_c = best(loop, args.repeat, watch)
-            run_cpu, run_wall, _, run_c = best(partial(simulate_firmware, scenario, controller, impl, settings),
-                                               args.repeat, watch)
+            loop_cpu, loop_wall, trace, loop_c = best(partial(loop_of, impl), args.repeat, watch)
+            run_cpu, run_wall, _, run_c = best(partial(run_of, impl), args.repeat, watch)
             simulated = len(trace.tick_t_s) * tick_s
             row = {"case": label, "scenario": name, "controller": controller, "impl": impl,
-                   "n_bodies": scenario.system.n_bodies, "ticks": len(trace.tick_t_s),
+                   "n_bodies": build(name, inputs).system.n_bodies, "ticks": len(trace.tick_t_s),
                    "simulated_s": simulated, "equal_to_c": same,
                    "loop_cpu_s": loop_cpu, "loop_wall_s": loop_wall, "loop_real_time_factor": simulated / loop_cpu,
                    "run_cpu_s": run_cpu, "run_wall_s": run_wall, "run_real_time_factor": simulated / run_cpu,
@@ -123,7 +133,11 @@ def main() -> None:
         speedups[label] = {"loop": c["loop_cpu_s"] / n["loop_cpu_s"], "run": c["run_cpu_s"] / n["run_cpu_s"]}
         print(f"{label}: native is {speedups[label]['loop']:.1f}x faster in the loop, "
               f"{speedups[label]['run']:.1f}x in the whole run")
+    load = os.getloadavg()
+    print(f"load average over the run (1, 5, 15 min): {load[0]:.2f} {load[1]:.2f} {load[2]:.2f} "
+          f"on {os.cpu_count()} cores")
     out = {"bench": "native_loop", "date": datetime.now(timezone.utc).isoformat(), "machine": machine(),
+           "load_average_1_5_15_min": load,
            "repeat": args.repeat, "timer": "time.process_time (CPU s of this process), best of repeat",
            "rows": rows, "speedup_native_over_c": speedups}
     path = Path(__file__).parent / "results" / "native_loop.json"

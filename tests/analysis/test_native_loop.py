@@ -216,16 +216,55 @@ def _equilibrium_by_the_whole_kernel(system):
 @pytest.mark.parametrize("occupant, body_mass_kg", [(name, None) for name in ("50th-male", "liu-50th", "patil-50th",
                                                                                 "5th-female", "95th-male")]
                          + [("50th-male", m) for m in (54.4, 58.4, 77.3, 101.2)])  # as the sink-rate envelope scales
-def test_static_equilibrium_is_the_whole_kernels_solution_bit_for_bit(occupant, body_mass_kg):
+def test_static_equilibrium_is_the_whole_kernels_solution_to_rounding(occupant, body_mass_kg, monkeypatch):
+    """The compiled Newton solve (native.equilibrium) finds fsolve's answer on numpy's whole kernel to rounding, at
+    rest by numpy's accelerations; the fsolve fallback (a system plant.c cannot take) gives it too."""
     from dataclasses import replace
 
-    from mrseat.analysis.firmware import static_equilibrium
+    from mrseat.analysis import firmware
+    from mrseat.analysis.firmware import EQUILIBRIUM_TOL_MS2, static_equilibrium
+    from mrseat.physics import native
     from mrseat.physics.occupant import scaled
 
     system = build("sink-rate", {"v0": 7.5, "occupant": occupant}).system
     if body_mass_kg is not None:
         system = replace(system, occupant=scaled(system.occupant, body_mass_kg))
-    assert np.array_equal(static_equilibrium(system), _equilibrium_by_the_whole_kernel(system))
+    reference = _equilibrium_by_the_whole_kernel(system)
+    nb = system.n_bodies
+
+    def at_rest(z):
+        y = system.initial_state(0.0, 1)
+        y[:nb, 0] = z
+        return float(np.max(np.abs(system.kernel().rates(0.0, y, 0.0)[0][nb + 1:2 * nb, 0])))
+
+    z = static_equilibrium(system)
+    assert z[0] == 0.0
+    assert np.max(np.abs(z - reference)) <= 1e-12 * np.max(np.abs(reference))  # 1e-14 m: rounding
+    assert at_rest(z) <= EQUILIBRIUM_TOL_MS2
+
+    def unsupported(*args, **kwargs):
+        raise native.Unsupported("test: plant.c cannot take it")
+
+    monkeypatch.setattr(firmware.native, "equilibrium", unsupported)
+    fallback = static_equilibrium(system)
+    assert np.max(np.abs(fallback - reference)) <= 1e-12 * np.max(np.abs(reference))
+    assert at_rest(fallback) <= EQUILIBRIUM_TOL_MS2
+
+
+def test_native_equilibrium_reports_what_is_left():
+    """native.equilibrium from a far guess still converges (the halved Newton steps), and its residual is what the
+    compiled plant's accelerations are there."""
+    from mrseat.physics import native
+
+    system = build("sink-rate", {"v0": 7.5, "occupant": "95th-male"}).system
+    nb = system.n_bodies
+    z, left = native.equilibrium(native.pack(system), -np.cumsum(np.ones(nb - 1)) * 0.2)
+    y = np.concatenate([system.initial_state(0.0, 1).ravel(), [0.0, 0.0]])
+    y[:nb] = z
+    dy = native.outputs(native.pack(system), 0.0, native.ActuatedState(y, system.n_state))
+    assert left <= 1e-10
+    assert np.max(np.abs(dy[len(native.RECORD_COLUMNS) + 1:])) <= 1e-10  # the segments' accelerations
+    assert np.allclose(z, _equilibrium_by_the_whole_kernel(system), rtol=1e-12, atol=0.0)
 
 
 def test_sensor_reader_reads_as_the_codecs_quantise():
@@ -241,3 +280,4 @@ def test_sensor_reader_reads_as_the_codecs_quantise():
         expected = {key: codec.quantised(float(v) + s * float(n))
                     for key, codec, v, s, n in zip(SENSOR_KEYS, codecs, row, scale, noise[k], strict=True)}
         assert reader.read(*(float(v) for v in row)) == expected
+

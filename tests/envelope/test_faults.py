@@ -1,17 +1,22 @@
 """Hardware faults as envelope axes: bad [faults.NAME] tables and fault axes exit 2 naming the file and the key; a
 tiny fault envelope shows what each fault must (coil open: COIL_OPEN, supply sag: SUPPLY), its drops' windows are
-the campaign's, --impl native is refused up front, and the digest does not depend on the worker count."""
+the campaign's, --impl native is refused up front, a worst drop's printed replay (`mrseat sim ... --fault`) gives
+that drop's metrics bit for bit, and the digest does not depend on the worker count."""
 from __future__ import annotations
 
 import csv
 import json
 import math
+import shlex
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from mrseat.analysis.hardware import FaultDef
 from mrseat.cli import main
+from mrseat.cli.sim import fault_option
 from mrseat.control.core import FAULT_BITS
 from mrseat.envelope import drop
 from mrseat.envelope.run import drop_specs, run
@@ -132,9 +137,11 @@ def test_fault_axes_reach_each_drop_with_the_campaigns_window(tmp_path):
         # the window as the campaign's window_of puts it: the onset rounded to a control tick after the impact
         hw = spec.fault.hardware(1000, 5e-4)
         assert hw.first_tick == 1000 + round(spec.fault.start_s / 5e-4) and math.isinf(hw.end_tick)
+        # the replay carries the drop's own fault (its axes applied), read back by sim's --fault to the same floats
         command, exact, missing = drop.replay_command(spec, None)
-        assert not exact and "fault" in missing and "fault_start" in missing
-        assert ("sag_to" in missing) == (spec.fault.kind == "supply-sag")
+        assert exact and missing == []
+        argv = shlex.split(command)
+        assert replace(fault_option(argv[argv.index("--fault") + 1]), name=spec.fault.name) == spec.fault
 
 
 def test_a_load_cell_offset_is_a_share_of_its_reference(tmp_path):
@@ -148,21 +155,11 @@ def test_a_load_cell_offset_is_a_share_of_its_reference(tmp_path):
     assert specs["sag"].fault is not None and specs["sag"].fault.hardware(2000, 5e-4).first_tick == 2010
 
 
-def test_the_fault_path_without_a_fault_is_simulate_firmware(tmp_path):
-    """The fault drops' path (prepare, run_loop with the hardware, record) with no fault gives simulate_firmware's
-    row bit for bit: the two paths cannot drift apart."""
-    from mrseat.physics.integrate import load_step_settings
-    from mrseat.physics.scenarios import build
-
-    path = tmp_path / "tiny.toml"
-    path.write_text(TINY)
-    spec = next(s for s in drop_specs(load_envelope(path), "c") if s.fault is None)
-    snap = drop.snapshot()
-    root = drop._tree(snap)
-    drop._write_drop_files(spec, snap, root)
-    scenario = build(spec.scenario, drop.scenario_overrides(spec), root)
-    explicit = drop._simulate_with_fault(spec, scenario, load_step_settings(root), root, None)
-    assert drop.row(spec, explicit) == drop.row(spec, drop.simulate(spec, root))
+def test_a_drift_of_neither_offset_nor_scale_still_replays():
+    """Both drift axes may draw 0: the replay's table then says scale = 0.0, which --fault accepts."""
+    fault = FaultDef("d", "sensor-drift", start_s=0.0123, signal="load_N", reference_N=6e4)
+    back = fault_option(fault.campaign_table())
+    assert back.kind == "sensor-drift" and back.scale == 0.0 and back.offset == 0.0 and back.start_s == 0.0123
 
 
 def test_a_tiny_fault_envelope_shows_what_each_fault_must(tmp_path, capsys):
@@ -189,13 +186,54 @@ def test_a_tiny_fault_envelope_shows_what_each_fault_must(tmp_path, capsys):
     assert summary["envelope"]["faults"]["sag"] == {"kind": "supply-sag", "start_s": 0.005, "duration_s": None,
                                                     "to": 0.4, "ramp_s": 0.005}
     for worst in summary["worst"]:
+        assert worst["replay_exact"] and worst["replay_missing"] == []
         if worst["inputs"]["fault"] == "none":
-            assert worst["replay_exact"] and "fault" not in worst
+            assert "fault" not in worst and "--fault" not in worst["replay"]
         else:
-            assert not worst["replay_exact"] and worst["replay_missing"] == ["fault"]
             assert worst["fault"]["campaign_table"].startswith("{ kind = ")
+            assert shlex.quote(worst["fault"]["campaign_table"]) in worst["replay"]
     report = (out / "report.md").read_text()
     assert "## Results by fault" in report and "| open | coil-open | 1 | 0 |" in report and "COIL_OPEN 1.00" in report
+    # every faulted worst drop's printed replay, run through the CLI in this process: that drop's metrics, bit
+    # for bit (the fault read back by --fault, placed from the replay's own impact tick)
+    faulted = [w for w in summary["worst"] if w["inputs"]["fault"] != "none"]
+    assert {w["inputs"]["fault"] for w in faulted} == {"open", "sag", "drift"}
+    for worst in faulted:
+        argv = shlex.split(worst["replay"])
+        assert argv[:2] == ["mrseat", "sim"] and "--fault" in argv
+        assert main(argv[1:]) in (0, 4)
+        record = json.loads(capsys.readouterr().out)
+        assert drop.row(None, record) == worst["metrics"], worst["inputs"]["fault"]  # type: ignore[arg-type]
+        assert record["fault"]["kind"] == worst["fault"]["kind"]
+        assert record["fault"]["start_s"] == worst["fault"]["start_s"]
+
+
+def test_a_drop_whose_fault_the_axes_shaped_replays_bit_for_bit(tmp_path, capsys):
+    """Sampled onsets, sag depth and short resistance (repr floats through the printed command and --fault), the
+    drop height and the sensor noise (the replay's config tree): the replay gives the drop's metrics exactly."""
+    path = tmp_path / "shaped.toml"
+    path.write_text(HEAD.replace("monte-carlo", "latin-hypercube").replace("samples = 4", "samples = 2")
+                    + '[faults.sag]\nkind = "supply-sag"\nramp = "5 ms"\n[faults.short]\nkind = "coil-short"\n'
+                    '[vary]\npayload_mass = "240 lb"\n'
+                    'drop_height = { dist = "uniform", low = "28 in", high = "34 in" }\n'
+                    'load_noise = { dist = "uniform", low = "10 N", high = "30 N" }\n'
+                    'fault = { dist = "list", values = ["sag", "short"] }\n'
+                    'fault_start = { dist = "uniform", low = "-3 ms", high = "20 ms" }\n'
+                    'sag_to = { dist = "uniform", low = 0.05, high = 0.5 }\n'
+                    'short_resistance = { dist = "uniform", low = "0.2 ohm", high = "2 ohm" }\n')
+    summary = run(load_envelope(path), tmp_path / "o", workers=1, report=False)
+    assert summary["failed"] == 0 and {w["inputs"]["fault"] for w in summary["worst"]} == {"sag", "short"}
+    for worst in summary["worst"]:
+        assert worst["replay_exact"] and worst["replay_missing"] == []
+        argv = shlex.split(worst["replay"])
+        assert main(argv[1:]) in (0, 4)
+        record = json.loads(capsys.readouterr().out)
+        assert drop.row(None, record) == worst["metrics"]  # type: ignore[arg-type]
+        start = worst["inputs"]["fault_start"]
+        assert record["fault"]["start_s"] == start == worst["fault"]["start_s"]
+        key = {"sag": "to", "short": "r_short_ohm"}[worst["inputs"]["fault"]]
+        axis = {"sag": "sag_to", "short": "short_resistance"}[worst["inputs"]["fault"]]
+        assert record["fault"][key] == worst["inputs"][axis]
 
 
 def test_the_shipped_hardware_envelope_puts_a_quarter_of_the_drops_on_each_fault():

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import shlex
 import subprocess
 import sys
 import time
@@ -46,7 +47,7 @@ def test_worst_drop_replays_exactly_with_mrseat_sim(reference, tmp_path, capsys)
     _, summary = reference
     worst = summary["worst"][0]
     assert worst["replay_exact"]
-    argv = worst["replay"].split()[1:]
+    argv = shlex.split(worst["replay"])[1:]
     assert main(argv) in (0, 4)
     record = json.loads(capsys.readouterr().out)
     for key in ("stroke_m", "pelvis_peak_g", "peak_stroking_load_N", "end_stop_impact"):

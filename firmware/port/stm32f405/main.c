@@ -14,9 +14,10 @@
  * is refused whole: the node runs on the compiled-in defaults and MRS_LUT with MRS_FAULT_STORE; a watchdog or
  * brown-out reset (RCC_CSR) sets MRS_FAULT_RESET. Both are flagged after every mrs_node_init (mrs_flag_faults,
  * so they are in STATUS on CAN and MRSEAT_STATUS on MAVLink) and told, one STATUSTEXT each, to the first ground
- * station that talks (mrs_mav_boot_notice); STORE is dropped once a save puts a valid image in the flash sector
- * or a reload accepts one. A latched driver fault (COIL_OPEN, OVERCURRENT) survives every re-init
- * (mrs_node_restart): a PARAM_SET in FAULT must not let the bridge drive a short again.
+ * station that talks (mrs_mav_boot_notice); STORE is dropped once the flash sector holds a valid image: a save
+ * programmed it, or a reload accepted the sector's image (not a RAM copy of a save that did not reach the flash:
+ * the next boot still finds the refused sector). A latched driver fault (COIL_OPEN, OVERCURRENT) survives every
+ * re-init (mrs_node_restart): a PARAM_SET in FAULT must not let the bridge drive a short again.
  * The boot is timed with SysTick from the reset vector (mrs_boot_counts, for a debugger or QEMU's monitor). */
 #include <stddef.h>
 #include <stdint.h>
@@ -242,7 +243,9 @@ static void save_store(void)
     mrs_mav_store_done(&mav, how);
 }
 
-/* MAV_CMD_PREFLIGHT_STORAGE read: the store (its RAM copy when there is one) back into the live set and table. */
+/* MAV_CMD_PREFLIGHT_STORAGE read: the store (its RAM copy when there is one) back into the live set and table.
+ * STORE is dropped only when the image read is the sector's: a RAM copy is what a failed save kept, the set in
+ * force then is the one saved, as after the save itself, which keeps STORE (save_store). */
 static void load_store(void)
 {
     const int from_ram = store_ram_length != 0u;
@@ -258,7 +261,9 @@ static void load_store(void)
     }
     params = loaded;
     lut = lut_loaded;
-    mrs_boot_faults &= ~(uint32_t)MRS_FAULT_STORE;
+    if (!from_ram) {
+        mrs_boot_faults &= ~(uint32_t)MRS_FAULT_STORE; /* the sector holds a valid image */
+    }
     start_control(crc);
     mav.params_changed = 0u;
     mrs_mav_load_done(&mav, 1, NULL);

@@ -30,7 +30,7 @@ from ..physics.pulse import Constant, HalfSine, Shifted, Triangle
 from ..physics.scenarios import InputError, Scenario, honeycomb_energy_J
 from ..tuning.ttc_table import table_for
 from ..units import G
-from .hardware import HardwareFault
+from .hardware import FaultDef, HardwareFault
 from .run import end_stop_impact_speed_m_s, stroking_metrics
 from .sensors import load_sensor_model
 
@@ -167,11 +167,38 @@ EQUILIBRIUM_TOL_MS2 = 1e-9  # at rest means no segment accelerating by more than
 
 
 def static_equilibrium(system: SeatSystem) -> np.ndarray:
-    """Occupant segment positions (seat held at z = 0) where the link forces carry the weights."""
+    """Occupant segment positions (seat held at z = 0) where the link forces carry the weights.
+
+    Newton's method in the compiled plant (native.equilibrium, ~20 us: fsolve on numpy's kernel took ~1 ms), from
+    fsolve's guess, taken when plant.c's segment accelerations there are below a tenth of EQUILIBRIUM_TOL_MS2 (plant.c
+    holds numpy's kernel to 1e-12 of the terms, ~1e-11 m/s^2, so numpy's are below the tolerance); otherwise, or
+    for a system plant.c does not model, fsolve as before. Not bit for bit fsolve's answer: the two agree to rounding
+    (1e-16 m, tests/analysis/test_native_loop.py)."""
     nb = system.n_bodies
     if nb == 1:
         return np.zeros(1)
+    guess = -np.cumsum(np.ones(nb - 1)) * 0.005
+    if system.occupant.groups:
+        try:
+            z, worst_ms2 = native.equilibrium(native.pack(system), guess)
+            if worst_ms2 <= 0.1 * EQUILIBRIUM_TOL_MS2:
+                return z
+        except native.Unsupported:
+            pass
+    return _fsolve_equilibrium(system, guess)
+
+
+def _fsolve_equilibrium(system: SeatSystem, guess: np.ndarray) -> np.ndarray:
+    """static_equilibrium by fsolve on numpy's kernel (the reference)."""
+    nb = system.n_bodies
     kernel = system.kernel()
+    rest = system.initial_state(0.0, 1)
+
+    def links_only(z_segments):
+        # the same values bit for bit from the links alone (a fifth of rates' cost)
+        z = rest[:nb].copy()
+        z[1:, 0] = z_segments
+        return kernel.segment_accelerations_ms2(z, rest[nb:2 * nb])[1:, 0]
 
     def residual(z_segments):
         y = system.initial_state(0.0, 1)
@@ -179,15 +206,6 @@ def static_equilibrium(system: SeatSystem) -> np.ndarray:
         dy, _ = kernel.rates(0.0, y, 0.0)
         return dy[nb + 1:2 * nb, 0]  # segment accelerations
 
-    rest = system.initial_state(0.0, 1)
-
-    def links_only(z_segments):
-        # the same values bit for bit from the links alone: fsolve's ~17 calls were most of a native drop's Python
-        z = rest[:nb].copy()
-        z[1:, 0] = z_segments
-        return kernel.segment_accelerations_ms2(z, rest[nb:2 * nb])[1:, 0]
-
-    guess = -np.cumsum(np.ones(nb - 1)) * 0.005
     solution, info, ok, message = fsolve(links_only if kernel.groups else residual, guess, full_output=True,
                                          xtol=1e-12)
     # judged by what it is for, the segments' accelerations: fsolve's step test (xtol) can report "not making good
@@ -352,14 +370,14 @@ def plant_signals(fw: FirmwareSetup, rows: np.ndarray, impact_s: float) -> tuple
     column = native.COLUMN
     accel = len(native.RECORD_COLUMNS)  # then one column per body
     occupant = fw.scenario.system.occupant
-    t = rows[:, column["t_s"]] - impact_s
-    signals = {key: rows[:, column[key]].copy() for key in ("stroke_m", "rel_velocity_m_s", "damper_N",
-                                                              "accumulator_N", "end_stop_N", "yield_N", "lumbar_N",
-                                                              "floor_accel_ms2", "coil_current_A")}
-    signals.update({"seat_accel_ms2": rows[:, accel].copy(),
-                    "pelvis_accel_ms2": rows[:, accel + occupant.pelvis].copy(),
-                    "chest_accel_ms2": rows[:, accel + occupant.chest].copy(),
-                    "head_accel_ms2": rows[:, accel + occupant.head].copy()})
+    columns = rows.T.copy()  # one copy, each signal a contiguous row of it (13 strided copies cost 3x as much)
+    t = columns[column["t_s"]] - impact_s
+    signals = {key: columns[column[key]] for key in ("stroke_m", "rel_velocity_m_s", "damper_N", "accumulator_N",
+                                                     "end_stop_N", "yield_N", "lumbar_N", "floor_accel_ms2",
+                                                     "coil_current_A")}
+    signals.update({"seat_accel_ms2": columns[accel], "pelvis_accel_ms2": columns[accel + occupant.pelvis],
+                    "chest_accel_ms2": columns[accel + occupant.chest],
+                    "head_accel_ms2": columns[accel + occupant.head]})
     return t, signals
 
 
@@ -483,28 +501,47 @@ def impact_tick(fw: FirmwareSetup, tick_s: float) -> int:
 def simulate_firmware(scenario: Scenario, controller: str, impl: str, settings: StepSettings,
                       current_A: float | None = None, overrides: dict[str, float] | None = None,
                       config: Path | None = None, inject=None, max_after_impact_s: float | None = None,
-                      vehicle: tuple[float, float | None] | None = None, hardware: HardwareFault | None = None):
+                      vehicle: tuple[float, float | None] | None = None, hardware: HardwareFault | None = None,
+                      fault: FaultDef | None = None):
     """One firmware-mode run: (setup, trace, record).
 
     impl: "python" or "c" (the controller in run_loop), or "native" (the whole loop in C: analysis/native_loop,
     equal to "c" tick for tick). inject: run_loop's inject(k, inputs) callable, or a native_loop.TickFaults (the
-    sensor faults every impl can run; "native" refuses a callable, which it cannot represent)."""
+    sensor faults every impl can run; "native" refuses a callable, which it cannot represent). fault: a hardware
+    fault as written (`mrseat sim --fault`, an envelope's [faults.NAME]), its window counted from this run's
+    impact tick; hardware: one already placed on the ticks (not both). The record gains "fault" (the fault as
+    written, None without one) and, with a hardware fault, "hardware" (its model's summary: ticks, reading
+    errors), as the campaign's records have them."""
     from ..control.impl import make_controller
     from .native_loop import NativeLoopError, TickFaults, run as run_native
 
+    if hardware is not None and fault is not None:
+        raise ValueError("give a hardware fault as written (fault) or placed on the ticks (hardware), not both")
     if impl == "native" and inject is not None and not isinstance(inject, TickFaults):
         raise NativeLoopError("a fault injected by a Python callable cannot be represented in the native loop; "
                               "give it as native_loop.TickFaults (stuck, NaN burst, lost or corrupt frames, "
                               "VEHICLE sink rate) or run --impl c")
-    if impl == "native" and hardware is not None:
-        raise NativeLoopError(f"a {hardware.kind} fault (analysis.hardware: the plant's coil, supply or sensors) "
+    if impl == "native" and (hardware is not None or fault is not None):
+        kind = hardware.kind if hardware is not None else fault.kind if fault is not None else ""
+        raise NativeLoopError(f"a {kind} fault (analysis.hardware: the plant's coil, supply or sensors) "
                               "is modelled in run_loop, not in the native loop; run --impl c")
     fw, params, lut = prepare(scenario, controller, settings, current_A, overrides, config, vehicle)
     tick_s = 1.0 / float(params.ctl_rate_hz)
+    if fault is not None:
+        hardware = fault.hardware(impact_tick(fw, tick_s), tick_s)
     if impl == "native":
         trace = run_native(fw, params, lut, settings, tick_s, max_after_impact_s, inject, config)
     else:
         ctl = make_controller(impl, params, lut, config)
         injector = inject.injector() if isinstance(inject, TickFaults) else inject
         trace = run_loop(fw, ctl, settings, tick_s, max_after_impact_s, injector, config, hardware)
-    return fw, trace, record(fw, trace, settings, impl)
+    rec = record(fw, trace, settings, impl)
+    if fault is not None:
+        rec["fault"] = dict(fault.describe(), table=fault.campaign_table())
+    elif hardware is not None:
+        rec["fault"] = {"kind": hardware.kind}
+    else:
+        rec["fault"] = None
+    if trace.hardware is not None:
+        rec["hardware"] = trace.hardware
+    return fw, trace, rec

@@ -14,16 +14,28 @@ changed: what the coil sees is the duty it is driven with, and the coil current 
 
 A fault acts on ticks [first_tick, end_tick). The bus voltage is sampled at the tick's start and held over the
 tick, as the duty is (zero-order hold at the control rate).
+
+A fault as a user writes it (FaultDef, read by fault_from_table: the ONE validator of these keys, used by the
+envelope's [faults.NAME] tables and `mrseat sim --fault`) has the keys and units of config/scenarios/faults.toml,
+its start counted from the impact; FaultDef.hardware turns it into the HardwareFault of a run once the run's
+impact tick is known.
 """
 from __future__ import annotations
 
 import math
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
 
+from ..config import Section
 from ..physics.scenarios import InputError
 
 HARDWARE_KINDS = ("coil-open", "coil-short", "supply-sag", "sensor-drift")
 DRIFT_SIGNALS = ("load_N", "stroke_m")
+FAULT_KEYS = ("kind", "start", "duration", "r_short", "to", "ramp", "signal", "offset", "reference", "scale")
+# the keys that belong to some kinds only (a key of another kind is refused, never ignored)
+KEY_KINDS = {"r_short": ("coil-short",), "to": ("supply-sag",), "ramp": ("supply-sag",),
+             "signal": ("sensor-drift",), "offset": ("sensor-drift",), "reference": ("sensor-drift",),
+             "scale": ("sensor-drift",)}
 
 
 def _clip_duty(duty: float) -> float:
@@ -119,3 +131,101 @@ class HardwareFault:
             out.update(signal=self.drift_signal, offset=self.drift_offset, scale=self.drift_scale,
                        sensor_error=dict(self.sensor_error_max))
         return out
+
+
+@dataclass(frozen=True)
+class FaultDef:
+    """A hardware fault as a user writes it, in SI: the keys of config/scenarios/faults.toml, start (and the
+    window) counted from the impact."""
+
+    name: str
+    kind: str
+    start_s: float = 0.0
+    duration_s: float = math.inf
+    r_short_ohm: float = 0.5
+    to: float = 1.0
+    ramp_s: float = 0.0
+    signal: str = "load_N"
+    offset: float = 0.0  # share of reference_N (load_N only)
+    reference_N: float = 1.0
+    scale: float = 0.0
+
+    def hardware(self, impact_tick: int, tick_s: float) -> HardwareFault:
+        """The plant-side model of this fault for a run whose impact is at control tick impact_tick: ticks
+        [impact + round(start / tick), + round(duration / tick)), as the campaign's window_of puts it."""
+        first = impact_tick + int(round(self.start_s / tick_s))
+        end = math.inf if math.isinf(self.duration_s) else first + int(round(self.duration_s / tick_s))
+        return HardwareFault(self.kind, max(first, 0), end, tick_s, short_ohm=self.r_short_ohm, sag_to=self.to,
+                             sag_ramp_s=self.ramp_s, drift_signal=self.signal,
+                             drift_offset=self.offset * self.reference_N, drift_scale=self.scale)
+
+    def describe(self) -> dict[str, object]:
+        out: dict[str, object] = {"kind": self.kind, "start_s": self.start_s,
+                                  "duration_s": None if math.isinf(self.duration_s) else self.duration_s}
+        if self.kind == "coil-short":
+            out["r_short_ohm"] = self.r_short_ohm
+        if self.kind == "supply-sag":
+            out.update(to=self.to, ramp_s=self.ramp_s)
+        if self.kind == "sensor-drift":
+            out.update(signal=self.signal, offset=self.offset, reference_N=self.reference_N, scale=self.scale)
+        return out
+
+    def campaign_table(self) -> str:
+        """The fault as an inline table of config/scenarios/faults.toml, which `mrseat sim --fault` reads back
+        (in seconds, ohms and newtons with repr floats, so what is read back is the same floats)."""
+        parts = [f'kind = "{self.kind}"', f'start = "{self.start_s!r} s"']
+        if not math.isinf(self.duration_s):
+            parts.append(f'duration = "{self.duration_s!r} s"')
+        if self.kind == "coil-short":
+            parts.append(f'r_short = "{self.r_short_ohm!r} ohm"')
+        if self.kind == "supply-sag":
+            parts += [f"to = {self.to!r}", f'ramp = "{self.ramp_s!r} s"']
+        if self.kind == "sensor-drift":
+            parts.append(f'signal = "{self.signal}"')
+            if self.offset:
+                parts += [f"offset = {self.offset!r}", f'reference = "{self.reference_N!r} N"']
+            if self.scale or not self.offset:  # a drift of neither (both axes drew 0) still reads back
+                parts.append(f"scale = {self.scale!r}")
+        return "{ " + ", ".join(parts) + " }"
+
+
+def fault_from_table(table: Section, name: str, supplied: Collection[str] = (),
+                     hints: Mapping[str, str] | None = None) -> FaultDef:
+    """A fault table checked (kind, the keys of its kind only, the ranges of faults.toml) as a FaultDef.
+
+    supplied: the keys given elsewhere (an envelope's fault axes: `to` by sag_to, `offset` by drift_offset,
+    `scale` by drift_scale), so a table may leave them out; hints: per key, how else it may be given (said in
+    the error when it is missing)."""
+    hints = hints or {}
+    table.check_keys(FAULT_KEYS)
+    kind = table.raw("kind")
+    if kind not in HARDWARE_KINDS:
+        raise table.error("kind", f"{kind!r} is not a hardware fault; one of {list(HARDWARE_KINDS)} (the bus, "
+                          "sensor and controller faults run on the SIL bench: mrseat campaign, hil/)")
+    for key, kinds in KEY_KINDS.items():
+        if table.has(key) and kind not in kinds:
+            raise table.error(key, f"belongs to a {' or '.join(kinds)} fault, not {kind}")
+    fault = FaultDef(
+        name, kind,
+        start_s=table.quantity("start", "time", -10.0, 10.0, default=0.0),
+        duration_s=table.quantity("duration", "time", 0.0, 10.0, lo_open=True) if table.has("duration") else math.inf,
+        r_short_ohm=table.quantity("r_short", "resistance", 0.0, 1e3, lo_open=True, default=0.5),
+        to=table.number("to", 0.0, 1.0, default=1.0),
+        ramp_s=table.quantity("ramp", "time", 0.0, 10.0, default=0.0),
+        signal=table.string("signal", DRIFT_SIGNALS, default="load_N"),
+        offset=table.number("offset", -1.0, 1.0, default=0.0),
+        reference_N=table.quantity("reference", "force", 0.0, 1e6, lo_open=True, default=1.0),
+        scale=table.number("scale", -0.5, 0.5, default=0.0))
+    if kind == "supply-sag" and not table.has("to") and "to" not in supplied:
+        raise table.error("to", "missing: supply-sag needs the share of the nominal bus voltage it falls to, "
+                          f"[0, 1]{hints.get('to', '')}")
+    if kind == "sensor-drift":
+        offset_given = table.has("offset") or (fault.signal == "load_N" and "offset" in supplied)
+        if offset_given and (fault.signal != "load_N" or not table.has("reference")):
+            raise table.error("reference" if fault.signal == "load_N" else "offset",
+                              "a zero offset is a load-cell drift: signal = \"load_N\" with the reference load it "
+                              "is a share of (e.g. reference = \"60 kN\")")
+        if not (table.has("offset") or table.has("scale")) and not {"offset", "scale"} & set(supplied):
+            raise table.error("scale", "missing: sensor-drift needs a scale error, [-0.5, 0.5], or for load_N "
+                              f"an offset, [-1, 1] of its reference{hints.get('scale', '')}")
+    return fault

@@ -29,6 +29,9 @@
 int32_t mrs_plant_outputs(const void *p, double t, const double *y, double *row);
 int32_t mrs_plant_tick(const void *p, double *t, double *y, int32_t substeps, double dt, double duty,
                        int32_t record_every, double *records, int32_t max_records, int32_t *n_records, double *end_row);
+int32_t mrs_plant_substeps(const void *p, const double *y, double duty, double tick_s, double record_interval_s,
+                           double max_substep_s, int32_t *substeps, double *dt, int32_t *record_every,
+                           double *yield_bound_N);
 
 #define FIL_OK 0
 #define FIL_BEYOND_TABLE 1 /* plant.c: a piston speed past the viscous table */
@@ -77,9 +80,8 @@ typedef struct {
 typedef struct {
     /* the plant: before the impact and from it (the same pointer when the system does not change) */
     const void *plant[2];
-    int32_t substeps[2];
-    double dt_s[2];
-    int32_t record_every[2];
+    double max_substep_s[2]; /* the configured substep (ActuatedPlant.max_substep_s): each tick caps it */
+    double record_interval_s;
     int32_t n_bodies;
     int32_t n_state; /* the seat system's state, without the two coil states */
     double true_gravity_ms2;
@@ -271,9 +273,12 @@ static int valid_setup(const mrs_fil_setup_t *s)
         return 0;
     }
     for (int32_t p = 0; p < 2; p++) {
-        if (s->substeps[p] < 1 || s->record_every[p] < 1 || !(s->dt_s[p] > 0.0)) {
+        if (!(s->max_substep_s[p] > 0.0)) {
             return 0;
         }
+    }
+    if (!(s->record_interval_s > 0.0)) {
+        return 0;
     }
     for (int32_t i = 0; i < FIL_SIGNALS; i++) {
         if (!valid_signal(&s->sensor[i]) || s->sensor[i].no_na) {
@@ -409,17 +414,23 @@ int32_t mrs_fil_run(const mrs_fil_setup_t *s, const mrs_params_t *params, uint32
         out[ROW_V0_SOURCE] = (double)status_v0_source;
         out[ROW_MASS_EST] = value_of(&s->mass_est, status_mass_raw);
         out[ROW_FIELD] = y[n + 1];
-        /* one tick of the plant with the duty held (ActuatedPlant.tick: NaN coasts, clipped to [-1, 1]) */
+        /* one tick of the plant with the duty held (ActuatedPlant.tick: NaN coasts, clipped to [-1, 1]), its
+         * substep chosen for this tick as ActuatedPlant.tick chooses it (mrs_plant_control_tick's two calls) */
         const double held_duty = (duty == duty) ? (duty < -1.0 ? -1.0 : (duty > 1.0 ? 1.0 : duty)) : 0.0;
-        const int32_t substeps = s->substeps[phase];
-        const int32_t every = s->record_every[phase];
+        int32_t substeps = 0, every = 0;
+        double dt = 0.0;
+        status = mrs_plant_substeps(s->plant[phase], y, held_duty, s->tick_s, s->record_interval_s,
+                                    s->max_substep_s[phase], &substeps, &dt, &every, NULL);
+        if (status != FIL_OK) {
+            break;
+        }
         const int32_t need = (substeps + every - 1) / every;
         if (result->n_records + need > max_records) {
             status = FIL_FULL;
             break;
         }
         int32_t written_rows = 0;
-        status = mrs_plant_tick(s->plant[phase], &t, y, substeps, s->dt_s[phase], held_duty, every,
+        status = mrs_plant_tick(s->plant[phase], &t, y, substeps, dt, held_duty, every,
                                 records + (size_t)result->n_records * (size_t)width, need, &written_rows, row);
         result->n_records += written_rows;
         k++;

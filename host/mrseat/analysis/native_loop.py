@@ -23,6 +23,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+import threading
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -30,7 +31,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from ..canmsg import SENSOR_SIGNALS, SignalCodec, message_set
-from ..config import REPO_ROOT
+from ..config import REPO_ROOT, config_dir
 from ..control import core
 from ..control.cimpl import FIRMWARE_DIR, configured, load_library
 from ..physics import native
@@ -138,7 +139,7 @@ class CSetup(ctypes.Structure):
     """mrs_fil_setup_t"""
 
     _fields_ = [
-        ("plant", _VP * 2), ("substeps", _I * 2), ("dt_s", _D * 2), ("record_every", _I * 2),
+        ("plant", _VP * 2), ("max_substep_s", _D * 2), ("record_interval_s", _D),
         ("n_bodies", _I), ("n_state", _I), ("true_gravity_ms2", _D), ("tick_s", _D),
         ("impact_tick", _I), ("impact_changes", _I), ("set_body_velocity", _I), ("body_velocity_m_s", _D),
         ("set_floor_velocity", _I), ("floor_velocity_m_s", _D),
@@ -320,6 +321,60 @@ def _representable(codec: SignalCodec, value: float, what: str) -> int:
     return raw
 
 
+# What a run reads of the configuration, made once per content (a run is a few ms: parsing firmware_mode.toml and
+# converting ten CAN signals cost ~0.2 ms of it): the sensor model by the bytes of its file (an edited file is read
+# again, as config.load_named's cache does), the signals' C form by the message set (message_set: one per path).
+_SENSOR_MODELS: dict[tuple[Path | None, str, bytes], Any] = {}
+_SIGNALS: dict[int, tuple[Any, dict[tuple[str, str], bytes]]] = {}
+_CACHE_LOCK = threading.Lock()  # a worker's threads may run drops at once
+
+
+def _sensor_model(config: Path | None):
+    path = (config or config_dir()) / "controller" / "firmware_mode.toml"
+    try:
+        key = (config, str(path), path.read_bytes())
+    except OSError:
+        return load_sensor_model(config)  # its error names the file
+    model = _SENSOR_MODELS.get(key)
+    if model is None:
+        model = load_sensor_model(config)
+        with _CACHE_LOCK:
+            if len(_SENSOR_MODELS) >= 8:
+                _SENSOR_MODELS.pop(next(iter(_SENSOR_MODELS)))
+            _SENSOR_MODELS[key] = model
+    return model
+
+
+def _signal_of(messages, message: str, name: str) -> CSignal:
+    """_signal of messages' signal message.name, converted once per message set."""
+    entry = _SIGNALS.get(id(messages))
+    if entry is None or entry[0] is not messages:
+        entry = (messages, {})
+        _SIGNALS[id(messages)] = entry
+    raw = entry[1].get((message, name))
+    if raw is None:
+        raw = entry[1][(message, name)] = bytes(_signal(messages.signal(message, name)))
+    return CSignal.from_buffer_copy(raw)
+
+
+_NOISE: dict[tuple[int, int], np.ndarray] = {}
+
+
+def _noise(sensors, n_rows: int) -> np.ndarray:
+    """The first n_rows x 4 standard normals of the sensor model's seeded Generator, drawn once per (seed, rows)
+    (every drop with the same seed draws the same numbers: ~0.1 ms of numpy a run), read-only."""
+    key = (int(sensors.seed), n_rows)
+    noise = _NOISE.get(key)
+    if noise is None:
+        noise = np.ascontiguousarray(sensors.generator().standard_normal((n_rows, 4)))
+        noise.setflags(write=False)
+        with _CACHE_LOCK:
+            if len(_NOISE) >= 4:
+                _NOISE.pop(next(iter(_NOISE)))
+            _NOISE[key] = noise
+    return noise
+
+
 def max_ticks(impact_tick: int, tick_s: float, max_after_s: float) -> int:
     """Ticks enough for run_loop's stop rule (after >= max_after) to end any run."""
     return impact_tick + int(math.ceil(max_after_s / tick_s)) + 2
@@ -358,16 +413,17 @@ def run(fw, params, lut, settings: StepSettings, tick_s: float, max_after_impact
     try:
         plant = ActuatedPlant(phase.systems[0], phase.y0.copy(), tick_s, settings, phase.true_gravity, armed)
         switch, body_v, floor_v = impact_change(fw, phase)
-        first = (plant.packed, plant.substeps, plant.dt, plant.record_every)
+        first = (plant.packed, plant.max_substep_s)
         if switch:
             plant.use(phase.systems[1])
-        second = (plant.packed, plant.substeps, plant.dt, plant.record_every)
+        second = (plant.packed, plant.max_substep_s)
     except native.Unsupported as exc:
         raise NativeLoopError(str(exc)) from None
     setup = CSetup()
-    for i, (packed, substeps, dt, every) in enumerate((first, second)):
+    for i, (packed, max_substep_s) in enumerate((first, second)):
         setup.plant[i] = ctypes.addressof(packed.struct)
-        setup.substeps[i], setup.dt_s[i], setup.record_every[i] = substeps, dt, every
+        setup.max_substep_s[i] = max_substep_s
+    setup.record_interval_s = plant.record_interval_s
     nb = plant.nb
     setup.n_bodies, setup.n_state = nb, plant.n
     setup.true_gravity_ms2, setup.tick_s = phase.true_gravity, tick_s
@@ -392,16 +448,17 @@ def run(fw, params, lut, settings: StepSettings, tick_s: float, max_after_impact
         setup.vehicle_mass_raw = vehicle["occupant_mass_kg"].raw_of(fw.vehicle_mass_kg or 0.0)
         setup.vehicle_flags = core.VEH_SINK_VALID | (core.VEH_MASS_VALID if fw.vehicle_mass_kg is not None else 0)
     for i, key in enumerate(SENSOR_KEYS):
-        setup.sensor[i] = _signal(messages.signal(*SENSOR_SIGNALS[key]))
-    command, status = messages["COMMAND"].signals, messages["STATUS"].signals
-    setup.duty, setup.current_cmd = _signal(command["duty"]), _signal(command["current_cmd_A"])
-    setup.yield_cmd = _signal(command["yield_cmd_N"])
-    setup.v0_est, setup.mass_est = _signal(status["v0_est_m_s"]), _signal(status["mass_est_kg"])
-    sensors = load_sensor_model(config)
+        setup.sensor[i] = _signal_of(messages, *SENSOR_SIGNALS[key])
+    setup.duty, setup.current_cmd = _signal_of(messages, "COMMAND", "duty"), _signal_of(messages, "COMMAND",
+                                                                                          "current_cmd_A")
+    setup.yield_cmd = _signal_of(messages, "COMMAND", "yield_cmd_N")
+    setup.v0_est, setup.mass_est = _signal_of(messages, "STATUS", "v0_est_m_s"), _signal_of(messages, "STATUS",
+                                                                                            "mass_est_kg")
+    sensors = _sensor_model(config)
     scales = (sensors.load_noise_N, sensors.stroke_noise_m, sensors.accel_noise_ms2, sensors.current_noise_A)
     for i, scale in enumerate(scales):
         setup.noise_scale[i] = scale
-    setup.bus_voltage = _signal(messages.signal("SENSORS_AUX", "bus_voltage_V"))
+    setup.bus_voltage = _signal_of(messages, "SENSORS_AUX", "bus_voltage_V")
     per_tick_V: np.ndarray | None = None
     if bus_voltage_V is None:
         setup.bus_voltage_V = float(phase.systems[0].device.coil.bus_voltage_V)
@@ -412,8 +469,7 @@ def run(fw, params, lut, settings: StepSettings, tick_s: float, max_after_impact
         if per_tick_V.size < n_max:
             raise NativeLoopError(f"bus_voltage_V has {per_tick_V.size} ticks, the run may take {n_max}")
     # the noise of every tick the run may take, as SensorReader draws it (one Generator, rows of 4, whole blocks)
-    blocks = -(-n_max // SensorReader.BLOCK)
-    noise = np.ascontiguousarray(sensors.generator().standard_normal((blocks * SensorReader.BLOCK, 4)))
+    noise = _noise(sensors, -(-n_max // SensorReader.BLOCK) * SensorReader.BLOCK)
     ticks = CTicks(noise.ctypes.data)
     keep: list[np.ndarray] = [noise]
     if per_tick_V is not None:
@@ -431,8 +487,7 @@ def run(fw, params, lut, settings: StepSettings, tick_s: float, max_after_impact
     c_params, c_lut, lut_ptr, crc = configured(lib, {k.upper(): v for k, v in params.as_dict().items()}, lut, None)
     y = np.ascontiguousarray(plant.state.ravel().copy())
     width = native.record_width(nb)
-    per_tick = max(-(-s[1] // s[3]) for s in (first, second))
-    max_records = n_max * per_tick
+    max_records = n_max * native.records_per_tick(tick_s, plant.record_interval_s)
     records = np.empty((max_records, width))
     rows = np.empty((n_max, len(TICK_COLUMNS)))
     result = CResult()
@@ -446,8 +501,8 @@ def run(fw, params, lut, settings: StepSettings, tick_s: float, max_after_impact
         raise native.NativeError(f"native_loop.c refused its arguments or ran out of room (status {code})")
     n_ticks = result.n_ticks
     t, signals = plant_signals(fw, records[:result.n_records], phase.impact_s)
-    tick_rows = rows[:n_ticks]
-    tick_values = {key: (tick_rows[:, i].astype(np.int64) if key in INTEGER_COLUMNS else tick_rows[:, i].copy())
+    tick_rows = rows[:n_ticks].T.copy()  # one copy, each column a contiguous row of it
+    tick_values = {key: (tick_rows[i].astype(np.int64) if key in INTEGER_COLUMNS else tick_rows[i])
                    for i, key in enumerate(TICK_COLUMNS)}
     tick_t = np.arange(n_ticks) * tick_s - phase.impact_s
     return FirmwareTrace(t, signals, tick_t, tick_values, impact_tick)

@@ -3,9 +3,12 @@ sampled controller in the loop), with every SPEC §5 metric."""
 from __future__ import annotations
 
 import argparse
+import tomllib
 
 from ..analysis.controllers import CONTROLLERS
 from ..analysis.firmware import SCHEMES
+from ..analysis.hardware import FAULT_KEYS, HARDWARE_KINDS, FaultDef, fault_from_table
+from ..config import ConfigError, Section
 from ..control.core import fault_names
 from ..control.impl import IMPLS
 from ..physics.absorber import ABSORBER_MODELS
@@ -49,6 +52,12 @@ def register(verbs) -> None:
     p.add_argument("--impl", choices=IMPLS, help="firmware mode: the controller implementation (default c)")
     p.add_argument("--set", action="append", default=[], metavar="NAME=VALUE",
                    help="firmware mode: override a firmware parameter of config/params.toml")
+    p.add_argument("--fault", metavar="TABLE",
+                   help="firmware mode, --impl c or python: inject one hardware fault of the plant, an inline TOML "
+                        "table with the keys and units of config/scenarios/faults.toml and of an envelope's "
+                        "[faults.NAME], start counted from the impact, e.g. "
+                        "--fault 'kind = \"coil-open\", start = \"10 ms\"' (braces optional); kind: "
+                        f"{', '.join(HARDWARE_KINDS)} (docs/FAULTS.md)")
     p.add_argument("--json", action="store_true", help="print the result record as JSON")
     p.add_argument("--plot", metavar="FILE", help=f"write a plot of the run ({', '.join(PLOT_SUFFIXES)})")
     p.add_argument("--csv", metavar="FILE", help="write the trace as CSV")
@@ -69,6 +78,28 @@ def parameter_overrides(items: list[str]) -> dict[str, float]:
     return values
 
 
+FAULT_EXAMPLE = "e.g. --fault 'kind = \"supply-sag\", to = 0.4, ramp = \"5 ms\", start = \"5 ms\"'"
+
+
+def fault_option(text: str) -> FaultDef:
+    """--fault TABLE as a FaultDef: the inline table parsed by tomllib, then checked by the validator of the
+    envelope's [faults.NAME] tables (analysis.hardware.fault_from_table: same keys, units and ranges)."""
+    body = text.strip()
+    if not body.startswith("{"):
+        body = "{ " + body + " }"
+    try:
+        data = tomllib.loads("fault = " + body)["fault"]
+    except tomllib.TOMLDecodeError as exc:
+        raise UsageError(f"--fault {text!r}: not an inline TOML table on one line ({exc}); keys "
+                         f"{list(FAULT_KEYS)}, {FAULT_EXAMPLE}") from None
+    if not isinstance(data, dict):
+        raise UsageError(f"--fault {text!r}: expected an inline table of keys {list(FAULT_KEYS)}, {FAULT_EXAMPLE}")
+    try:
+        return fault_from_table(Section(data, "--fault"), "--fault")
+    except ConfigError as exc:
+        raise UsageError(f"--fault: key {exc.key!r}: {exc.reason}") from None
+
+
 def cmd_sim(args: argparse.Namespace) -> int:
     from ..analysis.controllers import plan
     from ..analysis.run import result_record, simulate
@@ -76,6 +107,14 @@ def cmd_sim(args: argparse.Namespace) -> int:
     from ..physics.scenarios import build
     from ..results import plot_run, write_csv
 
+    fault = None
+    if args.fault is not None:  # checked before anything runs
+        if args.mode != "firmware":
+            raise UsageError("--fault applies to --mode firmware only (a fault of the plant under the firmware)")
+        if args.impl == "native":
+            raise UsageError("--impl native cannot run --fault: the hardware faults (coil, supply, sensors) are "
+                             "modelled in run_loop, not in the native loop; use --impl c (the default) or python")
+        fault = fault_option(args.fault)
     plot_path = output_file("--plot", args.plot, PLOT_SUFFIXES)
     csv_path = output_file("--csv", args.csv)
     overrides = {"v0": args.v0, "stroke": args.stroke, "seat_mass": args.seat_mass,
@@ -88,7 +127,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
         from ..analysis.firmware import simulate_firmware
 
         _, trace, record = simulate_firmware(scenario, args.controller, args.impl or "c", settings, args.current,
-                                             parameter_overrides(args.set), args.config)
+                                             parameter_overrides(args.set), args.config, fault=fault)
         t_s, signals = trace.t_s, trace.signals
     else:
         if args.impl is not None or args.set:
@@ -140,6 +179,10 @@ def summary(record: dict) -> str:
     ]
     if record.get("yield_force_N") is not None:
         lines.append(f"TTC yield force {record['yield_force_N'] / 1e3:.3f} kN")
+    if record.get("fault") and "start_s" in record["fault"]:
+        injected = record["fault"]
+        lines.append(f"injected fault: {injected['kind']} from {injected['start_s'] * 1e3:.1f} ms after the impact"
+                     + ("" if injected.get("duration_s") is None else f" for {injected['duration_s'] * 1e3:.1f} ms"))
     if record.get("mode") == "firmware":
         faults = fault_names(int(record.get("fault_codes", 0)))
         lines.append(f"firmware ({record.get('impl')}): final mode {record.get('final_mode')}, faults "

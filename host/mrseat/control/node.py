@@ -3,7 +3,8 @@
 It takes frames (SYNC, SENSORS, SENSORS_AUX, VEHICLE), checks length, CRC and rolling counter, decodes
 them as the generated C codec does (float32; "not available" raw codes -> NaN) into the core's inputs,
 and on each step runs the core and writes STATUS (when due: first step, any change, or every 10 ms) and
-then COMMAND, the last frame of a step. Same behaviour, bit for bit, as the C (tests/hil).
+then COMMAND, the last frame of a step. Same behaviour, bit for bit, as the C (tests/hil). restart() is
+mrs_node_restart: the re-init a port makes for a new parameter set or a reload, keeping the driver's latch.
 """
 from __future__ import annotations
 
@@ -21,12 +22,21 @@ STATUS_FIELDS = ("mode", "scheme", "v0_source", "faults", "v0_est_m_s", "mass_es
 RX_IDS = (SYNC, SENSORS, SENSORS_AUX, VEHICLE)
 STATS = ("rx_frames", "rx_crc_errors", "rx_bad_length", "rx_ignored", "rx_lost", "steps", "tx_command", "tx_status",
          "sensors_missed", "aux_missed")
+# MRS_NODE_DRIVER_LATCH: the faults of the hardware (the coil, the H-bridge), not of the parameter set, which a
+# re-init must not clear (a new set does not mend a shorted coil; a driver keeps its latch until power-cycle)
+DRIVER_LATCH = core.FAULT_COIL_OPEN | core.FAULT_OVERCURRENT
 
 
 class Node:
     """receive(frame_id, data) -> True when a step is due (a valid SYNC); step() -> [(frame_id, data)]."""
 
     def __init__(self, params: Params, lut: Lut, config: Path | None = None, crc: int | None = None):
+        self.config = config
+        self._init(params, lut, crc)
+
+    def _init(self, params: Params, lut: Lut, crc: int | None) -> None:
+        """mrs_node_init: the core from the set and table, a fresh node (inputs, counters, STATUS schedule)."""
+        config = self.config
         metadata = load_metadata(config)
         self.core = core.init(params, params_crc(params, metadata) if crc is None else crc, lut, metadata)
         self.messages = canmsg.message_set(config)
@@ -110,6 +120,15 @@ class Node:
     def flag_faults(self, bits: int) -> None:
         """mrs_flag_faults(&node.core, bits): the port's STORE / RESET bits after init."""
         core.flag_faults(self.core, bits)
+
+    def restart(self, params: Params, lut: Lut, crc: int | None = None, bits: int = 0) -> None:
+        """mrs_node_restart: mrs_node_init again with this set and table (crc: the one it is stored with; None:
+        its params_crc), keeping the DRIVER_LATCH bits of the node's faults, then mrs_flag_faults of those and
+        bits (the port's STORE / RESET) on top. A new node (Node(...)) is the power-cycle that clears them."""
+        latched = int(self.core.faults) & DRIVER_LATCH
+        self._init(params, lut, crc)
+        if latched | int(bits):
+            self.flag_faults(latched | int(bits))
 
     def stats(self) -> dict[str, int]:
         return dict(self.counts)

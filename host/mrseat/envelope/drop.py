@@ -4,15 +4,16 @@ Every drop runs on a private copy of the caller's config tree (a snapshot shippe
 worker needs no shared disk), with the drop's own files written into it: the sensor noise and seed
 (controller/firmware_mode.toml [sensors]), the occupant scaled to the drop's body mass
 (occupants/envelope-drop.toml, scale_from), the plant's coil (absorbers/<device>.toml [coil]). The same tree,
-kept for the worst drops, replays a drop exactly with `mrseat sim --config TREE ...`. Sensor bias, the
-vehicle's reporting errors and an injected hardware fault (envelope/faults.py) have no sim flag: such drops are
-marked replay_exact = false.
+kept for the worst drops, replays a drop exactly with `mrseat sim --config TREE ...`, an injected hardware fault
+(envelope/faults.py) with `--fault '{ ... }'` (the drop's fault as written, its axes applied). Sensor bias and
+the vehicle's reporting errors have no sim flag: such drops are marked replay_exact = false.
 """
 from __future__ import annotations
 
 import atexit
 import hashlib
 import math
+import shlex
 import shutil
 import tempfile
 import threading
@@ -22,7 +23,7 @@ from typing import Any
 
 from ..config import config_dir
 from ..tomledit import set_keys
-from .faults import AXIS_FIELDS as FAULT_AXES, FaultDef
+from .faults import FaultDef
 
 OCCUPANT_FILE = "envelope-drop"
 SCENARIO_FLAGS = ("v0", "drop_height", "pulse_g", "pulse_dv", "payload_mass", "seat_mass", "stroke")
@@ -207,37 +208,20 @@ def _vehicle(spec: DropSpec, scenario) -> tuple[float, float] | None:
 
 
 def simulate(spec: DropSpec, config: Path) -> dict[str, Any]:
-    """The firmware-mode record of one drop on the config tree `config` (already written)."""
+    """The firmware-mode record of one drop on the config tree `config` (already written): simulate_firmware,
+    the run `mrseat sim --mode firmware` makes, its hardware fault included (placed from the impact tick)."""
     from ..analysis.firmware import simulate_firmware
     from ..physics.integrate import load_step_settings
     from ..physics.scenarios import build
 
+    if spec.fault is not None and spec.impl not in ("c", "python"):  # drop_specs refuses this before any drop
+        raise ValueError(f"impl {spec.impl!r} cannot run a hardware fault (run_loop only: c or python)")
     scenario = build(spec.scenario, scenario_overrides(spec), config)
     settings = load_step_settings(config)
-    if spec.fault is not None:
-        return _simulate_with_fault(spec, scenario, settings, config, spec.fault)
     _, _, record = simulate_firmware(scenario, spec.controller, spec.impl, settings, spec.current_A,
                                      firmware_overrides(spec), config, inject=_bias_injector(spec, config),
-                                     vehicle=_vehicle(spec, scenario))
+                                     vehicle=_vehicle(spec, scenario), fault=spec.fault)
     return record
-
-
-def _simulate_with_fault(spec: DropSpec, scenario, settings, config: Path, fault: FaultDef | None):
-    """simulate_firmware's run_loop path (impl c or python) with the drop's hardware fault: its first tick counts
-    from the impact tick, known once the run is set up (as the campaign builds it: prepare, run_loop, record).
-    With fault None it is simulate_firmware's run (tests/envelope/test_faults.py holds them equal)."""
-    from ..analysis.firmware import impact_tick, prepare, record, run_loop
-    from ..control.impl import make_controller
-
-    if spec.impl not in ("c", "python"):  # drop_specs refuses this before any drop runs
-        raise ValueError(f"impl {spec.impl!r} cannot run a hardware fault (run_loop only: c or python)")
-    fw, params, lut = prepare(scenario, spec.controller, settings, spec.current_A, firmware_overrides(spec), config,
-                              _vehicle(spec, scenario))
-    tick_s = 1.0 / float(params.ctl_rate_hz)
-    hardware = fault.hardware(impact_tick(fw, tick_s), tick_s) if fault is not None else None
-    controller = make_controller(spec.impl, params, lut, config)
-    trace = run_loop(fw, controller, settings, tick_s, None, _bias_injector(spec, config), config, hardware)
-    return record(fw, trace, settings, spec.impl)
 
 
 def row(spec: DropSpec, record: dict[str, Any]) -> dict[str, Any]:
@@ -272,7 +256,8 @@ def run_chunk(specs: list[DropSpec], snap: Snapshot) -> list[dict[str, Any]]:
 
 
 def replay_command(spec: DropSpec, tree: str | None) -> tuple[str, bool, list[str]]:
-    """(one-line `mrseat sim` command replaying the drop, exact?, the inputs sim cannot express)."""
+    """(one-line `mrseat sim` command replaying the drop, shell-quoted; exact?; the inputs sim cannot express).
+    A hardware fault is carried by --fault as the drop's own values (its fault axes applied)."""
     from .spec import BIAS_KEYS
 
     parts = ["mrseat", "sim", "--scenario", spec.scenario, "--mode", "firmware", "--impl", spec.impl,
@@ -283,11 +268,11 @@ def replay_command(spec: DropSpec, tree: str | None) -> tuple[str, bool, list[st
         parts += ["--current", repr(float(spec.current_A))]
     for name, value in sorted(firmware_overrides(spec).items()):
         parts += ["--set", f"{name}={float(value)!r}"]
+    if spec.fault is not None:
+        parts += ["--fault", spec.fault.campaign_table()]
     if tree is not None:
         parts += ["--config", tree]
     parts.append("--json")
     missing = sorted(k for k, v in spec.inputs.items()
                      if (k in BIAS_KEYS or k.startswith("vehicle_")) and float(v) != 0.0)
-    if spec.fault is not None:  # mrseat sim has no fault flag: the fault and the fault axes that shaped it
-        missing += ["fault"] + sorted(k for k in spec.inputs if k in FAULT_AXES and spec.fault.applies(k))
-    return " ".join(parts), not missing, missing
+    return shlex.join(parts), not missing, missing

@@ -114,7 +114,7 @@ def write_report(out_dir: Path, summary: dict[str, Any], specs: list[DropSpec],
                   + ("" if w["replay_exact"] else f" (replay omits {', '.join(w['replay_missing'])})"),
                   f"  `{w['replay']}`"]
         if "fault" in w:
-            lines.append(f"  fault {w['fault']['name']} (the campaign's keys): `{w['fault']['campaign_table']}`")
+            lines.append(f"  fault {w['fault']['name']} (the replay's --fault; the campaign's keys): `{w['fault']['campaign_table']}`")
     if summary["failures"]:
         lines += ["", "## Failed drops", ""] + [f"- drop {f['index']}: {f['error']}" for f in summary["failures"]]
     lines += ["", "## Definitions", "", "```", summary["definitions"], "```", ""]

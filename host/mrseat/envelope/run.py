@@ -25,7 +25,7 @@ from typing import Any, Callable
 from ..batch import chunks as cut, default_chunk, executor
 from ..physics.scenarios import InputError
 from .drop import METRICS, REGIONS, DropSpec, Snapshot, replay_command, run_chunk, snapshot, write_tree
-from .faults import NONE as NO_FAULT, FaultDef
+from .faults import NONE as NO_FAULT, FaultDef, for_drop
 from .spec import Envelope, describe, drop_inputs, noise_seed
 
 IMPLS = ("c", "python", "native")
@@ -71,7 +71,7 @@ def drop_specs(env: Envelope, impl: str, config: Path | None = None) -> list[Dro
 def _drop_fault(env: Envelope, inputs: dict[str, Any]) -> FaultDef | None:
     """The drop's hardware fault: its [faults.NAME] with the drop's fault axes applied (None: "none")."""
     name = inputs.get("fault", NO_FAULT)
-    return None if name == NO_FAULT else env.faults[name].for_drop(inputs)
+    return None if name == NO_FAULT else for_drop(env.faults[name], inputs)
 
 
 def canonical(value: Any) -> Any:

@@ -45,7 +45,7 @@ from ..config import ConfigError, Section, load
 from ..paramschema import load_params
 from ..physics.occupant import occupant_names
 from ..physics.scenarios import ACCEPTS, LIMITS, SCENARIOS
-from .faults import AXIS_FIELDS as FAULT_AXIS_FIELDS, NONE as NO_FAULT, FaultDef, load_fault
+from .faults import AXIS_FIELDS as FAULT_AXIS_FIELDS, NONE as NO_FAULT, FaultDef, applies as fault_applies, load_fault
 
 SAMPLINGS = ("grid", "monte-carlo", "latin-hypercube", "sobol")
 DISTS = ("fixed", "grid", "uniform", "normal", "list")
@@ -369,7 +369,7 @@ def _check_faults(top: Section, vary: Section, axes: list[Axis], faults: dict[st
     for axis in axes:
         if axis.name not in FAULT_AXIS_FIELDS:
             continue
-        acted = [f for n, f in faults.items() if n in used and f.applies(axis.name)]
+        acted = [f for n, f in faults.items() if n in used and fault_applies(f, axis.name)]
         if not acted:
             kinds = FAULT_AXIS_FIELDS[axis.name][1]
             which = "any fault" if kinds is None else f"{' or '.join(kinds)} faults" + (

@@ -5,6 +5,10 @@ read (noise, the CAN signals' resolution) is mrseat.analysis.sensors: the physic
 Within a tick the duty is held (zero-order hold) and the seat, the coil current and the field are
 integrated together with the same fixed-step RK4 as the analysis mode, in the compiled plant (physics/native,
 a term-by-term mirror of plant.py's kernel: numpy's per-call cost would be ~100 us a derivative at B = 1).
+The substep is chosen per tick, in C (plant.c mrs_plant_substeps, the one rule every --impl uses): the configured
+one, capped by the RK4 stability bound of substep_for with the yield force bounded over this tick (the duty held,
+the coil and the field first order) instead of the device's largest; a tick is a whole number of substeps, and
+when it is a whole number of record intervals, so is each record interval (records on the record grid).
 """
 from __future__ import annotations
 
@@ -39,10 +43,28 @@ class ActuatedPlant:
         self.packed = native.pack(system)
         self._end_row: np.ndarray | None = None
         self.n = system.n_state
-        # an integer number of substeps per tick, no longer than the stable substep
-        self.substeps = int(np.ceil(self.tick_s / substep_for(system, self.settings) - 1e-9))
-        self.dt = self.tick_s / self.substeps
-        self.record_every = max(1, int(round(self.record_interval_s / self.dt)))
+        # the occupant's accuracy step (config/plant.toml); each tick caps it for stability (max_substep_s)
+        self.max_substep_s = self.settings.substep_rigid_s if system.occupant.rigid else self.settings.substep_s
+
+    @property
+    def substeps(self) -> int:
+        """Substeps of the last tick; before the first, the most a tick of this system takes (the rule with the
+        device's largest yield, substep_for: what every tick took before the per-tick bound)."""
+        return self.packed.substeps.value or self._fixed()[0]
+
+    @property
+    def dt(self) -> float:
+        """The last tick's substep; before the first, the shortest (see substeps)."""
+        return self.packed.dt.value or self._fixed()[1]
+
+    @property
+    def record_every(self) -> int:
+        """Substeps between record rows in the last tick (before the first: see substeps)."""
+        return max(1, int(round(self.record_interval_s / self.dt)))
+
+    def _fixed(self) -> tuple[int, float]:
+        substeps = int(np.ceil(self.tick_s / substep_for(self.system, self.settings) - 1e-9))
+        return substeps, self.tick_s / substeps
 
     @property
     def nb(self) -> int:
@@ -70,10 +92,10 @@ class ActuatedPlant:
 
     def tick(self, duty: float) -> np.ndarray:
         """Advance one control tick with the duty held; the record rows inside it (outputs at the start of
-        every record_every-th substep, coil current included)."""
+        every record interval's first substep, coil current included)."""
         held = min(max(float(duty), -1.0), 1.0) if duty == duty else 0.0  # NaN: clipped to 0 (the coast)
-        self.t_s, rows, self._end_row = native.tick(self.packed, self.t_s, self._native_state, self.substeps,
-                                                    self.dt, held, self.record_every)
+        self.t_s, rows, self._end_row = native.control_tick(self.packed, self.t_s, self._native_state, self.tick_s,
+                                                            self.record_interval_s, self.max_substep_s, held)
         return rows
 
     @property

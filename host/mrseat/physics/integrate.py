@@ -48,7 +48,9 @@ def substep_for(system: SeatSystem, settings: StepSettings, max_yield_N: float |
 
     max_yield_N: the largest yield force the run will command (a constant law's own value, as the sweep
     gives); None takes the device's largest, F_MR,max, which bounds any law. A small yield gets a longer step,
-    up to the configured one, which is set by the occupant's accuracy (config/plant.toml)."""
+    up to the configured one, which is set by the occupant's accuracy (config/plant.toml). The firmware-driven plant
+    (ActuatedPlant) takes the same rule per control tick, in C, with F_MR bounded over the tick from its state and
+    held duty (physics/native/plant.c mrs_plant_substeps)."""
     configured = settings.substep_rigid_s if system.occupant.rigid else settings.substep_s
     device = system.device
     seat_mass = float(np.min(system.masses_kg[0]))

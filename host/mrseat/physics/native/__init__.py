@@ -3,9 +3,10 @@
 Why: numpy's cost is per call, and the plant's RK4 at the stiffness-bound substep makes four derivative calls
 every 25-50 us of simulated time; for one drop (the SIL bench) or a sweep of drops that is ~100 us of Python
 per call. plant.c mirrors physics/plant.py Kernel.rates term by term (and the coil of physics/actuated.py),
-so this module only packs a SeatSystem into the C struct and calls three functions:
+so this module only packs a SeatSystem into the C struct and calls these functions:
 
-  tick     one control tick of the actuated plant (duty held, coil and field lag), record rows inside it
+  tick     RK4 steps of the actuated plant (duty held, coil and field lag), record rows inside them
+  control_tick  one control tick, its substep chosen from a bound of the yield force over the tick (substeps)
   outputs  the record row at a state
   drop     one drop at a constant yield force until it has stopped and settled (integrate.run's rule)
 
@@ -27,6 +28,7 @@ import math
 import os
 import shutil
 import subprocess
+import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
@@ -54,7 +56,7 @@ LAW_IDS = {"proposed": 0, "linear": 1, "cubic": 2, "linear-zeta": 3, "liu-seat":
 VISCOUS_QUADRATIC, VISCOUS_LINEAR, VISCOUS_TABLE = 0, 1, 2
 YIELD_QUADRATIC, YIELD_LINEAR, YIELD_FLUID_TABLE = 0, 1, 2
 PULSE_NONE, PULSE_CONSTANT, PULSE_HALF_SINE, PULSE_TRIANGLE, PULSE_BASE_TABLE = 0, 1, 2, 3, 4
-OK, BEYOND_TABLE, BAD_ARGUMENT = 0, 1, 2
+OK, BEYOND_TABLE, BAD_ARGUMENT, NOT_CONVERGED = 0, 1, 2, 3
 RECORD_COLUMNS = ("t_s", "stroke_m", "rel_velocity_m_s", "damper_N", "accumulator_N", "end_stop_N", "yield_N",
                   "lumbar_N", "floor_accel_ms2", "coil_current_A")
 COLUMN = {name: i for i, name in enumerate(RECORD_COLUMNS)}
@@ -161,6 +163,14 @@ def library() -> ctypes.CDLL:
         lib.mrs_plant_tick.argtypes = [ctypes.POINTER(CPlant), ctypes.POINTER(_D), arr, _I, _D, _D, _I, arr, _I,
                                        ctypes.POINTER(_I), arr]
         lib.mrs_plant_tick.restype = _I
+        lib.mrs_plant_substeps.argtypes = [ctypes.POINTER(CPlant), arr, _D, _D, _D, _D, ctypes.POINTER(_I),
+                                           ctypes.POINTER(_D), ctypes.POINTER(_I), ctypes.POINTER(_D)]
+        lib.mrs_plant_substeps.restype = _I
+        lib.mrs_plant_control_tick.argtypes = [ctypes.POINTER(CPlant), ctypes.POINTER(_D), arr, _D, _D, _D, _D, arr,
+                                               _I, ctypes.POINTER(_I), arr, ctypes.POINTER(_I), ctypes.POINTER(_D)]
+        lib.mrs_plant_control_tick.restype = _I
+        lib.mrs_plant_equilibrium.argtypes = [ctypes.POINTER(CPlant), arr, _I, ctypes.POINTER(_D)]
+        lib.mrs_plant_equilibrium.restype = _I
         lib.mrs_plant_drop.argtypes = [ctypes.POINTER(CPlant), arr, _D, _D, _I, _I, _D, _D, _D, _I, _I, _I, arr,
                                        arr, _I, ctypes.POINTER(CDropResult)]
         lib.mrs_plant_drop.restype = _I
@@ -210,7 +220,34 @@ def _pulse(c: CPlant, pulse, keep: list) -> None:
         raise Unsupported(f"floor pulse {type(pulse).__name__} is not modelled by plant.c")
 
 
+# The force law's fields by the law's identity (frozen dataclasses, the law held so its id is not reused): a BPM law's
+# constants (its largest yield, through the fluid's table) cost ~0.1 ms to derive, and a run packs its law 2-3 times.
+_LAWS: dict[int, tuple[Any, bytes, list]] = {}
+_LAWS_KEPT = 8
+_CACHE_LOCK = threading.Lock()  # a worker's threads may pack at once
+_LAW_FIELDS = tuple(name for name in (f[0] for f in CPlant._fields_)
+                    if name.startswith(("viscous_", "yield_", "fluid_")) or name in ("max_current_A", "max_yield_N"))
+
+
 def _force_law(c: CPlant, law, keep: list) -> None:
+    """The absorber's force law into c (cached by the law's identity; the values as _pack_force_law writes them)."""
+    entry = _LAWS.get(id(law))
+    if entry is None or entry[0] is not law:
+        fresh = CPlant()
+        arrays: list = []
+        _pack_force_law(fresh, law, arrays)
+        entry = (law, bytes(fresh), arrays)
+        with _CACHE_LOCK:
+            if len(_LAWS) >= _LAWS_KEPT:
+                _LAWS.pop(next(iter(_LAWS)))
+            _LAWS[id(law)] = entry
+    template = CPlant.from_buffer_copy(entry[1])
+    for name in _LAW_FIELDS:
+        setattr(c, name, getattr(template, name))
+    keep += entry[2]
+
+
+def _pack_force_law(c: CPlant, law, keep: list) -> None:
     if isinstance(law, TabulatedViscous):
         speeds = np.ascontiguousarray(law._speeds, dtype=float)
         forces = np.ascontiguousarray(law._forces, dtype=float)
@@ -256,11 +293,38 @@ class Packed:
         self.ref = ctypes.pointer(self.struct)
         self.t, self.n_rows = _D(0.0), _I(0)
         self.t_ref, self.n_ref = ctypes.pointer(self.t), ctypes.pointer(self.n_rows)
+        self.substeps, self.dt = _I(0), _D(0.0)  # what the last control_tick took
+        self.substeps_ref, self.dt_ref = ctypes.pointer(self.substeps), ctypes.pointer(self.dt)
         self.width = record_width(self.n_bodies)
+
+
+# The last few packs without their pulse, by the identity of what they were made from (frozen dataclasses: an
+# occupant, a device, the seat mass object, and the system's scalars) with those objects held, so an id cannot be
+# reused: a firmware run packs one occupant and device two or three times (its static equilibrium, the phases of the
+# plant), ~0.2 ms each in Python; a copy of the struct is ~2 us. The pulse is packed every time (systems differ in it).
+_PACKS: dict[tuple, tuple[tuple, bytes, list]] = {}
+_PACKS_KEPT = 4
 
 
 def pack(system: SeatSystem, drop: int | None = None) -> Packed:
     """The C form of a SeatSystem; `drop` picks one drop of a batched occupant (masses and link parameters (B, .))."""
+    held = (system.occupant, system.device, system.seat_mass_kg)
+    key = (*map(id, held), float(system.gravity_ms2), float(system.stroke_limit_m), float(system.precharge_Pa), drop)
+    entry = _PACKS.get(key)
+    if entry is None:
+        c = _pack_without_pulse(system, drop)
+        entry = (held, bytes(c), c._keep)
+        with _CACHE_LOCK:
+            if len(_PACKS) >= _PACKS_KEPT:
+                _PACKS.pop(next(iter(_PACKS)))
+            _PACKS[key] = entry
+    c = CPlant.from_buffer_copy(entry[1])
+    keep = list(entry[2])
+    _pulse(c, system.pulse, keep)
+    return Packed(c, system.n_bodies, system.n_state, keep)
+
+
+def _pack_without_pulse(system: SeatSystem, drop: int | None) -> CPlant:
     c = CPlant()
     keep: list = []
     nb = system.n_bodies
@@ -268,8 +332,7 @@ def pack(system: SeatSystem, drop: int | None = None) -> Packed:
         raise Unsupported(f"{nb} bodies: plant.c models at most {MAX_BODIES}")
     masses = np.asarray(system.masses_kg, dtype=float)
     c.n_bodies = nb
-    for i in range(nb):
-        c.mass_kg[i] = float(masses[i, 0] if masses.shape[1] == 1 else masses[i, drop or 0])
+    c.mass_kg[:nb] = (masses[:, 0] if masses.shape[1] == 1 else masses[:, drop or 0]).tolist()
     c.gravity_ms2 = system.gravity_ms2
     occupant = system.occupant
     link = 0
@@ -277,14 +340,17 @@ def pack(system: SeatSystem, drop: int | None = None) -> Packed:
     for g, group in enumerate(occupant.groups):
         if group.law not in LAW_IDS:
             raise Unsupported(f"link law {group.law!r} is not modelled by plant.c")
-        names = LAWS[group.law].params
-        for row, (upper, lower) in enumerate(zip(group.upper, group.lower, strict=True)):
+        # this drop's parameters, one row per link (a column per parameter of occupant.LAWS[law].params)
+        columns = []
+        for name in LAWS[group.law].params:
+            value = np.asarray(group.params[name], dtype=float)
+            columns.append(value if value.ndim == 1 else value[drop or 0])
+        rows = np.stack(columns, axis=1).tolist() if columns else [[] for _ in group.upper]
+        for row, (upper, lower) in enumerate(zip(map(int, group.upper), map(int, group.lower), strict=True)):
             if link >= MAX_LINKS:
                 raise Unsupported(f"more than {MAX_LINKS} links")
-            c.link_upper[link], c.link_lower[link], c.link_law[link] = int(upper), int(lower), LAW_IDS[group.law]
-            for j, name in enumerate(names):
-                value = np.asarray(group.params[name], dtype=float)
-                c.link_param[link][j] = float(value[row] if value.ndim == 1 else value[drop or 0, row])
+            c.link_upper[link], c.link_lower[link], c.link_law[link] = upper, lower, LAW_IDS[group.law]
+            c.link_param[link][:len(rows[row])] = rows[row]
             if occupant.lumbar_link == (g, row):
                 c.lumbar_link = link
             link += 1
@@ -300,11 +366,23 @@ def pack(system: SeatSystem, drop: int | None = None) -> Packed:
     c.stroke_limit_m = system.stroke_limit_m
     c.accumulator_preload_N = system.precharge_Pa * device.rod_area_m2
     c.accumulator_stiffness_N_per_m = device.accumulator_stiffness_N_per_m
-    _pulse(c, system.pulse, keep)
     coil = device.coil
     c.coil_resistance_ohm, c.coil_inductance_H = coil.resistance_ohm, coil.inductance_H
     c.coil_bus_voltage_V, c.field_lag_s = coil.bus_voltage_V, coil.field_lag_s
-    return Packed(c, nb, system.n_state, keep)
+    c._keep = keep  # the arrays its pointers refer to
+    return c
+
+
+def equilibrium(plant: Packed, guess_m: np.ndarray, max_iterations: int = 50) -> tuple[np.ndarray, float]:
+    """The occupant's static equilibrium (seat at z = 0, at rest) by Newton's method in C from guess_m (the segments'
+    positions): (the nb positions, the largest segment acceleration left, m/s^2). plant.c mrs_plant_equilibrium."""
+    z = np.zeros(plant.n_bodies)
+    z[1:] = guess_m
+    residual = _D(math.inf)
+    status = library().mrs_plant_equilibrium(plant.ref, z.ctypes.data, max_iterations, ctypes.byref(residual))
+    if status not in (OK, NOT_CONVERGED):
+        _check(status, "equilibrium")
+    return z, residual.value
 
 
 def _check(status: int, what: str) -> None:
@@ -315,7 +393,7 @@ def _check(status: int, what: str) -> None:
         raise NativeError(f"{what}: plant.c refused its arguments (status {status})")
 
 
-# ---- the three calls ----------------------------------------------------------------------------------------------
+# ---- the calls ----------------------------------------------------------------------------------------------------
 
 def record_width(n_bodies: int) -> int:
     return len(RECORD_COLUMNS) + n_bodies
@@ -364,6 +442,45 @@ def tick(plant: Packed, t_s: float, state: ActuatedState, substeps: int, dt_s: f
     t.value = t_s
     _check(library().mrs_plant_tick(plant.ref, plant.t_ref, state.address, substeps, dt_s, duty, record_every,
                                     address, n_rows, plant.n_ref, address + n_rows * plant.width * 8), "tick")
+    return t.value, rows[:n.value].copy(), rows[n_rows].copy()
+
+
+def records_per_tick(tick_s: float, record_interval_s: float) -> int:
+    """The most record rows a control tick writes (control_tick): tick / record_interval when the tick is a whole
+    number of record intervals (the substep divides the record interval, so every tick records on the grid);
+    otherwise records restart at each tick's start, every round(record_interval / dt) substeps of dt <= the record
+    interval, so at most 2 tick / record_interval + 1 of them."""
+    whole = round(tick_s / record_interval_s)
+    if whole >= 1 and abs(tick_s / record_interval_s - whole) <= 1e-12 * whole:  # (plant.c's ceil takes 1e-9 off)
+        return int(whole)
+    return int(math.floor(2.0 * tick_s / record_interval_s)) + 1
+
+
+def substeps(plant: Packed, state: ActuatedState, duty: float, tick_s: float, record_interval_s: float,
+             max_substep_s: float) -> tuple[int, float, int, float]:
+    """The step control_tick takes from this state with this duty held: (substeps, dt, record_every, the bound of
+    the yield force over the tick it was chosen for). plant.c mrs_plant_substeps says how."""
+    steps, dt, every, bound = _I(0), _D(0.0), _I(0), _D(0.0)
+    _check(library().mrs_plant_substeps(plant.ref, state.address, duty, tick_s, record_interval_s, max_substep_s,
+                                        ctypes.byref(steps), ctypes.byref(dt), ctypes.byref(every),
+                                        ctypes.byref(bound)), "substeps")
+    return steps.value, dt.value, every.value, bound.value
+
+
+def control_tick(plant: Packed, t_s: float, state: ActuatedState, tick_s: float, record_interval_s: float,
+                 max_substep_s: float, duty: float) -> tuple[float, np.ndarray, np.ndarray]:
+    """One control tick with the duty held, its substep chosen for the tick (substeps()): as tick() otherwise.
+    plant.substeps / plant.dt: what it took."""
+    if state.array.size != plant.n_state + COIL_STATES:
+        raise NativeError(f"state must be {plant.n_state + COIL_STATES} contiguous float64 values")
+    n_rows = records_per_tick(tick_s, record_interval_s)
+    rows, address = state.rows(n_rows + 1, plant.width)  # the last row: the end state's
+    t, n = plant.t, plant.n_rows
+    t.value = t_s
+    _check(library().mrs_plant_control_tick(plant.ref, plant.t_ref, state.address, tick_s, record_interval_s,
+                                            max_substep_s, duty, address, n_rows, plant.n_ref,
+                                            address + n_rows * plant.width * 8, plant.substeps_ref, plant.dt_ref),
+           "tick")
     return t.value, rows[:n.value].copy(), rows[n_rows].copy()
 
 
@@ -442,5 +559,6 @@ def dri(accel_ms2, dt_s: float, omega_rad_s: float, zeta: float) -> float:
     return omega_rad_s * omega_rad_s * peak.value / G  # as injury.dri
 
 
-__all__ = ["N_ENERGY", "NativeError", "Unsupported", "ActuatedState", "pack", "outputs", "tick", "drop",
+__all__ = ["N_ENERGY", "NativeError", "Unsupported", "ActuatedState", "pack", "outputs", "tick", "control_tick",
+           "substeps", "records_per_tick", "equilibrium", "drop",
            "RECORD_COLUMNS", "COLUMN", "record_width", "library_path", "hic", "dri"]

@@ -721,6 +721,262 @@ int32_t mrs_plant_tick(const mrs_plant *p, double *t, double *y, int32_t substep
     return status;
 }
 
+/* ---- the substep of a control tick -----------------------------------------------------------------------------
+ * RK4's real-axis stability ends at 2.785 / rate; the stiffest term is the tanh of the absorber once the seat sticks,
+ * d/dv of (F_MR + F_FR) tanh(psi v) over the seat's mass: rate = psi (F_MR + F_FR) / M_seat (integrate.substep_for).
+ * substep_for takes F_MR = the device's largest yield, which bounds any firmware run; within a tick the duty is held,
+ * so the field-equivalent current, and with it F_MR, is bounded from the tick's start state:
+ *   the coil, i' = (duty V - R i) / L, is first order toward i_inf = duty V / R. Every RK4 stage value of it (step h,
+ *   h <= L / R) lies between i0 and i_far = i_inf + (i0 - i_inf) e^{-(T - h) R / L} (1 - h R / L): a stage of a step
+ *   from i_k leaves at least (1 - h R / L) of the step's distance to i_inf, the step itself e^{-h R / L} or more
+ *   (RK4's factor exceeds e^{-z}), and the bound only grows with h, so the largest substep allowed is taken for h;
+ *   the field, f' = (|i| - f) / lag, follows |i| <= max(|i0|, |i_far|) first order, so it stays below
+ *   max(f0, |i0|, |i_far|) up to what its stages overshoot when |i| moves within a step (below (h / lag)
+ *   (h R / L) |i_inf - i0|, added), and a margin of 1 % and 1 mA for rounding. This needs h well inside both time
+ *   constants (h <= L / R / 10, lag / 10; else F_MR,max is taken, as before).
+ * F_MR over the tick is then at most the largest yield at or below that current, and the step is chosen as
+ * substep_for and ActuatedPlant chose it from F_MR,max: min(configured, 2 / rate) shortened to a whole fraction of
+ * the record interval, then to a whole number of steps a tick, records every round(record_interval / dt) steps. */
+#define MRS_BOUND_SHARE 0.01   /* relative margin of the current bound */
+#define MRS_BOUND_FLOOR_A 1e-3 /* absolute margin of the current bound */
+#define MRS_BOUND_STEPS 10.0   /* the bound is used when the substep is at most 1/10 of L / R and of the field lag */
+#define MRS_MAX_SUBSTEPS 10000000.0
+
+/* The largest yield F_MR(I) over 0 <= I <= current_A, as rates() clips it: the fit's c I^2 + d I may turn over
+ * before I_max, a fluid's table may dip (its running maximum over the knots below, and the value at the current). */
+static double max_yield_up_to_N(const mrs_plant *p, double current_A)
+{
+    const double current = clip(current_A, 0.0, p->max_current_A);
+    double largest;
+    switch (p->yield_kind) {
+    case YIELD_QUADRATIC: {
+        const double c = p->yield_quadratic;
+        const double d = p->yield_linear;
+        largest = fmax((c * current + d) * current, 0.0);
+        if (c < 0.0) {
+            const double vertex = -d / (2.0 * c);
+            if (vertex > 0.0 && vertex < current) {
+                largest = fmax(largest, (c * vertex + d) * vertex);
+            }
+        }
+        break;
+    }
+    case YIELD_LINEAR:
+        largest = current * p->max_yield_N / p->max_current_A;
+        break;
+    default: {
+        const double field = p->fluid_turns * current / p->fluid_length_m;
+        int32_t segment = -1;
+        double stress = interp(field, p->fluid_field, p->fluid_stress, p->fluid_n, 0.0, &segment);
+        for (int32_t j = 0; j < p->fluid_n && (j == 0 || p->fluid_field[j] <= field); j++) {
+            stress = fmax(stress, p->fluid_stress[j]);
+        }
+        largest = p->yield_per_stress_m2 * stress;
+        break;
+    }
+    }
+    return fmin(fmax(largest, 0.0), p->max_yield_N);
+}
+
+/* The upper bound of F_MR over a tick of tick_s from the actuated state y with the duty held (see above). */
+static double tick_yield_bound_N(const mrs_plant *p, const double *y, double duty, double tick_s, double max_substep_s)
+{
+    const int32_t n = 2 * p->n_bodies + 2 + MRS_N_ENERGY;
+    const double tau = p->coil_inductance_H / p->coil_resistance_ohm;
+    const double lag = p->field_lag_s;
+    const double h = fmin(max_substep_s, tick_s); /* no substep is longer */
+    const double i0 = y[n];
+    const double f0 = y[n + 1];
+    if (!(h * MRS_BOUND_STEPS <= tau && h * MRS_BOUND_STEPS <= lag) || !isfinite(i0) || !isfinite(f0) ||
+        !isfinite(tau)) {
+        return p->max_yield_N;
+    }
+    const double target = clip(duty, -1.0, 1.0) * p->coil_bus_voltage_V / p->coil_resistance_ohm;
+    const double remaining = exp(-(tick_s - h) / tau) * (1.0 - h / tau);
+    const double far = target + (i0 - target) * remaining;
+    if (!isfinite(far)) {
+        return p->max_yield_N; /* a NaN duty: no bound */
+    }
+    const double peak = fmax(f0, fmax(fabs(i0), fabs(far)));
+    const double overshoot = (h / lag) * (h / tau) * fabs(target - i0);
+    return max_yield_up_to_N(p, peak * (1.0 + MRS_BOUND_SHARE) + overshoot + MRS_BOUND_FLOOR_A);
+}
+
+/* The substeps of the next control tick (ActuatedPlant.tick, native_loop.c): `substeps` RK4 steps of dt, a record
+ * every `record_every` of them, from the actuated state y with the duty held; max_substep_s: the configured substep
+ * (config/plant.toml, the occupant's kind). yield_bound_N (optional): the F_MR bound taken. */
+int32_t mrs_plant_substeps(const mrs_plant *p, const double *y, double duty, double tick_s, double record_interval_s,
+                           double max_substep_s, int32_t *substeps, double *dt, int32_t *record_every,
+                           double *yield_bound_N)
+{
+    if (!valid(p) || y == NULL || substeps == NULL || dt == NULL || record_every == NULL || !(tick_s > 0.0) ||
+        !(record_interval_s > 0.0) || !(max_substep_s > 0.0) || !(p->mass_kg[0] > 0.0)) {
+        return MRS_BAD_ARGUMENT;
+    }
+    const double bound_N = tick_yield_bound_N(p, y, duty, tick_s, max_substep_s);
+    const double rate = p->tanh_sharpness_s_per_m * (bound_N + p->seal_friction_N) / p->mass_kg[0];
+    const double stable_s = rate > 0.0 ? 2.0 / rate : INFINITY;
+    const double every = ceil(record_interval_s / fmin(max_substep_s, stable_s) - 1e-9);
+    const double steps = ceil(tick_s / (record_interval_s / every) - 1e-9);
+    if (!(steps >= 1.0 && steps <= MRS_MAX_SUBSTEPS)) {
+        return MRS_BAD_ARGUMENT;
+    }
+    *substeps = (int32_t)steps;
+    *dt = tick_s / steps;
+    const double records = rint(record_interval_s / *dt);
+    *record_every = records > 1.0 ? (int32_t)records : 1;
+    if (yield_bound_N != NULL) {
+        *yield_bound_N = bound_N;
+    }
+    return MRS_OK;
+}
+
+/* One control tick with its own substep (mrs_plant_substeps, then mrs_plant_tick): ActuatedPlant.tick's one call.
+ * substeps, dt (optional): what the tick took. */
+int32_t mrs_plant_control_tick(const mrs_plant *p, double *t, double *y, double tick_s, double record_interval_s,
+                               double max_substep_s, double duty, double *records, int32_t max_records,
+                               int32_t *n_records, double *end_row, int32_t *substeps, double *dt)
+{
+    int32_t steps = 0, every = 0;
+    double step_s = 0.0;
+    const int32_t status =
+        mrs_plant_substeps(p, y, duty, tick_s, record_interval_s, max_substep_s, &steps, &step_s, &every, NULL);
+    if (status != MRS_OK) {
+        return status;
+    }
+    if (substeps != NULL) {
+        *substeps = steps;
+    }
+    if (dt != NULL) {
+        *dt = step_s;
+    }
+    return mrs_plant_tick(p, t, y, steps, step_s, duty, every, records, max_records, n_records, end_row);
+}
+
+/* ---- an occupant's static equilibrium (analysis/firmware.py static_equilibrium) ---------------------------------
+ * The segment positions, seat held at z = 0 and everything at rest, where the links carry the weights: Newton's
+ * method on the segments' accelerations (rates(), the absorber and the floor act on the seat only), the Jacobian by
+ * central differences, the step halved until the largest residual falls. It stops when the residual stops falling
+ * (rounding level) or after max_iterations; the caller judges the result by its residual. */
+#define MRS_NOT_CONVERGED 3
+
+static double segment_residual(mrs_run *run, const double *z, double *r)
+{
+    const int32_t nb = run->p->n_bodies;
+    double y[MRS_MAX_STATE] = {0.0};
+    double dy[MRS_MAX_STATE];
+    int32_t status = MRS_OK;
+    memcpy(y, z, (size_t)nb * sizeof(double));
+    rates(run, 0.0, y, 0.0, dy, NULL, &status);
+    double worst = 0.0;
+    for (int32_t i = 1; i < nb; i++) {
+        r[i - 1] = dy[nb + i];
+        worst = fmax(worst, fabs(r[i - 1]));
+    }
+    return isfinite(worst) ? worst : INFINITY;
+}
+
+/* a x = b in place (m <= MRS_MAX_BODIES), partial pivoting; 0 if singular */
+static int32_t solve_dense(double a[MRS_MAX_BODIES][MRS_MAX_BODIES], double *b, int32_t m)
+{
+    for (int32_t c = 0; c < m; c++) {
+        int32_t pivot = c;
+        for (int32_t r = c + 1; r < m; r++) {
+            if (fabs(a[r][c]) > fabs(a[pivot][c])) {
+                pivot = r;
+            }
+        }
+        if (!(fabs(a[pivot][c]) > 0.0)) {
+            return 0;
+        }
+        if (pivot != c) {
+            for (int32_t k = 0; k < m; k++) {
+                const double swap = a[c][k];
+                a[c][k] = a[pivot][k];
+                a[pivot][k] = swap;
+            }
+            const double swap = b[c];
+            b[c] = b[pivot];
+            b[pivot] = swap;
+        }
+        for (int32_t r = c + 1; r < m; r++) {
+            const double factor = a[r][c] / a[c][c];
+            for (int32_t k = c; k < m; k++) {
+                a[r][k] -= factor * a[c][k];
+            }
+            b[r] -= factor * b[c];
+        }
+    }
+    for (int32_t c = m - 1; c >= 0; c--) {
+        double sum = b[c];
+        for (int32_t k = c + 1; k < m; k++) {
+            sum -= a[c][k] * b[k];
+        }
+        b[c] = sum / a[c][c];
+    }
+    return 1;
+}
+
+/* z: nb positions, z[0] (the seat) held, z[1..] the guess in and the solution out; *residual_ms2: the largest
+ * segment acceleration left. */
+int32_t mrs_plant_equilibrium(const mrs_plant *p, double *z, int32_t max_iterations, double *residual_ms2)
+{
+    if (!valid(p) || z == NULL || residual_ms2 == NULL || max_iterations < 1) {
+        return MRS_BAD_ARGUMENT;
+    }
+    const int32_t nb = p->n_bodies;
+    const int32_t m = nb - 1;
+    mrs_run run;
+    prepare(&run, p);
+    double r[MRS_MAX_BODIES];
+    double worst = segment_residual(&run, z, r);
+    for (int32_t iteration = 0; iteration < max_iterations && m > 0 && worst > 0.0; iteration++) {
+        double jacobian[MRS_MAX_BODIES][MRS_MAX_BODIES];
+        double trial[MRS_MAX_BODIES];
+        double r_plus[MRS_MAX_BODIES], r_minus[MRS_MAX_BODIES];
+        memcpy(trial, z, (size_t)nb * sizeof(double));
+        for (int32_t j = 0; j < m; j++) {
+            const double h = 1e-7 * fmax(fabs(z[j + 1]), 1e-3);
+            trial[j + 1] = z[j + 1] + h;
+            (void)segment_residual(&run, trial, r_plus);
+            trial[j + 1] = z[j + 1] - h;
+            (void)segment_residual(&run, trial, r_minus);
+            trial[j + 1] = z[j + 1];
+            for (int32_t i = 0; i < m; i++) {
+                jacobian[i][j] = (r_plus[i] - r_minus[i]) / (2.0 * h);
+            }
+        }
+        double step[MRS_MAX_BODIES];
+        for (int32_t i = 0; i < m; i++) {
+            step[i] = -r[i];
+        }
+        if (!solve_dense(jacobian, step, m)) {
+            break;
+        }
+        double scale = 1.0;
+        double r_trial[MRS_MAX_BODIES];
+        double worst_trial = INFINITY;
+        for (int32_t halving = 0; halving < 30; halving++) {
+            for (int32_t i = 0; i < m; i++) {
+                trial[i + 1] = z[i + 1] + scale * step[i];
+            }
+            worst_trial = segment_residual(&run, trial, r_trial);
+            if (worst_trial < worst) {
+                break;
+            }
+            scale *= 0.5;
+        }
+        if (!(worst_trial < worst)) {
+            break; /* no step lowers the residual: rounding level (or a dead end the caller sees) */
+        }
+        memcpy(z + 1, trial + 1, (size_t)m * sizeof(double));
+        memcpy(r, r_trial, (size_t)m * sizeof(double));
+        worst = worst_trial;
+    }
+    *residual_ms2 = worst;
+    return isfinite(worst) ? MRS_OK : MRS_NOT_CONVERGED;
+}
+
 /* One drop at a constant yield force until it has stopped and settled (integrate.run's rule) or n_max steps;
  * the head and seat accelerations on the record grid, the peaks and the stop record for the sweep's metrics.
  * y: the initial state in, the final state out (the state at the stopping record, or after the last step). */
