@@ -64,8 +64,9 @@ def hic(accel_g: np.ndarray, dt: float, max_window_s: float = 0.015):
     HIC = max over sample pairs i < j with t_j - t_i <= max_window_s of
     (t_j - t_i) * [mean of a over the window, in g]^2.5, the integral being the trapezoid rule.
     Every pair is searched: one numpy operation per window length (lag), covering every start
-    sample of every run. A window with a mean of zero or less scores 0, so a signal that is
-    never positive gives HIC = 0 with t1 = t2 = 0. Ties keep the shortest, then earliest window.
+    sample of every run; only each length's largest mean is raised to the power (for one length
+    the score rises with the mean). A window with a mean of zero or less scores 0, so a signal that
+    is never positive gives HIC = 0 with t1 = t2 = 0. Ties keep the shortest, then earliest window.
     """
     runs, single = _as_runs(accel_g, "hic accel_g")
     dt = _check_step(dt)
@@ -81,13 +82,13 @@ def hic(accel_g: np.ndarray, dt: float, max_window_s: float = 0.015):
     for lag in range(1, max_lag + 1):
         width_s = lag * dt
         mean_g = (velocity[:, lag:] - velocity[:, :-lag]) / width_s
-        score = width_s * np.maximum(mean_g, 0.0) ** 2.5
-        i = np.argmax(score, axis=1)
-        top = score[rows, i]
+        i = np.argmax(mean_g, axis=1)  # the first largest mean: the first largest score
+        top = width_s * np.maximum(mean_g[rows, i], 0.0) ** 2.5
         better = top > best
-        best = np.where(better, top, best)
-        start = np.where(better, i, start)
-        lag_best = np.where(better, lag, lag_best)
+        if better.any():
+            best = np.where(better, top, best)
+            start = np.where(better, i, start)
+            lag_best = np.where(better, lag, lag_best)
     t1 = start * dt
     t2 = (start + lag_best) * dt
     return _unbatch(best, single), _unbatch(t1, single), _unbatch(t2, single)
