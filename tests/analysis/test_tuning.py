@@ -1,6 +1,8 @@
 """Tuning tools: the TTC lookup table and the force-feedback gains."""
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -34,7 +36,13 @@ def test_table_cells_land_at_the_end_of_the_stroke():
     grows with the drop velocity and the mass."""
     case = build("drop-tower")
     grid = Grid(v0_min_m_s=2.0, v0_step_m_s=1.0, n_v=3, mass_min_kg=80.0, mass_step_kg=40.0, n_m=3)
-    table = solve_table(case.system, case.stroke_m, load_step_settings(), grid)
+    # The search reads only each candidate's largest stroke, and every candidate of these cells reaches it by
+    # 0.28 s (the passive 2 m/s, 80 kg drop); the light-yield cells then rebound on the accumulator and never
+    # settle, so 12 of the 15 runs went on to max_duration (1.0 s). Cut at 0.4 s the table is bit for bit the
+    # same (checked 2026-12-17) in 37 % of the time; a cut before some peak would lower a reached stroke and fail
+    # the rtol below: it cannot pass a wrong table.
+    settings = replace(load_step_settings(), max_duration_s=0.4)
+    table = solve_table(case.system, case.stroke_m, settings, grid)
     working = table.feasible & (table.yield_N > 0)
     assert working.any()
     np.testing.assert_allclose(table.stroke_m[working], case.stroke_m, rtol=2e-3)

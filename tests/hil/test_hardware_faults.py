@@ -3,6 +3,7 @@ config/scenarios/faults.toml in this process with the C node on the virtual bus,
 what the fault must show in the ticks; the Wire's arbitration model; the bounds' derivations; bad input."""
 from __future__ import annotations
 
+import functools
 import math
 from pathlib import Path
 
@@ -33,8 +34,10 @@ SETTINGS = load_step_settings()
 PARAMS = {m.name: float(m.default) for m in load_metadata()}
 
 
+@functools.lru_cache(maxsize=None)
 def run(name: str):
-    """(record, trace, window, tick_s) of one run of the fault campaign, C node in this process, virtual bus."""
+    """(record, trace, window, tick_s) of one run of the fault campaign, C node in this process, virtual bus. Each
+    run is deterministic and is made once per process: several tests read the same run (no test changes it)."""
     spec = RUNS[name]
     rec, trace = run_traced(spec, "c", "virtual", None, write_files=False)
     tick_s = 1.0 / PARAMS["CTL_RATE_HZ"]
@@ -140,7 +143,8 @@ def test_sensor_drift_sets_no_fault_bit_and_reports_its_error(name, signal):
 
 
 def test_sensor_drift_changes_the_outcome_of_a_scheme_that_reads_it():
-    runs = [run(name)[0] for name in ("baseline-oc", "load-cell-drift-oc", "load-cell-drift-oc-low")]
+    # copies: compare_with_baseline adds "against_baseline" to each record, and the records are shared (run)
+    runs = [dict(run(name)[0]) for name in ("baseline-oc", "load-cell-drift-oc", "load-cell-drift-oc-low")]
     compare_with_baseline(CAMPAIGN, runs)
     high, low = runs[1]["against_baseline"], runs[2]["against_baseline"]
     assert high["baseline"] == low["baseline"] == "baseline-oc"
@@ -359,7 +363,7 @@ def test_hardware_case_on_the_image_under_qemu(name):
     if not ok:
         pytest.skip(reason)
     spec = RUNS[name]
-    c_rec, c_trace = run_traced(spec, "c", "virtual", None, write_files=False)
+    c_rec, c_trace, _, _ = run(name)  # the C node's run, as in test_hardware_case_meets_its_expectation
     q_rec, q_trace = run_traced(spec, "qemu", "virtual", None, write_files=False)
     assert q_rec["expected_outcome_met"] is True, q_rec["outcome"]
     for key in ("duty", "current_cmd_A", "mode"):

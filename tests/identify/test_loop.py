@@ -30,8 +30,19 @@ def test_identified_device_flows_to_the_firmware_table(tmp_path, capsys):
     csv = synthetic.write_csv(tmp_path / "drops.csv", synthetic.empirical_record(noise=0.01, seed=8), "empirical")
     assert main(["identify", "absorber", "--data", str(csv), "--form", "empirical", "--write-device", "identified",
                  "--config", str(config)]) == 0
+    # The table search reads only each candidate's largest stroke, reached by 0.25 s in every run of these cells;
+    # the light-yield cells then rebound on the accumulator and never settle, so 14 of its 15 runs went on to
+    # max_duration (1.0 s). Solved with 0.4 s the table is bit for bit the same (checked 2026-12-17; only its
+    # provenance key, a digest of the settings, differs) and the test takes half the time: keep the cut above
+    # the latest peak. codegen and the drop run on the plant.toml as shipped.
+    plant = config / "plant.toml"
+    shipped = plant.read_text()
+    cut, found = re.subn(r'(?m)^max_duration = .*$', 'max_duration = "0.4 s"', shipped, count=1)
+    assert found == 1, "config/plant.toml has no max_duration line"
+    plant.write_text(cut)
     assert main(["tune", "ttc-table", "--scenario", "drop-tower", "--device", "identified", "--write",
                  "--config", str(config), "--json"]) == 0
+    plant.write_text(shipped)
     capsys.readouterr()
     table, _ = read_table(config / "controller" / "ttc_table.toml")
     assert table.provenance["device"] == "identified" and table.current_A.shape == (3, 2)
