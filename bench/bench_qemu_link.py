@@ -73,9 +73,9 @@ def _place(node, placement: tuple[int, int, int]) -> dict:
 
 
 def one_drop(link: str, extra: tuple[str, ...], settings, workdir: Path, cpu: str = "auto",
-             placement: tuple[int, int, int] | None = None) -> dict:
+             placement: tuple[int, int, int] | None = None, lean: bool = True) -> dict:
     """One drop; cpu: --qemu-cpu's choice; placement: (plant, QEMU main loop, vCPU thread) placed by hand instead
-    (QEMU started with cpu "none")."""
+    (QEMU started with cpu "none"); lean: False for the general path of every tick (PlantLink, GdbMailboxBus)."""
     scenario = build("drop-tower", {"payload_mass": 340 * LB, "drop_height": 35 * INCH})
     fw, params, lut = prepare(scenario, "ttc", settings)
     tick_s = 1.0 / float(params.ctl_rate_hz)
@@ -84,7 +84,8 @@ def one_drop(link: str, extra: tuple[str, ...], settings, workdir: Path, cpu: st
     node, bus = start_qemu(params, lut, Path(tempfile.mkdtemp(dir=workdir)), 10.0, link, extra_args=extra, cpu=cpu)
     placed = _place(node, placement) if placement is not None else None
     try:
-        plant = PlantLink(bus, tick_s, 1.0, None)
+        plant = PlantLink(bus, tick_s, 1.0, None, lean=lean)
+        bus.lean = lean
         qemu0, own0, started = qemu_cpu_s(node.proc.pid), time.process_time(), time.perf_counter()
         trace = run_loop(fw, plant, settings, tick_s)
         wall = time.perf_counter() - started
@@ -96,7 +97,7 @@ def one_drop(link: str, extra: tuple[str, ...], settings, workdir: Path, cpu: st
         if placed is not None:
             os.sched_setaffinity(0, placed.pop("previous"))
     ticks = len(trace.tick_t_s)
-    out = {"link": link, "qemu_args": " ".join(extra), "qemu_cpu": cpu,
+    out = {"link": link, "qemu_args": " ".join(extra), "qemu_cpu": cpu, "lean": lean,
            "lockstep_cpu": placed if placed is not None else record["lockstep_cpu"],
            "load_average_1min": os.getloadavg()[0], "ticks": ticks, "wall_s": wall, "ticks_per_s": ticks / wall,
            "real_time_factor": ticks * tick_s / wall, "wall_us_per_tick": 1e6 * wall / ticks,
@@ -209,28 +210,32 @@ def plant_side_alone(settings, workdir: Path, repeat: int) -> dict:
         bus.gdb.sock = recorder.sock
         node.stop()
         bus.shutdown()
-    alone, floor = [], []
+    alone, general, floor = [], [], []
     pin = LockstepCpu("auto")  # on one CPU, as the drop was
     for _ in range(repeat):
-        # the bus as it stood after the attach, its socket the recording (built without connecting anything)
-        gdb = GdbRemote.__new__(GdbRemote)
-        gdb.timeout_s, gdb.stats, gdb._recv_timeout_s, gdb._can_fill = 1.0, GdbStats(), -1.0, True  # noqa: SLF001
-        mailbox, slcan_buffer, gdb._buffer = copy.deepcopy(start)  # noqa: SLF001
-        gdb.sock = _Replayer(recorder.batches)
-        replay = copy.copy(bus)
-        replay.gdb, replay.mailbox, replay._pending, replay._replies = gdb, mailbox, bytearray(), []  # noqa: SLF001
-        replay.slcan = copy.copy(bus.slcan)
-        replay.slcan._buffer, replay.slcan._frames = slcan_buffer, type(bus.slcan._frames)()  # noqa: SLF001
-        started = time.process_time()
-        trace = run_loop(fw, PlantLink(replay, tick_s, 1.0, None), settings, tick_s)
-        alone.append(1e6 * (time.process_time() - started) / len(trace.tick_t_s))
-        if any(not (trace.ticks[k] == recorded.ticks[k]).all() for k in recorded.ticks):
-            raise SystemExit("the replayed drop's ticks differ from the recorded drop's")
+        for lean, out in ((True, alone), (False, general)):  # the lean tick and the general one: the same writes
+            # the bus as it stood after the attach, its socket the recording (built without connecting anything)
+            gdb = GdbRemote.__new__(GdbRemote)
+            gdb.timeout_s, gdb.stats, gdb._recv_timeout_s, gdb._can_fill = 1.0, GdbStats(), -1.0, True  # noqa: SLF001
+            mailbox, slcan_buffer, gdb._buffer = copy.deepcopy(start)  # noqa: SLF001
+            gdb.sock = _Replayer(recorder.batches)
+            replay = copy.copy(bus)
+            replay.gdb, replay.mailbox, replay._pending, replay._replies = gdb, mailbox, bytearray(), []  # noqa: SLF001
+            replay.lean = lean
+            replay._made_once()  # noqa: SLF001
+            replay.slcan = copy.copy(bus.slcan)
+            replay.slcan._buffer, replay.slcan._frames = slcan_buffer, type(bus.slcan._frames)()  # noqa: SLF001
+            started = time.process_time()
+            trace = run_loop(fw, PlantLink(replay, tick_s, 1.0, None, lean=lean), settings, tick_s)
+            out.append(1e6 * (time.process_time() - started) / len(trace.tick_t_s))
+            if any(not (trace.ticks[k] == recorded.ticks[k]).all() for k in recorded.ticks):
+                raise SystemExit("the replayed drop's ticks differ from the recorded drop's")
         started = time.process_time()
         direct = run_loop(fw, make_controller("c", params, lut), settings, tick_s)
         floor.append(1e6 * (time.process_time() - started) / len(direct.tick_t_s))
     pin.release()
-    return {"plant_cpu_us_per_tick_alone": alone, "run_loop_with_c_core_us_per_tick": floor,
+    return {"plant_cpu_us_per_tick_alone": alone, "plant_cpu_us_per_tick_alone_general_path": general,
+            "run_loop_with_c_core_us_per_tick": floor,
             "cpu": pin.cpu, "load_average_1min": os.getloadavg()[0], "ticks": len(recorded.tick_t_s), "runs": repeat,
             "method": "one drop's gdbstub traffic recorded, the plant's side replayed against it (its writes equal "
                       "to the recording byte for byte, its ticks to the recorded drop's)"}
@@ -263,18 +268,20 @@ def main() -> None:
     results = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
                "load_average_before": os.getloadavg(), "control_rate_hz": 2000.0, "drops": []}
     print(f"load average {results['load_average_before'][0]:.2f} (1 min) on {os.cpu_count()} cores")
-    # (label, link, QEMU option, --qemu-cpu, placement)
-    cases = [("pinned (auto)", "gdb", "", "auto", None), ("unpinned (none)", "gdb", "", "none", None)]
+    # (label, link, QEMU option, --qemu-cpu, placement, lean tick)
+    cases = [("pinned (auto)", "gdb", "", "auto", None, True), ("unpinned (none)", "gdb", "", "none", None, True),
+             ("pinned (auto), general path (lean=False)", "gdb", "", "auto", None, False)]
     if not args.quick:
-        cases += [(name, "gdb", "", "none", placement) for name, placement in PLACEMENTS.items()]
-        cases += [("pinned (auto)", "gdb", o, "auto", None) for o in OPTIONS if o]
-        cases += [("pinned (auto)", "slcan", "", "auto", None), ("unpinned (none)", "slcan", "", "none", None)]
+        cases += [(name, "gdb", "", "none", placement, True) for name, placement in PLACEMENTS.items()]
+        cases += [("pinned (auto)", "gdb", o, "auto", None, True) for o in OPTIONS if o]
+        cases += [("pinned (auto)", "slcan", "", "auto", None, True),
+                  ("unpinned (none)", "slcan", "", "none", None, True)]
     print("one drop, 340 lb from 35 in, TTC, to the end of the stroke (the cases' runs interleaved):")
     runs: list[list[dict]] = [[] for _ in cases]
     for _ in range(args.repeat):
-        for i, (_, link, option, cpu, placement) in enumerate(cases):
-            runs[i].append(one_drop(link, OPTIONS[option], settings, workdir, cpu, placement))
-    for (label, link, option, _, _), case_runs in zip(cases, runs, strict=True):
+        for i, (_, link, option, cpu, placement, lean) in enumerate(cases):
+            runs[i].append(one_drop(link, OPTIONS[option], settings, workdir, cpu, placement, lean))
+    for (label, link, option, _, _, _), case_runs in zip(cases, runs, strict=True):
         r = best_of(case_runs)
         r["case"] = label
         results["drops"].append(r)
@@ -289,7 +296,8 @@ def main() -> None:
           f"ignored line {pieces['round_us']:.0f} us (QEMU {pieces['round_qemu_cpu_us']:.0f} us CPU)")
     results["plant_side_alone"] = alone = plant_side_alone(settings, workdir, max(3, args.repeat))
     print(f"the plant's side alone (gdb link replayed, no QEMU, no system call): "
-          f"{min(alone['plant_cpu_us_per_tick_alone']):.0f} us CPU a tick (best of {alone['runs']}); run_loop with the C "
+          f"{min(alone['plant_cpu_us_per_tick_alone']):.0f} us CPU a tick (best of {alone['runs']}; the general path "
+          f"{min(alone['plant_cpu_us_per_tick_alone_general_path']):.0f} us); run_loop with the C "
           f"core called directly {min(alone['run_loop_with_c_core_us_per_tick']):.0f} us")
     results["usart"] = usart = usart_intake(settings, workdir)
     print(f"QEMU's USART takes {usart['bytes_per_s']:.0f} bytes/s ({usart['us_per_byte']:.1f} us a byte): SLCAN "

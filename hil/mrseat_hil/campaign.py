@@ -220,6 +220,7 @@ def run_traced(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, con
     log = can.BLFWriter(str(run_dir / "can.blf")) if (run_dir is not None and write_files) else None
     node: InProcessNode | None = None
     tap: StatusTap | None = None
+    link: PlantLink | None = None
     process: ProcessNode | QemuNode | None = None
     run_bus = bus_url  # the image under QEMU: its own SLCAN port
     parsed = parse_bus_url(bus_url)
@@ -255,7 +256,9 @@ def run_traced(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, con
                                      wait_s=wait_s)
             pump = node.service
         timeout = schedule.command_timeout_s if pump is not None else schedule.process_command_timeout_s
-        link = PlantLink(plant_bus, tick_s, timeout, pump, wire, log, hold_ticks_for(HOLD_S, tick_s), config)
+        # the BLF log written at the end of the run, not inside each tick: the same file (tests/hil/test_qemu_lean.py)
+        link = PlantLink(plant_bus, tick_s, timeout, pump, wire, log, hold_ticks_for(HOLD_S, tick_s), config,
+                         defer_log=True)
         started = time.perf_counter()
         trace = run_loop(fw, link, settings, tick_s, spec.max_after_impact_s, sensor_injector(spec.fault, window),
                          config, hardware)
@@ -271,7 +274,10 @@ def run_traced(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, con
         if "plant_bus" in locals():
             plant_bus.shutdown()
         if log is not None:
+            if link is not None:
+                link.flush_log()  # what the run sent and received, also when it broke off
             log.stop()
+    assert link is not None  # made before the run, which got here
     rec = firmware_record(fw, trace, settings, impl)
     stats = link.stats
     n_ticks = len(trace.tick_t_s)
@@ -361,11 +367,20 @@ def _worker(job: tuple[RunSpec, str, str, str | None, str | None, str, str | int
 
 
 class Progress:
-    """A progress bar on stderr (one line per run when stderr is not a terminal)."""
+    """A progress bar on stderr (one line per run when stderr is not a terminal). stream: where to write; None
+    (default): sys.stderr as it is at each write, not the one of when this module was imported (pytest's capture
+    replaces and closes it; a default bound at import wrote to a closed file later)."""
 
-    def __init__(self, total: int, stream=sys.stderr):
-        self.total, self.done, self.stream, self.started = total, 0, stream, time.perf_counter()
-        self.tty = getattr(stream, "isatty", lambda: False)()
+    def __init__(self, total: int, stream=None):
+        self.total, self.done, self._stream, self.started = total, 0, stream, time.perf_counter()
+
+    @property
+    def stream(self):
+        return self._stream if self._stream is not None else sys.stderr
+
+    @property
+    def tty(self) -> bool:
+        return bool(getattr(self.stream, "isatty", lambda: False)())
 
     def update(self, name: str) -> None:
         self.done += 1

@@ -7,9 +7,15 @@ one held; after `hold_ticks` without one the H-bridge driver coasts (duty 0): it
 
 PlantLink.step(inputs) has the shape of a controller (analysis.firmware.run_loop calls it), so the loop
 over CAN is the same loop as `mrseat sim --mode firmware` and reproduces it tick for tick.
+
+The usual tick of the image under QEMU over the gdb link (no wire fault, no log or the log deferred to the end
+of the run) takes a lean path (PlantLink._step_lean): the tick's SLCAN lines made straight from the packed bytes
+and handed to the bus in one call (GdbMailboxBus.exchange), not as python-can Messages through the wire and one
+send each. The same bytes reach the image and the same frames are taken back (tests/hil/test_qemu_lean.py).
 """
 from __future__ import annotations
 
+import binascii
 import math
 import time
 from dataclasses import dataclass, field
@@ -40,6 +46,42 @@ class LinkStats:
         return dict(self.__dict__)
 
 
+def lean_packer(codec: canmsg.MessageCodec) -> Callable[[dict[str, int], int], bytes]:
+    """codec.pack for the lean tick: its shifts and masks and CRC in straight code, without the copy of every
+    signal's value (tests/hil/test_qemu_lean.py: equal to codec.pack over every signal's raw range and beyond).
+    A value the shifts do not cover (not an int, out of its field) goes to codec.pack, as does a message
+    codec.pack itself does not pack with shifts (no bit layout)."""
+    layout = codec._layout  # noqa: SLF001 (the codec's own bit layout, made once in canmsg)
+    if layout is None:
+        return codec.pack
+    fields = tuple((name, start, mask, lo, hi) for name, start, mask, lo, hi, _ in layout
+                   if name not in ("counter", "crc"))
+    starts = {name: start for name, start, *_ in layout}
+    if set(starts) - {name for name, *_ in fields} != {"counter", "crc"} or starts["crc"] != 56:
+        return codec.pack
+    counter_at = starts["counter"]
+    table = canmsg.crc_table()
+    slow = codec.pack
+
+    def pack(raw: dict[str, int], count: int) -> bytes:
+        word = (count & 0xF) << counter_at
+        for name, start, mask, lo, hi in fields:
+            v = raw.get(name, 0)  # a signal not given is 0, as codec.pack has it
+            if type(v) is not int or not lo <= v <= hi:
+                return slow(raw, count)
+            word |= (v & mask) << start
+        c = table[0xFF ^ (word & 0xFF)]  # crc8_j1850 of bytes 0..6, unrolled
+        c = table[c ^ ((word >> 8) & 0xFF)]
+        c = table[c ^ ((word >> 16) & 0xFF)]
+        c = table[c ^ ((word >> 24) & 0xFF)]
+        c = table[c ^ ((word >> 32) & 0xFF)]
+        c = table[c ^ ((word >> 40) & 0xFF)]
+        c = table[c ^ ((word >> 48) & 0xFF)]
+        return (word | ((c ^ 0xFF) << 56)).to_bytes(canmsg.FRAME_LENGTH, "little")
+
+    return pack
+
+
 @dataclass
 class _Status:
     mode: int = 0
@@ -64,6 +106,8 @@ class PlantLink:
     hold_ticks: int = 10
     config: Path | None = None
     stats: LinkStats = field(default_factory=LinkStats)
+    defer_log: bool = False
+    lean: bool = True
 
     def __post_init__(self):
         self.messages = canmsg.message_set(self.config)
@@ -82,6 +126,10 @@ class PlantLink:
         self._aux_sig = (aux["coil_current_A"], aux["floor_accel_ms2"], aux["bus_voltage_V"])
         self._vehicle_sig = (veh["sink_rate_m_s"], veh["occupant_mass_kg"])
         self._sensors_sig = (sen["load_N"], sen["stroke_m"], sen["seat_accel_ms2"])
+        self._deferred: list[tuple[can.Message, int, bool]] = []  # (frame, tick, received) for flush_log
+        self._exchange = getattr(self.bus, "exchange", None)  # the bus's one-call tick (qemu_gdb), if it has one
+        self._lean_pack = {SENSORS_AUX: lean_packer(self._aux), VEHICLE: lean_packer(self._vehicle),
+                           SENSORS: lean_packer(self._sensors), SYNC: lean_packer(self._sync)}
 
     # -- frames out
     def _message(self, frame_id: int, codec: canmsg.MessageCodec, raw: dict[str, int]) -> can.Message:
@@ -92,28 +140,32 @@ class PlantLink:
     def frames_for(self, inputs: core.Inputs) -> list[can.Message]:
         """The tick's frames (SENSORS_AUX and VEHICLE when fresh, SENSORS when fresh, then SYNC): each reading through
         its signal's raw_of, packed with the frame's counter and CRC (the codecs looked up once, in __post_init__)."""
+        return [self._message(frame_id, codec, raw) for frame_id, codec, raw in self._raw_frames(inputs)]
+
+    def _raw_frames(self, inputs: core.Inputs) -> list[tuple[int, canmsg.MessageCodec, dict[str, int]]]:
+        """(id, codec, raw values) of the tick's frames in frames_for's order, SYNC last: what both paths pack."""
         frames = []
         fresh = inputs.fresh
         if fresh & core.FRESH_AUX:
             current, floor, volts = self._aux_sig
-            frames.append(self._message(SENSORS_AUX, self._aux, {
+            frames.append((SENSORS_AUX, self._aux, {
                 "coil_current_A": current.raw_of(float(inputs.coil_current_A)),
                 "floor_accel_ms2": floor.raw_of(self.floor_accel_ms2),
                 "bus_voltage_V": volts.raw_of(float(inputs.bus_voltage_V)), "status": 0x3F}))
         if fresh & core.FRESH_VEHICLE:
             flags = inputs.vehicle_flags
             sink, mass = self._vehicle_sig
-            frames.append(self._message(VEHICLE, self._vehicle, {
+            frames.append((VEHICLE, self._vehicle, {
                 "sink_rate_m_s": sink.raw_of(float(inputs.sink_rate_m_s)),
                 "occupant_mass_kg": mass.raw_of(float(inputs.vehicle_mass_kg)), "arm_request": 1,
                 "sink_valid": int(bool(flags & core.VEH_SINK_VALID)),
                 "mass_valid": int(bool(flags & core.VEH_MASS_VALID))}))
         if fresh & core.FRESH_SENSORS:
             load, stroke, accel = self._sensors_sig
-            frames.append(self._message(SENSORS, self._sensors, {
+            frames.append((SENSORS, self._sensors, {
                 "load_N": load.raw_of(float(inputs.load_N)), "stroke_m": stroke.raw_of(float(inputs.stroke_m)),
                 "seat_accel_ms2": accel.raw_of(float(inputs.seat_accel_ms2))}))
-        frames.append(self._message(SYNC, self._sync, {"tick": self.tick & 0xFFFF}))
+        frames.append((SYNC, self._sync, {"tick": self.tick & 0xFFFF}))
         return frames
 
     def observe(self, floor_accel_ms2: float) -> None:
@@ -122,13 +174,30 @@ class PlantLink:
 
     def _stamp(self, msg: can.Message, rx: bool) -> None:
         if self.log is not None:
-            msg.timestamp = self.tick * self.tick_s
-            msg.is_rx = rx
-            msg.channel = 0
-            self.log.on_message_received(msg)
+            if self.defer_log:
+                self._deferred.append((msg, self.tick, rx))
+                return
+            self._log(msg, self.tick, rx)
+
+    def _log(self, msg: can.Message, tick: int, rx: bool) -> None:
+        assert self.log is not None
+        msg.timestamp = tick * self.tick_s
+        msg.is_rx = rx
+        msg.channel = 0
+        self.log.on_message_received(msg)
+
+    def flush_log(self) -> None:
+        """The deferred frames to the log, in the order they came, stamped as at their tick (defer_log)."""
+        deferred, self._deferred = self._deferred, []
+        if self.log is not None:
+            for msg, tick, rx in deferred:
+                self._log(msg, tick, rx)
 
     # -- one tick
     def step(self, inputs: core.Inputs) -> dict[str, float | int]:
+        if (self._exchange is not None and self.lean and self.pump is None and self.wire.fault is None
+                and not self.wire.queue and (self.log is None or self.defer_log)):
+            return self._step_lean(inputs)
         started = time.perf_counter()
         asked = 0
         for sent in self.wire.outgoing(self.tick, self.frames_for(inputs)):
@@ -160,6 +229,45 @@ class PlantLink:
                 break  # this tick's answer came and the wire lost it: nothing more to wait for
         for kept in self.wire.release(self.tick):
             got_command |= self._take(kept)
+        return self._end_tick(got_command, asked, started)
+
+    def _step_lean(self, inputs: core.Inputs) -> dict[str, float | int]:
+        """step() for a bus with `exchange`, no wire fault and no log or a deferred one: what the general path does
+        then, with less work. Without a fault the wire passes every frame (SYNC last, where _raw_frames has it)
+        and takes none back; each frame's SLCAN line is slcan_line's form for a standard 8-byte data frame; the
+        SYNC, packed here with its CRC, is intact (one step asked); the answers are taken as the general path
+        takes them, up to this tick's COMMAND, the rest left on the bus for the next tick."""
+        started = time.perf_counter()
+        self.wire.bits_left = math.inf  # as Wire.outgoing leaves it without a fault
+        tick = self.tick
+        logged = self._deferred if self.log is not None else None
+        counters = self.tx_counter
+        packers = self._lean_pack
+        lines = []
+        for frame_id, _, raw in self._raw_frames(inputs):
+            count = counters[frame_id]
+            counters[frame_id] = (count + 1) & 0xF
+            data = packers[frame_id](raw, count)
+            lines.append(b"t%03X%d%s\r" % (frame_id, len(data), binascii.hexlify(data).upper()))
+            if logged is not None:
+                logged.append((can.Message(arbitration_id=frame_id, data=data, is_extended_id=False), tick, False))
+        self.stats.frames_sent += len(lines)
+        self.steps_asked += 1
+        self.expected_counter = (self.steps_asked - 1) & 0xF
+        assert self._exchange is not None
+        frames = self._exchange(b"".join(lines))  # the round; its frames, in the order the image sent them
+        got_command = False
+        while frames:
+            msg = frames.popleft()
+            self.stats.frames_received += 1
+            if logged is not None:
+                logged.append((msg, tick, True))
+            if self._take(msg):
+                got_command = True
+                break
+        return self._end_tick(got_command, 1, started)
+
+    def _end_tick(self, got_command: bool, asked: int, started: float) -> dict[str, float | int]:
         if got_command:
             self.ticks_without_command = 0
         else:

@@ -33,6 +33,7 @@ against the symbol's size). The way SEGGER RTT moves data through a debug probe.
 """
 from __future__ import annotations
 
+import binascii
 import os
 import re
 import select
@@ -41,6 +42,8 @@ import struct
 import subprocess
 import tempfile
 import time
+import zlib
+from collections import deque
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
@@ -164,14 +167,28 @@ def mailbox_layout(elf: Path, include_dir: Path | None = None) -> MailboxLayout:
 
 # ---------------------------------------------------------------- the remote protocol
 
-def frame(payload: str) -> bytes:
+def checksum(data: bytes) -> int:
+    """The remote protocol's checksum, sum(data) mod 256. Up to 256 bytes from Adler-32's first sum, which is
+    1 + sum(data) mod 65521 and so exactly 1 + sum(data) while that is below 65521 (at most 1 + 255 x 256):
+    one call in C where sum() walks the bytes in Python's loop (~10 ns a byte on this machine)."""
+    if len(data) <= 256:
+        return (zlib.adler32(data) - 1) & 0xFF
+    return sum(data) & 0xFF
+
+
+def frame(payload: str | bytes) -> bytes:
     """One remote-protocol packet: $payload#checksum (payloads here never need escaping)."""
-    data = payload.encode("ascii")
-    return b"$" + data + b"#%02x" % (sum(data) & 0xFF)
+    data = payload.encode("ascii") if isinstance(payload, str) else payload
+    return b"$" + data + b"#%02x" % checksum(data)
 
 
 _framed = lru_cache(maxsize=64)(frame)  # the packets sent every tick unchanged (m, c ADDR, g): framed once
 _OK_REPLY = b"+" + frame("OK")  # an M's ack and its answer
+
+
+def batch(payloads: list[str]) -> bytes:
+    """What GdbRemote.send writes for packets: '+' (the ack of the last reply), then each packet framed."""
+    return b"+" + b"".join(frame(p) if p[:1] == "M" else _framed(p) for p in payloads)
 
 
 def reply_bytes(payload: str) -> int:
@@ -220,8 +237,11 @@ class GdbRemote:
         self.sock = sock
 
     def send(self, payloads: list[str]) -> None:
-        data = b"+" + b"".join(frame(p) if p[:1] == "M" else _framed(p) for p in payloads)
-        self.stats.packets += len(payloads)
+        self.send_framed(batch(payloads), len(payloads))
+
+    def send_framed(self, data: bytes, packets: int) -> None:
+        """One write of packets already framed (batch(), or the steady round's bytes, the same)."""
+        self.stats.packets += packets
         self.stats.batches += 1
         try:
             self.sock.sendall(data)
@@ -312,9 +332,32 @@ class GdbRemote:
                 check = int(buf[end + 1:end + 3], 16)
             except ValueError:
                 return None
-            if check != sum(body) & 0xFF:
+            if check != checksum(body):
                 return None
             out.append(body.decode("ascii", errors="replace"))
+            at = end + 3
+        self._buffer = buf[at:]
+        self.stats.replies += len(lengths)
+        return out
+
+    def hex_replies(self, lengths: tuple[int, ...]) -> list[bytes] | None:
+        """fixed() for `m` replies: each payload as the bytes its hex digits spell (what memory() and words() make
+        of fixed()'s text). None, nothing consumed, where fixed() would not take them or a payload is not all hex
+        digits: then fixed() and memory()/words() as before (they say what is wrong)."""
+        buf, at, out = self._buffer, 0, []
+        for n in lengths:
+            end = at + 2 + n
+            if len(buf) < end + 3 or buf[at:at + 2] != b"+$" or buf[end] != 0x23:  # '#'
+                return None
+            body = buf[at + 2:end]
+            try:
+                raw = binascii.unhexlify(body)  # only hex digits: so no '$' or '#' in it either
+                check = int(buf[end + 1:end + 3], 16)
+            except ValueError:
+                return None
+            if check != checksum(body):
+                return None
+            out.append(raw)
             at = end + 3
         self._buffer = buf[at:]
         self.stats.replies += len(lengths)
@@ -406,6 +449,8 @@ class GdbMailboxBus(can.BusABC):
     stop_timeout_s: how long a round of the image's loop may take before the VM is interrupted (the tick's
     COMMAND then counts as lost, as a timeout does on the other links)."""
 
+    lean = True  # the usual round as _steady_round makes it (False: _deliver's general loop, the reference)
+
     def __init__(self, slcan: SlcanTcpBus, gdb: GdbRemote, layout: MailboxLayout, stop_timeout_s: float,
                  **kwargs):
         self.slcan = slcan
@@ -414,10 +459,21 @@ class GdbMailboxBus(can.BusABC):
         self.stop_timeout_s = stop_timeout_s
         self.mailbox = _State()
         self._pending = bytearray()
+        self._made_once()
         self._replies: list[str] = []
         self.channel_info = f"gdbstub mailbox on {RING_SYMBOL} (was {slcan.channel_info})"
         super().__init__(channel=slcan.channel_info, **kwargs)
         self._attach()
+
+    def _made_once(self) -> None:
+        """What every round would otherwise make again from the layout."""
+        layout = self.layout
+        self._reads: dict[tuple[int, bool], tuple[bytes, int]] = {}  # _collect's write, by (place, registers too)
+        self._watch_stop = f"watch:{layout.counter_address:x};"  # in a stop packet at the watched store
+        self._rx_head_address = layout.address("rx_head")
+        self._go: tuple[int | None, bytes, str] = (None, b"", "")  # the store's place, `c` past it framed, as text
+        self._labels: dict[int, tuple[str, str, str]] = {}  # the steady round's packets' labels, by bytes written
+        self._usual: tuple[tuple[int, bytes], bytes] = ((0, b""), b"")  # _usual_answers' last (key, answers)
 
     # -- set up
     def _attach(self) -> None:
@@ -457,21 +513,34 @@ class GdbMailboxBus(can.BusABC):
     def _run(self, packets: list[str], timeout_s: float | None = None) -> None:
         """Send packets ending with a continue; their replies; then the stop packet, or ^C after timeout_s
         (default stop_timeout_s)."""
+        self._round(batch(packets), [p[:12] for p in packets], timeout_s)
+
+    def _round(self, data: bytes, labels: list[str] | tuple[str, ...], timeout_s: float | None = None,
+               writes_then_c: bool | None = None) -> None:
+        """_run of packets framed already (data, as batch() makes it); labels: each packet's first 12 characters;
+        writes_then_c: whether they are `M`s then a `c` (None: read from the labels)."""
         gdb, state = self.gdb, self.mailbox
         wait_s = self.stop_timeout_s if timeout_s is None else timeout_s
         started = time.perf_counter()
-        gdb.send(packets)
+        gdb.send_framed(data, len(labels))
         gdb.stats.continues += 1
         state.rounds += 1
         stop = None
-        if state.stop_bytes and packets[-1][:1] == "c" and all(p[:1] == "M" for p in packets[:-1]):
+        if writes_then_c is None:
+            writes_then_c = labels[-1][:1] == "c" and all(p[:1] == "M" for p in labels[:-1])
+        if state.stop_bytes and writes_then_c:
             # the writes' OKs and a stop as long as the last watch stop: one wait in the kernel for all of them
-            gdb.fill(len(packets[:-1]) * reply_bytes("OK") + state.stop_bytes, wait_s)
+            gdb.fill((len(labels) - 1) * len(_OK_REPLY) + state.stop_bytes, wait_s)
             # the usual round: the OKs and the same stop as the last round's, taken as bytes (parsed then)
-            if state.stop_frame and gdb.take(_OK_REPLY * (len(packets) - 1) + b"+" + state.stop_frame, len(packets)):
-                self._replies, stop = ["OK"] * (len(packets) - 1), state.stop_payload
+            if state.stop_frame and gdb.take(self._usual_answers(len(labels) - 1), len(labels)):
+                # the last round's watch stop again, after OKs: nothing to learn from it, nothing refused
+                self._replies = ["OK"] * (len(labels) - 1)
+                gdb.stats.stop_wait_s += time.perf_counter() - started
+                gdb.stats.stops += 1
+                state.at_store = True
+                return
         if stop is None:
-            self._replies = [gdb.expect(p[:12]) for p in packets[:-1]]
+            self._replies = [gdb.expect(p) for p in labels[:-1]]
             stop = gdb.reply(max(0.0, wait_s - (time.perf_counter() - started)) if state.stop_bytes else wait_s)
         gdb.stats.stop_wait_s += time.perf_counter() - started
         if stop is None:
@@ -479,14 +548,14 @@ class GdbMailboxBus(can.BusABC):
             # the place is read again (a hit as the VM resumed on the store stops past it)
             stop = gdb.interrupt()
             state.store_pc = None
-        if f"watch:{self.layout.counter_address:x};" in stop:
+        if self._watch_stop in stop:
             gdb.stats.stops += 1
             state.at_store = True  # unless its place, read when store_pc is None, says otherwise
             state.stop_bytes = reply_bytes(stop)  # the continue's '+', then the stop: the next round's as long
             state.stop_frame, state.stop_payload = frame(stop), stop
         elif stop[:1] in ("T", "S"):
             state.at_store = False
-            state.stop_bytes, state.stop_frame = 0, b""
+            state.stop_bytes, state.stop_frame, state.stop_payload = 0, b"", ""
         elif stop[:1] in ("W", "X"):
             raise GdbLinkError(f"gdbstub: the VM ended ({stop})")
         else:
@@ -494,11 +563,29 @@ class GdbMailboxBus(can.BusABC):
         if any(r != "OK" for r in self._replies):
             raise GdbLinkError(f"gdbstub refused a write: {self._replies}")
 
+    def _usual_answers(self, writes: int) -> bytes:
+        """The acks and answers of `writes` Ms and a `c` in the usual round: OKs, then the last watch stop."""
+        key = (writes, self.mailbox.stop_frame)
+        if self._usual[0] != key:
+            self._usual = (key, _OK_REPLY * writes + b"+" + self.mailbox.stop_frame)
+        return self._usual[1]
+
+    def exchange(self, lines: bytes) -> deque[can.Message]:
+        """The tick's SLCAN lines into the image and its round run (PlantLink's lean tick: send() of each frame,
+        then recv()'s delivery, in one call); the parser's queue of the image's frames, which recv() pops."""
+        self._pending += lines
+        self._deliver()
+        return self.slcan._frames
+
     def _deliver(self) -> None:
         """The pending lines into the receive ring, one round of the loop for each ring's worth."""
         layout, state = self.layout, self.mailbox
         data = bytes(self._pending)
         self._pending.clear()
+        if (self.lean and state.at_store and state.store_pc is not None and state.empty and data
+                and len(data) <= layout.rx_size - 1):
+            self._steady_round(data)
+            return
         mask = layout.rx_size - 1
         while data:
             at_store = state.at_store and state.store_pc is not None
@@ -539,6 +626,30 @@ class GdbMailboxBus(can.BusABC):
             self.gdb.stats.ring_bytes += len(chunk)
             self._collect()  # the round's output, the rings as it left them
 
+    def _steady_round(self, chunk: bytes) -> None:
+        """_deliver's loop for its usual case, one round: stopped at the store, both rings empty, the bytes fit in
+        the ring. The same packets (rewound rings, the bytes, the store, `c` past it), made as bytes at once (the
+        ring words are in range: a length below the ring's size, overflow counts read as 32-bit words)."""
+        layout, state = self.layout, self.mailbox
+        assert state.store_pc is not None
+        n = len(chunk)
+        ring = b"M%x,%x:%s%s" % (self._rx_head_address, 4 * len(HEADER) + n,
+                                 binascii.hexlify(struct.pack("<6I", n, 0, 0, 0, *state.overflows)),
+                                 binascii.hexlify(chunk))
+        store = b"M%x,4:%s" % (layout.counter_address, binascii.hexlify(struct.pack("<I", state.count)))
+        if self._go[0] != state.store_pc:
+            go = f"c{(state.store_pc + 2) | 1:x}"
+            self._go = (state.store_pc, frame(go), go)
+        labels = self._labels.get(n)
+        if labels is None:
+            labels = self._labels[n] = (ring[:12].decode(), store[:12].decode(), self._go[2])
+        state.tx_pos = 0
+        state.count = (state.count + 1) & 0xFFFFFFFF
+        state.head, state.steady = n, True
+        self._round(b"+" + frame(ring) + frame(store) + self._go[1], labels, None, True)
+        self.gdb.stats.ring_bytes += n
+        self._collect()
+
     def _collect(self) -> None:
         """After a round: the rings read (and, in the steady state, checked: a round that began on rewound rings
         ends with both empty, rx where this side left it), the store checked now and then (or learnt), and the
@@ -549,16 +660,25 @@ class GdbMailboxBus(can.BusABC):
         window = min(OUT_WINDOW, layout.tx_size - pos)
         regs_due = state.at_store and (state.store_pc is None or state.rounds % CHECK_EVERY == 0)
         # the header and the transmit window in two `m` packets of one write (the receive ring between them,
-        # 512 bytes, is not wanted: reading it cost both sides more than the second packet does)
-        gdb.send([f"m{layout.address('rx_head'):x},{4 * len(HEADER):x}", f"m{layout.address('tx') + pos:x},{window:x}"]
-                 + (["g"] if regs_due else []))
+        # 512 bytes, is not wanted: reading it cost both sides more than the second packet does); the same
+        # bytes every round that starts at the same place (pos 0 after a rewind): framed once
+        reads = self._reads.get((pos, regs_due))
+        if reads is None:
+            packets = [f"m{layout.address('rx_head'):x},{4 * len(HEADER):x}", f"m{layout.address('tx') + pos:x},{window:x}"]
+            reads = self._reads[(pos, regs_due)] = (batch(packets + (["g"] if regs_due else [])), 2 + regs_due)
+        gdb.send_framed(*reads)
         # (the stop's timeout as the wait's, so SO_RCVTIMEO is set once: a slower answer is read on by expect)
-        gdb.fill(reply_bytes("0" * 8 * len(HEADER)) + reply_bytes("0" * 2 * window), self.stop_timeout_s)
-        got = gdb.fixed((8 * len(HEADER), 2 * window))  # the two reads as they come, else one by one
-        if got is None:
-            got = [gdb.expect("a read of the rings"), gdb.expect("a read of the transmit ring")]
-        head, tail, tx_head, tx_tail, rx_overflows, tx_overflows = words(got[0], len(HEADER))
-        data = memory(got[1], window)
+        gdb.fill(2 * reply_bytes("") + 8 * len(HEADER) + 2 * window, self.stop_timeout_s)
+        raw = gdb.hex_replies((8 * len(HEADER), 2 * window))  # the two reads as they come, decoded
+        if raw is not None:
+            head, tail, tx_head, tx_tail, rx_overflows, tx_overflows = struct.unpack(f"<{len(HEADER)}I", raw[0])
+            data = raw[1]
+        else:
+            got = gdb.fixed((8 * len(HEADER), 2 * window))  # else as text, or one by one
+            if got is None:
+                got = [gdb.expect("a read of the rings"), gdb.expect("a read of the transmit ring")]
+            head, tail, tx_head, tx_tail, rx_overflows, tx_overflows = words(got[0], len(HEADER))
+            data = memory(got[1], window)
         state.rx, state.overflows = (head, tail), (rx_overflows, tx_overflows)
         state.empty = head == tail and tx_head == tx_tail
         if regs_due:

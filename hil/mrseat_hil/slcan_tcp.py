@@ -7,6 +7,7 @@ line, with the same line grammar as python-can (t/T/r/R frames; other lines are 
 """
 from __future__ import annotations
 
+import binascii
 import select
 import socket
 import time
@@ -54,6 +55,20 @@ class SlcanTcpBus(can.BusABC):
         self._write(slcan_line(msg))
 
     def _parse(self, line: bytes) -> None:
+        if len(line) == 21 and line[0] == 0x74 and line[4] == 0x38:  # 'tIII8' + 16 hex digits: every frame here
+            try:  # the general parse's int() of the same characters; 16 hex digits are 8 bytes to fromhex too
+                frame_id = int(line[1:4], 16)
+                payload = binascii.unhexlify(line[5:])
+            except ValueError:
+                pass  # the general parse says what is wrong with it
+            else:
+                self._frames.append(can.Message(timestamp=time.time(), arbitration_id=frame_id, is_extended_id=False,
+                                                is_remote_frame=False, dlc=8, data=payload,
+                                                channel=self.channel_info))
+                return
+        self._parse_general(line)
+
+    def _parse_general(self, line: bytes) -> None:
         try:
             text = line.decode("ascii")
             kind = text[:1]
