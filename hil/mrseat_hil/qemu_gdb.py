@@ -47,7 +47,7 @@ from collections import deque
 from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import can
 
@@ -320,44 +320,42 @@ class GdbRemote:
         """The payloads of replies of known lengths, each '+$payload#cs' with no '$' or '#' inside and its
         checksum right, consumed from the buffer: what reply() would give for them in one slice each. None
         (nothing consumed) when the buffer is anything else (an error reply, a short answer): reply() then."""
-        buf, at, out = self._buffer, 0, []
-        for n in lengths:
-            end = at + 2 + n
-            if len(buf) < end + 3 or buf[at:at + 2] != b"+$" or buf[end] != 0x23:  # '#'
-                return None
-            body = buf[at + 2:end]
-            if b"$" in body or b"#" in body:
-                return None
-            try:
-                check = int(buf[end + 1:end + 3], 16)
-            except ValueError:
-                return None
-            if check != checksum(body):
-                return None
-            out.append(body.decode("ascii", errors="replace"))
-            at = end + 3
-        self._buffer = buf[at:]
-        self.stats.replies += len(lengths)
-        return out
+        def text(body: bytes) -> str | None:
+            return None if b"$" in body or b"#" in body else body.decode("ascii", errors="replace")
+
+        return self._take_replies(lengths, text)
 
     def hex_replies(self, lengths: tuple[int, ...]) -> list[bytes] | None:
         """fixed() for `m` replies: each payload as the bytes its hex digits spell (what memory() and words() make
         of fixed()'s text). None, nothing consumed, where fixed() would not take them or a payload is not all hex
         digits: then fixed() and memory()/words() as before (they say what is wrong)."""
+        def raw(body: bytes) -> bytes | None:
+            try:
+                return binascii.unhexlify(body)  # only hex digits: so no '$' or '#' in it either
+            except ValueError:
+                return None
+
+        return self._take_replies(lengths, raw)
+
+    def _take_replies(self, lengths: tuple[int, ...], decode: Callable[[bytes], Any]) -> list[Any] | None:
+        """fixed() and hex_replies(): replies of these payload lengths at the buffer's head, each framed and its
+        checksum right, and decode(payload) not None; all consumed, or None and nothing consumed."""
         buf, at, out = self._buffer, 0, []
         for n in lengths:
             end = at + 2 + n
             if len(buf) < end + 3 or buf[at:at + 2] != b"+$" or buf[end] != 0x23:  # '#'
                 return None
             body = buf[at + 2:end]
+            value = decode(body)
+            if value is None:
+                return None
             try:
-                raw = binascii.unhexlify(body)  # only hex digits: so no '$' or '#' in it either
                 check = int(buf[end + 1:end + 3], 16)
             except ValueError:
                 return None
             if check != checksum(body):
                 return None
-            out.append(raw)
+            out.append(value)
             at = end + 3
         self._buffer = buf[at:]
         self.stats.replies += len(lengths)

@@ -5,19 +5,16 @@ link that cannot be). The device itself: test_params_qemu.py; the C endpoint: fi
 """
 from __future__ import annotations
 
-import contextlib
 import ctypes
-import io
 import json
 import math
 import shutil
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from inprocess_cli import cli
 
-from mrseat.cli import main
 from mrseat.config import REPO_ROOT, ConfigError
 from mrseat.control import cimpl, core
 from mrseat.control.lut import Lut
@@ -151,17 +148,6 @@ def test_values_go_out_as_float32():
 
 # ---------------------------------------------------------------------------------------- CLI exit 2
 
-def cli(*args: str) -> subprocess.CompletedProcess:
-    """`mrseat params ...`: its exit status, stdout and stderr. Run in this process: `python -m mrseat.cli` is
-    `sys.exit(main())`, and a fresh interpreter spent ~2 s of CPU a call importing (the console entry itself:
-    test_campaign's test_console_script_campaign_help). Every wait of the verb is bounded (its --timeout)."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main(["params", *args])
-        except SystemExit as exc:  # argparse: a bad flag or value, with its usage line
-            code = exc.code if isinstance(exc.code, int) else 2
-    return subprocess.CompletedProcess(["mrseat", "params", *args], code, out.getvalue(), err.getvalue())
 
 
 def free_port() -> int:

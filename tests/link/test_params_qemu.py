@@ -10,18 +10,15 @@ Tests share the device and run in file order. Every wait is bounded (5 s at most
 """
 from __future__ import annotations
 
-import contextlib
-import io
 import json
 import struct
-import subprocess
 from pathlib import Path
 
 import numpy as np
 import pytest
+from inprocess_cli import cli
 
 from mrseat import canmsg
-from mrseat.cli import main
 from mrseat.control.lut import Lut
 from mrseat.control.params import load_defaults, load_metadata
 from mrseat.link.mavlink import ParamLink
@@ -79,17 +76,6 @@ def same(device_value, stored_value) -> bool:
     return np.float32(device_value) == np.float32(stored_value)
 
 
-def cli(*args: str) -> subprocess.CompletedProcess:
-    """`mrseat params ...`: its exit status, stdout and stderr. Run in this process: `python -m mrseat.cli` is
-    `sys.exit(main())`, and a fresh interpreter spent ~2 s of CPU a call importing (the console entry itself:
-    test_campaign's test_console_script_campaign_help). Every wait of the verb is bounded (its --timeout)."""
-    out, err = io.StringIO(), io.StringIO()
-    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
-        try:
-            code = main(["params", *args])
-        except SystemExit as exc:  # argparse: a bad flag or value, with its usage line
-            code = exc.code if isinstance(exc.code, int) else 2
-    return subprocess.CompletedProcess(["mrseat", "params", *args], code, out.getvalue(), err.getvalue())
 
 
 def test_list_is_every_parameter_with_the_stored_values(link):
