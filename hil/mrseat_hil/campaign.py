@@ -256,9 +256,10 @@ def run_traced(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, con
                                      wait_s=wait_s)
             pump = node.service
         timeout = schedule.command_timeout_s if pump is not None else schedule.process_command_timeout_s
-        # the BLF log written at the end of the run, not inside each tick: the same file (tests/hil/test_qemu_lean.py)
+        # under QEMU the BLF log is written at the end of the run, not inside each tick (the same file:
+        # tests/hil/test_qemu_lean.py); the in-process nodes keep writing as they go, so a crash keeps the log
         link = PlantLink(plant_bus, tick_s, timeout, pump, wire, log, hold_ticks_for(HOLD_S, tick_s), config,
-                         defer_log=True)
+                         defer_log=impl == "qemu")
         started = time.perf_counter()
         trace = run_loop(fw, link, settings, tick_s, spec.max_after_impact_s, sensor_injector(spec.fault, window),
                          config, hardware)
@@ -268,15 +269,19 @@ def run_traced(spec: RunSpec, impl: str, bus_url: str, out_dir: Path | None, con
 
             qemu_link_info = link_record(process, plant_bus)  # type: ignore[arg-type]  # before QEMU stops
     finally:
-        node_stats = process.stop() if process is not None else (node.stats() if node is not None else {})
-        if node is not None:
-            node.close()
-        if "plant_bus" in locals():
-            plant_bus.shutdown()
-        if log is not None:
-            if link is not None:
-                link.flush_log()  # what the run sent and received, also when it broke off
-            log.stop()
+        try:
+            if log is not None:
+                try:
+                    if link is not None:
+                        link.flush_log()  # what the run sent and received, also when it broke off
+                finally:
+                    log.stop()
+        finally:
+            node_stats = process.stop() if process is not None else (node.stats() if node is not None else {})
+            if node is not None:
+                node.close()
+            if "plant_bus" in locals():
+                plant_bus.shutdown()
     assert link is not None  # made before the run, which got here
     rec = firmware_record(fw, trace, settings, impl)
     stats = link.stats

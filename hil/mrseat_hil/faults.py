@@ -152,7 +152,8 @@ class Window:
 
 def window_of(fault: Fault, impact_tick: int, tick_s: float) -> Window:
     first = impact_tick + int(round(fault.start_s / tick_s))
-    end = math.inf if math.isinf(fault.duration_s) else first + int(round(fault.duration_s / tick_s))
+    # a duration shorter than half a tick still acts on one tick (it is accepted as > 0)
+    end = math.inf if math.isinf(fault.duration_s) else first + max(1, int(round(fault.duration_s / tick_s)))
     return Window(max(first, 0), end)
 
 

@@ -122,11 +122,16 @@ def _current_cpu() -> int | None:
         return None
 
 
+# the affinity mask each pinned thread had before its first live pin, and how many pins it holds
+_PINS: dict[int, tuple[set[int], int]] = {}
+_PINS_LOCK = threading.Lock()
+
+
 class LockstepCpu:
     """The CPU a QEMU lockstep run (this thread, the plant, and QEMU, started after the pin: its threads inherit
     the mask) runs on, and the claim on it. The plant and QEMU work in turn, so one CPU loses nothing, and a
-    wake-up across CPUs (an IPI in a VM) costs more than it saves: docs/QEMU_LINK.md. release() gives the thread
-    back the affinity it had and drops the claim (idempotent)."""
+    wake-up across CPUs (an IPI in a VM) costs more than it saves: docs/QEMU_LINK.md. release() drops the claim and,
+    once the thread's last live pin is released, gives it back the affinity it had before the first (idempotent)."""
 
     def __init__(self, choice: str | int = DEFAULT_CPU):
         self.choice = check_cpu(choice)
@@ -160,7 +165,14 @@ class LockstepCpu:
         if cpu is None:
             self.why = f"auto: every CPU of {allowed} is held by another lockstep run; not pinned"
             return
-        os.sched_setaffinity(self._tid, {cpu})
+        try:
+            os.sched_setaffinity(self._tid, {cpu})
+        except BaseException:
+            self.release()  # the claim with it
+            raise
+        with _PINS_LOCK:  # the thread's own mask, kept by its first pin: pins may end in any order
+            mask, count = _PINS.get(self._tid, (self._previous, 0))
+            _PINS[self._tid] = (mask, count + 1)
         self.cpu, self._pinned = cpu, True
 
     @staticmethod
@@ -186,10 +198,15 @@ class LockstepCpu:
 
     def release(self) -> None:
         if self._pinned:
-            try:
-                os.sched_setaffinity(self._tid, self._previous)
-            except OSError:  # the thread is gone: nothing to give back
-                pass
+            with _PINS_LOCK:
+                mask, count = _PINS.pop(self._tid)
+                if count > 1:  # another pin of this thread is live: it keeps the thread on its CPU
+                    _PINS[self._tid] = (mask, count - 1)
+            if count == 1:
+                try:
+                    os.sched_setaffinity(self._tid, mask)
+                except OSError:  # the thread is gone: nothing to give back
+                    pass
             self._pinned = False
         if self._claim is not None and self._claim >= 0:
             os.close(self._claim)  # closing the file drops its flock

@@ -10,7 +10,7 @@ import math
 import pytest
 
 from mrseat.analysis.firmware import impact_tick, prepare, simulate_firmware
-from mrseat.analysis.hardware import HardwareFault
+from mrseat.analysis.hardware import FaultDef, HardwareFault
 from mrseat.cli import main
 from mrseat.config import ConfigError
 from mrseat.control.core import FAULT_BITS
@@ -43,7 +43,7 @@ BAD = [
     ('kind = "coil-short", r_short = "5 V"', "r_short", "is not a resistance"),
     ('kind = "coil-open", colour = 1', "colour", "unknown key"),
     ('kind = "sensor-drift"', "scale", "needs a scale error"),
-    ('kind = "sensor-drift", offset = 0.03', "reference", "a zero offset is a load-cell drift"),
+    ('kind = "sensor-drift", offset = 0.03', "reference", "a nonzero offset is a load-cell drift"),
     ('kind = "sensor-drift", signal = "accel", scale = 0.1', "signal", "is not one of"),
     ('kind = "sensor-drift", scale = 0.9', "scale", "[-0.5, 0.5]"),
 ]
@@ -128,3 +128,15 @@ def test_the_summary_names_the_injected_fault(capsys):
     assert code == 0
     assert "injected fault: supply-sag from 5.0 ms after the impact for 50.0 ms" in out
     assert "SUPPLY" in out
+
+
+@pytest.mark.parametrize("duration_s, ticks", [(0.2e-3, 1), (0.25e-3, 1), (0.76e-3, 2), (5e-3, 10)])
+def test_a_fault_shorter_than_a_tick_still_acts_on_one(duration_s, ticks):
+    """A duration is accepted as > 0: one shorter than half a tick must not be an empty window (a fault the
+    record says was injected and that never acted); the campaign's window_of puts it the same way."""
+    from mrseat_hil.faults import window_of
+
+    hardware = FaultDef("x", "coil-open", start_s=1e-3, duration_s=duration_s).hardware(100, 5e-4)
+    assert (hardware.first_tick, hardware.end_tick) == (102, 102 + ticks)
+    window = window_of(type("F", (), {"start_s": 1e-3, "duration_s": duration_s})(), 100, 5e-4)
+    assert (window.first_tick, window.end_tick) == (hardware.first_tick, hardware.end_tick)

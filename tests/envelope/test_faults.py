@@ -74,7 +74,7 @@ fault = { dist = "list", values = ["none", "open", "sag", "drift"] }
     (HEAD + '[faults.d]\nkind = "sensor-drift"\n' + AXIS.replace("sag", "d"), "faults.d.scale",
      "needs a scale error"),
     (HEAD + '[faults.d]\nkind = "sensor-drift"\noffset = 0.03\n' + AXIS.replace("sag", "d"), "faults.d.reference",
-     "a zero offset is a load-cell drift"),
+     "a nonzero offset is a load-cell drift"),
     (HEAD + '[faults.d]\nkind = "sensor-drift"\nsignal = "accel"\nscale = 0.1\n' + AXIS.replace("sag", "d"),
      "faults.d.signal", "is not one of"),
     (HEAD + '[faults.none]\nkind = "coil-open"\n' + AXIS, "faults.none", "value for no fault"),

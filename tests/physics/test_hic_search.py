@@ -44,3 +44,18 @@ def test_block_search_equals_the_per_lag_search(n, seed, noise, peak, width, dec
 def test_records_shorter_than_a_window(n):
     a = np.full(n, 30.0)
     assert injury.hic(a, 1e-4) == per_lag_hic(a, 1e-4, 0.015)
+
+
+def test_a_mean_a_rounding_below_the_largest_with_the_same_score_keeps_the_earlier_window():
+    """Two windows of one length whose means differ in the last place but score the same: the earlier wins."""
+    a = np.array([52.58091038610753, 52.58091038610753, 52.58091038610755, 52.58091038610754])
+    assert injury.hic(a, 1e-4, 1e-4) == per_lag_hic(a, 1e-4, 1e-4)
+
+
+@settings(max_examples=300, deadline=None, derandomize=True)
+@given(level=st.floats(1.0, 200.0), steps=st.lists(st.integers(-3, 3), min_size=2, max_size=40),
+       window_s=st.sampled_from([1e-4, 3e-4, 0.0015]))
+def test_plateaus_a_few_ulps_apart(level, steps, window_s):
+    """Signals on one level, each sample a few units in the last place off it: the ties of rounding."""
+    a = np.array([level + s * np.spacing(level) for s in steps])
+    assert injury.hic(a, 1e-4, window_s) == per_lag_hic(a, 1e-4, window_s)

@@ -154,7 +154,8 @@ class FaultDef:
         """The plant-side model of this fault for a run whose impact is at control tick impact_tick: ticks
         [impact + round(start / tick), + round(duration / tick)), as the campaign's window_of puts it."""
         first = impact_tick + int(round(self.start_s / tick_s))
-        end = math.inf if math.isinf(self.duration_s) else first + int(round(self.duration_s / tick_s))
+        # a duration shorter than half a tick still acts on one tick (it is accepted as > 0)
+        end = math.inf if math.isinf(self.duration_s) else first + max(1, int(round(self.duration_s / tick_s)))
         return HardwareFault(self.kind, max(first, 0), end, tick_s, short_ohm=self.r_short_ohm, sag_to=self.to,
                              sag_ramp_s=self.ramp_s, drift_signal=self.signal,
                              drift_offset=self.offset * self.reference_N, drift_scale=self.scale)
@@ -223,7 +224,7 @@ def fault_from_table(table: Section, name: str, supplied: Collection[str] = (),
         offset_given = table.has("offset") or (fault.signal == "load_N" and "offset" in supplied)
         if offset_given and (fault.signal != "load_N" or not table.has("reference")):
             raise table.error("reference" if fault.signal == "load_N" else "offset",
-                              "a zero offset is a load-cell drift: signal = \"load_N\" with the reference load it "
+                              "a nonzero offset is a load-cell drift: signal = \"load_N\" with the reference load it "
                               "is a share of (e.g. reference = \"60 kN\")")
         if not (table.has("offset") or table.has("scale")) and not {"offset", "scale"} & set(supplied):
             raise table.error("scale", "missing: sensor-drift needs a scale error, [-0.5, 0.5], or for load_N "

@@ -65,7 +65,7 @@ def hic(accel_g: np.ndarray, dt: float, max_window_s: float = 0.015):
     (t_j - t_i) * [mean of a over the window, in g]^2.5, the integral being the trapezoid rule.
     Every pair is searched: one numpy operation per window length (lag), covering every start
     sample of every run; only each length's largest mean is raised to the power (for one length
-    the score rises with the mean). A window with a mean of zero or less scores 0, so a signal that
+    the score rises with the mean; an earlier start whose mean rounds to the same score wins). A window with a mean of zero or less scores 0, so a signal that
     is never positive gives HIC = 0 with t1 = t2 = 0. Ties keep the shortest, then earliest window.
     """
     runs, single = _as_runs(accel_g, "hic accel_g")
@@ -82,16 +82,31 @@ def hic(accel_g: np.ndarray, dt: float, max_window_s: float = 0.015):
     for lag in range(1, max_lag + 1):
         width_s = lag * dt
         mean_g = (velocity[:, lag:] - velocity[:, :-lag]) / width_s
-        i = np.argmax(mean_g, axis=1)  # the first largest mean: the first largest score
-        top = width_s * np.maximum(mean_g[rows, i], 0.0) ** 2.5
+        i = np.argmax(mean_g, axis=1)  # the first largest mean
+        top_mean = mean_g[rows, i]
+        top = width_s * np.maximum(top_mean, 0.0) ** 2.5
         better = top > best
         if better.any():
+            for r in np.flatnonzero(better):  # the first largest score may be an earlier, rounding-close mean
+                i[r] = _first_equal_score(mean_g[r, :i[r]], top_mean[r], top[r], width_s, i[r])
             best = np.where(better, top, best)
             start = np.where(better, i, start)
             lag_best = np.where(better, lag, lag_best)
     t1 = start * dt
     t2 = (start + lag_best) * dt
     return _unbatch(best, single), _unbatch(t1, single), _unbatch(t2, single)
+
+
+def _first_equal_score(earlier_g: np.ndarray, top_mean_g: float, top: float, width_s: float, at: int) -> int:
+    """The first start whose score equals top, the score of the largest mean (first found at `at`): a mean below
+    it can round to the same score only within a few units in the last place (the score moves 2.5x as fast as
+    the mean), so only the starts within 1e-12 of it are scored; `at` when none of them ties."""
+    near = np.flatnonzero(earlier_g >= top_mean_g * (1.0 - 1e-12))
+    if near.size:
+        tied = near[width_s * np.maximum(earlier_g[near], 0.0) ** 2.5 == top]
+        if tied.size:
+            return int(tied[0])
+    return int(at)
 
 
 # --------------------------------------------------------------------------------------------
