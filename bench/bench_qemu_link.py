@@ -29,6 +29,7 @@ from mrseat.physics.integrate import load_step_settings
 from mrseat.physics.scenarios import build
 from mrseat.units import INCH, LB
 from mrseat_hil.campaign import run_campaign
+from mrseat_hil.gdb_replay import Recorder, Replayer
 from mrseat_hil.link import PlantLink
 from mrseat_hil.qemu_gdb import link_record, qemu_cpu_s, start_qemu
 
@@ -141,51 +142,6 @@ def gdb_pieces(settings, workdir: Path, n: int = 500) -> dict:
             "round": "M (ring words + 22 bytes), M (mrs_loop_count), c ADDR, stop, m (ring words), m (transmit window)"}
 
 
-class _Recorder:
-    """The gdbstub's socket, what was sent and what came back kept per write."""
-
-    def __init__(self, sock):
-        self.sock, self.batches = sock, []
-
-    def sendall(self, data: bytes) -> None:
-        self.batches.append([data, b""])
-        self.sock.sendall(data)
-
-    def recv(self, n: int, flags: int = 0) -> bytes:
-        data = self.sock.recv(n, flags)
-        self.batches[-1][1] += data
-        return data
-
-    def __getattr__(self, name):
-        return getattr(self.sock, name)
-
-
-class _Replayer:
-    """The recorded answers, each write's made available once the same bytes are written again."""
-
-    def __init__(self, batches):
-        self.batches, self.i, self.ready = batches, 0, b""
-
-    def sendall(self, data: bytes) -> None:
-        sent, answer = self.batches[self.i]
-        if data != sent:
-            raise SystemExit(f"the replay wrote {data[:60]!r} where the recording has {sent[:60]!r}")
-        self.i += 1
-        self.ready += answer
-
-    def recv(self, n: int, flags: int = 0) -> bytes:
-        if not self.ready:
-            raise BlockingIOError
-        data, self.ready = self.ready[:n], self.ready[n:]
-        return data
-
-    def setsockopt(self, *args) -> None:
-        return None
-
-    def close(self) -> None:
-        return None
-
-
 def plant_side_alone(settings, workdir: Path, repeat: int) -> dict:
     """The plant's side of the gdb link without QEMU: one drop's gdbstub traffic recorded, then the same drop run
     `repeat` times against the recording (its writes checked byte for byte, its ticks against the recorded run's),
@@ -203,7 +159,7 @@ def plant_side_alone(settings, workdir: Path, repeat: int) -> dict:
     node, bus = start_qemu(params, lut, Path(tempfile.mkdtemp(dir=workdir)), 10.0, "gdb")
     try:
         start = copy.deepcopy((bus.mailbox, bus.slcan._buffer, bus.gdb._buffer))  # noqa: SLF001
-        recorder = _Recorder(bus.gdb.sock)
+        recorder = Recorder(bus.gdb.sock)
         bus.gdb.sock = recorder
         recorded = run_loop(fw, PlantLink(bus, tick_s, 1.0, None), settings, tick_s)
     finally:
@@ -218,7 +174,7 @@ def plant_side_alone(settings, workdir: Path, repeat: int) -> dict:
             gdb = GdbRemote.__new__(GdbRemote)
             gdb.timeout_s, gdb.stats, gdb._recv_timeout_s, gdb._can_fill = 1.0, GdbStats(), -1.0, True  # noqa: SLF001
             mailbox, slcan_buffer, gdb._buffer = copy.deepcopy(start)  # noqa: SLF001
-            gdb.sock = _Replayer(recorder.batches)
+            gdb.sock = Replayer(recorder.batches)
             replay = copy.copy(bus)
             replay.gdb, replay.mailbox, replay._pending, replay._replies = gdb, mailbox, bytearray(), []  # noqa: SLF001
             replay.lean = lean

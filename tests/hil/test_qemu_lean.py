@@ -19,6 +19,7 @@ from mrseat.analysis.firmware import plant_view, run_loop
 from mrseat.canmsg import CommandView
 from mrseat_hil import qemu_gdb
 from mrseat_hil.faults import Fault, Wire, window_of
+from mrseat_hil.gdb_replay import Recorder, Replayer
 from mrseat_hil.link import PlantLink
 from mrseat_hil.qemu import qemu_available
 
@@ -238,51 +239,6 @@ def test_command_view_of_a_decoded_command_is_itself_only_in_the_firmwares_range
 
 # ---- the image under QEMU: the lean tick against the general one, byte for byte -------------------------------
 
-class _Recorder:
-    """The gdbstub's socket; each write and the answers read after it kept."""
-
-    def __init__(self, sock):
-        self.sock, self.batches = sock, []
-
-    def sendall(self, data):
-        self.batches.append([bytes(data), b""])
-        self.sock.sendall(data)
-
-    def recv(self, n, flags=0):
-        data = self.sock.recv(n, flags)
-        self.batches[-1][1] += data
-        return data
-
-    def __getattr__(self, name):
-        return getattr(self.sock, name)
-
-
-class _Replayer:
-    """The recorded answers, each write's given once the same bytes are written again (else the test fails)."""
-
-    def __init__(self, batches):
-        self.batches, self.i, self.ready = batches, 0, b""
-
-    def sendall(self, data):
-        assert self.i < len(self.batches), "a write more than the recording has"
-        sent, answer = self.batches[self.i]
-        assert bytes(data) == sent, f"write {self.i}: {bytes(data)[:80]!r} where the general path wrote {sent[:80]!r}"
-        self.i += 1
-        self.ready += answer
-
-    def recv(self, n, flags=0):
-        if not self.ready:
-            raise BlockingIOError
-        data, self.ready = self.ready[:n], self.ready[n:]
-        return data
-
-    def setsockopt(self, *args):
-        return None
-
-    def close(self):
-        return None
-
-
 @needs_qemu
 def test_the_lean_tick_writes_what_the_general_tick_writes(drop, settings, tmp_path):
     """A drop over the gdb link on the general path (PlantLink and GdbMailboxBus with lean=False), its gdbstub
@@ -292,7 +248,7 @@ def test_the_lean_tick_writes_what_the_general_tick_writes(drop, settings, tmp_p
     node, bus = qemu_gdb.start_qemu(params, lut, tmp_path, 10.0, "gdb")
     try:
         start = copy.deepcopy((bus.mailbox, bus.slcan._buffer, bus.gdb._buffer))  # noqa: SLF001
-        recorder = _Recorder(bus.gdb.sock)
+        recorder = Recorder(bus.gdb.sock)
         bus.gdb.sock = recorder
         stats0 = copy.copy(bus.gdb.stats)
         general = PlantLink(bus, tick_s, 1.0, None, lean=False)
@@ -305,7 +261,7 @@ def test_the_lean_tick_writes_what_the_general_tick_writes(drop, settings, tmp_p
         bus.shutdown()
     gdb = copy.copy(bus.gdb)
     gdb.stats = stats0
-    gdb.sock = _Replayer(recorder.batches)
+    gdb.sock = Replayer(recorder.batches)
     mailbox, slcan_buffer, gdb._buffer = copy.deepcopy(start)  # noqa: SLF001
     replay = copy.copy(bus)
     replay.gdb, replay.mailbox, replay._pending, replay.lean = gdb, mailbox, bytearray(), True  # noqa: SLF001
