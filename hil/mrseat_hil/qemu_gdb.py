@@ -52,7 +52,7 @@ from typing import Any, Callable
 import can
 
 from .qemu import DEFAULT_CPU, LockstepCpu, QemuNode, QemuUnavailable
-from .slcan_tcp import SlcanTcpBus, slcan_line
+from .slcan_tcp import SlcanTcpBus, hex_digits_value, slcan_line
 
 LINKS = ("gdb", "slcan")
 DEFAULT_LINK = "gdb"  # docs/QEMU_LINK.md: several times the SLCAN link's ticks per second, same ticks
@@ -286,8 +286,12 @@ class GdbRemote:
                 self._buffer = self._buffer[end + 3:]
                 if junk:
                     raise GdbLinkError(f"gdbstub: unexpected {junk[:40]!r} before a reply")
-                if int(check, 16) != sum(body) & 0xFF:
-                    raise GdbLinkError(f"gdbstub: bad checksum on {body[:40]!r}")
+                try:
+                    good = hex_digits_value(check) == sum(body) & 0xFF
+                except ValueError:
+                    good = False
+                if not good:
+                    raise GdbLinkError(f"gdbstub: bad checksum {check!r} on {body[:40]!r}")
                 self.stats.replies += 1
                 return body.decode("ascii", errors="replace")
             try:
@@ -350,7 +354,7 @@ class GdbRemote:
             if value is None:
                 return None
             try:
-                check = int(buf[end + 1:end + 3], 16)
+                check = hex_digits_value(buf[end + 1:end + 3])
             except ValueError:
                 return None
             if check != checksum(body):
@@ -400,7 +404,7 @@ def hex_words(values: tuple[int, ...] | list[int]) -> str:
 def memory(reply: str, n: int) -> bytes:
     """The n bytes of an `m` reply (an error reply or a short read refused)."""
     try:
-        raw = bytes.fromhex(reply)
+        raw = binascii.unhexlify(reply)  # not bytes.fromhex: it skips whitespace, and ' ' would read as no bytes
     except ValueError as exc:
         raise GdbLinkError(f"gdbstub: {reply[:40]!r} is not memory") from exc
     if len(raw) != n:
@@ -411,7 +415,7 @@ def memory(reply: str, n: int) -> bytes:
 def words(reply: str, n: int) -> list[int]:
     """The first n little-endian 32-bit words of an `m` or `g` reply."""
     try:
-        raw = bytes.fromhex(reply[:8 * n])
+        raw = binascii.unhexlify(reply[:8 * n])
     except ValueError as exc:
         raise GdbLinkError(f"gdbstub: {reply[:40]!r} is not memory") from exc
     if len(raw) != 4 * n:

@@ -56,8 +56,8 @@ class SlcanTcpBus(can.BusABC):
 
     def _parse(self, line: bytes) -> None:
         if len(line) == 21 and line[0] == 0x74 and line[4] == 0x38:  # 'tIII8' + 16 hex digits: every frame here
-            try:  # the general parse's int() of the same characters; 16 hex digits are 8 bytes to fromhex too
-                frame_id = int(line[1:4], 16)
+            try:  # the general parse's strict reading of the same characters
+                frame_id = hex_digits_value(line[1:4])
                 payload = binascii.unhexlify(line[5:])
             except ValueError:
                 pass  # the general parse says what is wrong with it
@@ -74,10 +74,10 @@ class SlcanTcpBus(can.BusABC):
             kind = text[:1]
             if kind in ("t", "r", "T", "R"):
                 width = 3 if kind in ("t", "r") else 8
-                frame_id = int(text[1:1 + width], 16)
+                frame_id = hex_digits_value(text[1:1 + width].encode("ascii"))
                 dlc = int(text[1 + width], 10)
                 remote = kind in ("r", "R")
-                payload = b"" if remote else bytes.fromhex(text[2 + width:2 + width + 2 * dlc])
+                payload = b"" if remote else binascii.unhexlify(text[2 + width:2 + width + 2 * dlc])
                 if dlc > 8 or (not remote and len(payload) != dlc):
                     raise ValueError("length")
                 self._frames.append(can.Message(timestamp=time.time(), arbitration_id=frame_id,
@@ -142,6 +142,14 @@ class SlcanTcpBus(can.BusABC):
             pass
         self.sock.close()
         super().shutdown()
+
+
+def hex_digits_value(digits: bytes) -> int:
+    """The number these hex digits spell; ValueError unless they are all hex digits (int(x, 16) would also take
+    spaces, a sign, '_' or '0x', and read a damaged line as a frame)."""
+    if not digits:
+        raise ValueError("no digits")
+    return int.from_bytes(binascii.unhexlify(digits if len(digits) % 2 == 0 else b"0" + digits), "big")
 
 
 def slcan_line(msg: can.Message) -> bytes:

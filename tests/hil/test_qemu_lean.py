@@ -12,7 +12,7 @@ import sys
 import can
 import numpy as np
 import pytest
-from hypothesis import given, strategies as st
+from hypothesis import example, given, strategies as st
 
 from mrseat import canmsg
 from mrseat.analysis.firmware import plant_view, run_loop
@@ -64,6 +64,8 @@ def _client_with(buffer: bytes) -> qemu_gdb.GdbRemote:
                                    st.text("0123456789abcdefABCDEF", max_size=16), st.just("E14"),
                                    st.text("0123456789abcdef$# Tg", max_size=12)), min_size=1, max_size=2),
        bad_check=st.booleans(), cut=st.integers(0, 4))
+@example(payloads=[" "], bad_check=False, cut=0)  # bytes.fromhex reads ' ' as no bytes: memory() must refuse it
+@example(payloads=["12 34"], bad_check=False, cut=0)
 def test_hex_replies_decode_what_fixed_then_memory_decode(payloads, bad_check, cut):
     """hex_replies() gives, and consumes, what fixed() and then memory() give for `m` replies, or nothing: then
     fixed() and memory() read (or refuse) them as before."""
@@ -111,6 +113,7 @@ LINE = st.one_of(
 
 
 @given(lines=st.lists(LINE, max_size=4))
+@example(lines=[b"t 128" + b"00" * 8, b"t1_28" + b"00" * 8, b"t+128" + b"00" * 8, b"t1238" + b"00 " * 5 + b"0"])
 def test_slcan_parse_of_a_usual_frame_is_the_general_parse(lines):
     """_parse's quick form for 'tIII8' and 16 hex digits gives the frames (and bad lines, replies) of the general
     parse, field for field (the receive time apart)."""
@@ -124,6 +127,34 @@ def test_slcan_parse_of_a_usual_frame_is_the_general_parse(lines):
                  m.is_error_frame, m.is_fd) for m in bus._frames], list(bus._replies), bus.bad_lines  # noqa: SLF001
 
     assert fields(quick) == fields(general)
+
+
+@pytest.mark.parametrize("line", [b"t 128" + b"00" * 8, b"t1_28" + b"00" * 8, b"t+1a8" + b"00" * 8,
+                                  b"t1238" + b"00 " * 5 + b"0", b"T 0000001" + b"1" + b"00", b"t1232 0ff"])
+def test_slcan_line_with_what_is_not_a_hex_digit_is_a_bad_line(line):
+    """int(x, 16) and bytes.fromhex take spaces, signs and '_': a damaged line would read as a frame. Both parses
+    count it as a bad line instead."""
+    for parse in ("_parse", "_parse_general"):
+        bus = _slcan_parser()
+        getattr(bus, parse)(line)
+        assert (list(bus._frames), bus.bad_lines) == ([], 1), parse  # noqa: SLF001
+
+
+def test_memory_reply_with_what_is_not_a_hex_digit_is_refused():
+    for reply, n in ((" ", 0), ("12 34", 2), ("+1", 1), ("1_2", 1)):
+        with pytest.raises(qemu_gdb.GdbLinkError):
+            qemu_gdb.memory(reply, n)
+    with pytest.raises(qemu_gdb.GdbLinkError):
+        qemu_gdb.words("0000 000", 1)
+
+
+@pytest.mark.parametrize("check", [b"zz", b" a", b"+a", b"_a"])
+def test_reply_with_a_checksum_that_is_not_two_hex_digits_is_refused(check):
+    """A damaged checksum is a GdbLinkError naming it, not a ValueError out of int(); the quick path leaves it."""
+    client = _client_with(b"+$9a#" + check)
+    assert client.hex_replies((2,)) is None and client.fixed((2,)) is None
+    with pytest.raises(qemu_gdb.GdbLinkError, match="bad checksum"):
+        client.reply()
 
 
 class _ExchangeBus(can.BusABC):
