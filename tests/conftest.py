@@ -26,6 +26,9 @@ from mrseat.physics.integrate import load_step_settings
 # and on a shared 2-core machine the first examples (imports, library loads) or a busy moment would fail them.
 # Examples stay bounded by max_examples.
 hypothesis_settings.register_profile("mrseat", deadline=None, suppress_health_check=[HealthCheck.too_slow])
+# A deeper search before a release or after a change to a parser: `pytest -m hypothesis --hypothesis-profile deep`
+# (the property tests alone, 20x the examples); the test command keeps the default profile.
+hypothesis_settings.register_profile("deep", hypothesis_settings.get_profile("mrseat"), max_examples=2000)
 hypothesis_settings.load_profile("mrseat")
 
 
