@@ -6,17 +6,20 @@ from __future__ import annotations
 
 import json
 import math
+from dataclasses import replace
 
 import pytest
 
 from mrseat.analysis.firmware import impact_tick, prepare, simulate_firmware
-from mrseat.analysis.hardware import FaultDef, HardwareFault
+from mrseat.analysis.hardware import FaultDef, HardwareFault, ticks_after_impact
 from mrseat.cli import main
-from mrseat.config import ConfigError
+from mrseat.cli.errors import UsageError
+from mrseat.cli.sim import fault_option
+from mrseat.config import REPO_ROOT, ConfigError
 from mrseat.control.core import FAULT_BITS
 from mrseat.envelope.spec import load_envelope
 from mrseat.physics.integrate import load_step_settings
-from mrseat.physics.scenarios import build
+from mrseat.physics.scenarios import InputError, build
 from mrseat.results import SIM_JSON_KEYS
 
 # a rigid 240 lb payload from 30 in: a short drop
@@ -140,3 +143,60 @@ def test_a_fault_shorter_than_a_tick_still_acts_on_one(duration_s, ticks):
     assert (hardware.first_tick, hardware.end_tick) == (102, 102 + ticks)
     window = window_of(type("F", (), {"start_s": 1e-3, "duration_s": duration_s})(), 100, 5e-4)
     assert (window.first_tick, window.end_tick) == (hardware.first_tick, hardware.end_tick)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# A fault must be able to act: a run lasts from its first tick (the pre-impact time) to at most max_duration after
+# the impact (config/plant.toml, 1 s); a start at or past that, or a window that closes before the first tick, is
+# refused (exit 2 naming --fault, the key and the range), never run as an empty `hardware` record.
+
+@pytest.mark.parametrize("start", ["5 s", "1 s", "1000 ms"])
+def test_a_start_past_the_end_of_every_run_exits_2_with_the_allowed_range(capsys, start):
+    code, out, err = run_cli(capsys, *DROP, "--fault", f'kind = "coil-open", start = "{start}"', "--json")
+    assert code == 2 and out == "" and "Traceback" not in err
+    assert "--fault: key 'start'" in err and "never act" in err, err
+    assert "max_duration = 1 s" in err and "allowed [-10, 1) s from the impact" in err and "config/plant.toml" in err
+
+
+def test_a_start_before_the_end_is_accepted_and_the_bound_follows_the_configs_plant_toml(tmp_path):
+    assert fault_option('kind = "coil-open", start = "0.9 s"').start_s == 0.9
+    tree = tmp_path / "cfg"
+    tree.mkdir()
+    text = (REPO_ROOT / "config" / "plant.toml").read_text()
+    (tree / "plant.toml").write_text(text.replace('max_duration = "1.0 s"', 'max_duration = "2 s"'))
+    assert fault_option('kind = "coil-open", start = "1.5 s"', tree).run_end_s == 2.0
+    (tree / "plant.toml").write_text(text.replace('max_duration = "1.0 s"', 'max_duration = "0.5 s"'))
+    with pytest.raises(UsageError) as caught:
+        fault_option('kind = "coil-open", start = "0.6 s"', tree)
+    assert "allowed [-10, 0.5) s" in str(caught.value) and str(tree / "plant.toml") in str(caught.value)
+
+
+def test_a_window_that_closes_before_the_runs_first_tick_exits_2(capsys):
+    """sink-rate starts its run 30 ms before the impact (firmware_mode.toml pre_impact): a fault from -2 s for 1 s
+    is over before it; without a duration, -2 s is the campaign's "from the start of the run" and acts at tick 0."""
+    sink = ["sim", "--scenario", "sink-rate", "--v0", "4", "--payload-mass", "108.86", "--controller", "ttc",
+            "--mode", "firmware"]
+    code, out, err = run_cli(capsys, *sink, "--fault", 'kind = "coil-open", start = "-2 s", duration = "1 s"')
+    assert code == 2 and out == "" and "--fault: key 'duration'" in err and "never act" in err, err
+    assert "0.03 s before the impact" in err and "must end after -0.03 s from the impact" in err
+    early = FaultDef("--fault", "coil-open", start_s=-2.0).hardware(60, 5e-4)
+    assert early.first_tick == 0 and math.isinf(early.end_tick)
+
+
+def test_the_last_tick_bound_is_run_loops_own(capsys):
+    """FaultDef.hardware refuses exactly the starts that fall past run_loop's last tick: in a run cut 10 ms after
+    the impact, a fault on the last tick acts (its onset is recorded) and one a tick later is refused."""
+    settings = load_step_settings()
+    scenario = build("drop-tower", {"payload_mass": 108.86, "drop_height": 0.762})
+    end_s = 0.01
+    _, trace, _ = simulate_firmware(scenario, "ttc", "c", settings, max_after_impact_s=end_s)
+    ticks = len(trace.tick_t_s) - trace.impact_tick  # ticks from the impact tick on, as run_loop ran them
+    tick_s = float(trace.tick_t_s[1] - trace.tick_t_s[0])
+    assert ticks == ticks_after_impact(end_s, tick_s) == 20
+    last = FaultDef("--fault", "coil-open", start_s=(ticks - 1) * tick_s, run_end_s=end_s)
+    _, _, record = simulate_firmware(scenario, "ttc", "c", settings, max_after_impact_s=end_s, fault=last)
+    assert record["hardware"]["onset_tick"] == trace.impact_tick + ticks - 1
+    with pytest.raises(InputError, match=r"key 'start'.*past the run's last one \(19,.*never act"):
+        replace(last, start_s=ticks * tick_s).hardware(trace.impact_tick, tick_s)
+    assert replace(last, start_s=(ticks - 0.6) * tick_s).hardware(trace.impact_tick, tick_s).first_tick == \
+        trace.impact_tick + ticks - 1

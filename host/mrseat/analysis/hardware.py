@@ -19,14 +19,23 @@ A fault as a user writes it (FaultDef, read by fault_from_table: the ONE validat
 envelope's [faults.NAME] tables and `mrseat sim --fault`) has the keys and units of config/scenarios/faults.toml,
 its start counted from the impact; FaultDef.hardware turns it into the HardwareFault of a run once the run's
 impact tick is known.
+
+A fault must be able to act (docs/FAULTS.md, "When a fault can act"): a firmware-mode run lasts from its first
+control tick, its pre-impact time before the impact (the free fall of the drop tower, controller/firmware_mode.toml
+pre_impact for the others), to at most max_duration after the impact (config/plant.toml: run_loop and the native
+loop stop there). A start at or past max_duration is refused by fault_from_table; when the run is set up,
+FaultDef.hardware refuses a start that rounds past the run's last tick and a window that closes before its first
+tick. A start before the first tick (without a duration) acts from that tick: faults.toml's `start = "-2 s"`.
 """
 from __future__ import annotations
 
 import math
 from collections.abc import Collection, Mapping
 from dataclasses import dataclass, field
+from pathlib import Path
 
-from ..config import Section
+from ..config import Section, config_dir
+from ..physics.integrate import load_step_settings
 from ..physics.scenarios import InputError
 
 HARDWARE_KINDS = ("coil-open", "coil-short", "supply-sag", "sensor-drift")
@@ -36,6 +45,40 @@ FAULT_KEYS = ("kind", "start", "duration", "r_short", "to", "ramp", "signal", "o
 KEY_KINDS = {"r_short": ("coil-short",), "to": ("supply-sag",), "ramp": ("supply-sag",),
              "signal": ("sensor-drift",), "offset": ("sensor-drift",), "reference": ("sensor-drift",),
              "scale": ("sensor-drift",)}
+START_LIMITS_S = (-10.0, 10.0)  # the range of faults.toml's `start`, before the run's own end is applied
+
+
+def run_end_s(config: Path | None = None) -> float:
+    """The latest time after the impact a firmware-mode run can reach: max_duration of config/plant.toml (run_loop
+    and the native loop stop there; a run that settles stops earlier)."""
+    return load_step_settings(config).max_duration_s
+
+
+def plant_file(config: Path | None = None) -> str:
+    """Where max_duration comes from, as messages name it."""
+    return str(Path(config or config_dir()) / "plant.toml")
+
+
+def late_start_reason(start_s: float, end_s: float, source: str = "plant.toml") -> str | None:
+    """Why a fault starting start_s after the impact can never act in a run that ends at most end_s after it, or
+    None when it can (the message of every entry point: the range in seconds, what bounds it)."""
+    if start_s < end_s:
+        return None
+    return (f"{start_s:g} s is at or past the end of every run, so the fault would never act: a firmware-mode run "
+            f"lasts from its first tick (its pre-impact time before the impact) to at most max_duration = "
+            f"{end_s:g} s after the impact ({source}); allowed [{START_LIMITS_S[0]:g}, {end_s:g}) s from "
+            "the impact (a start before the run's first tick acts from that tick)")
+
+
+def ticks_after_impact(end_s: float, tick_s: float) -> int:
+    """The most control ticks a run has from its impact tick on (that tick included): run_loop stops after tick k
+    once (k + 1 - impact) x tick_s >= end_s, so this is the least m >= 1 with m x tick_s >= end_s, in floats."""
+    m = max(1, math.ceil(end_s / tick_s))
+    while m > 1 and (m - 1) * tick_s >= end_s:
+        m -= 1
+    while m * tick_s < end_s:
+        m += 1
+    return m
 
 
 def _clip_duty(duty: float) -> float:
@@ -149,13 +192,32 @@ class FaultDef:
     offset: float = 0.0  # share of reference_N (load_N only)
     reference_N: float = 1.0
     scale: float = 0.0
+    # the longest a run lasts after its impact (run_end_s of the config the fault was read for; inf: unchecked),
+    # so hardware() can refuse a start that falls past the run's last tick; not part of the fault as written
+    run_end_s: float = field(default=math.inf, compare=False)
 
     def hardware(self, impact_tick: int, tick_s: float) -> HardwareFault:
         """The plant-side model of this fault for a run whose impact is at control tick impact_tick: ticks
-        [impact + round(start / tick), + round(duration / tick)), as the campaign's window_of puts it."""
+        [impact + round(start / tick), + round(duration / tick)), as the campaign's window_of puts it. Refused
+        (InputError naming the fault) when no tick of the run is in that window: it ends before the run's first
+        tick (t = -impact_tick x tick_s), or it starts after the run's last possible tick (run_end_s)."""
         first = impact_tick + int(round(self.start_s / tick_s))
         # a duration shorter than half a tick still acts on one tick (it is accepted as > 0)
         end = math.inf if math.isinf(self.duration_s) else first + max(1, int(round(self.duration_s / tick_s)))
+        pre_impact_s = impact_tick * tick_s
+        if end <= 0:
+            raise InputError(self.name, f"key 'duration': start {self.start_s:g} s + duration {self.duration_s:g} s "
+                             f"ends before this run's first tick, {pre_impact_s:g} s before the impact (its "
+                             f"pre-impact time), so the fault would never act: the window must end after "
+                             f"{-pre_impact_s:g} s from the impact")
+        if math.isfinite(self.run_end_s):
+            after = ticks_after_impact(self.run_end_s, tick_s)  # ticks impact .. impact + after - 1
+            if first - impact_tick >= after:
+                latest_s = (after - 0.5) * tick_s  # a start rounding to the last tick is below this
+                raise InputError(self.name, f"key 'start': {self.start_s:g} s falls on tick {first - impact_tick} "
+                                 f"after the impact, past the run's last one ({after - 1}, {tick_s:g} s ticks, "
+                                 f"max_duration = {self.run_end_s:g} s of plant.toml), so the fault would never act: "
+                                 f"allowed [{START_LIMITS_S[0]:g}, {latest_s:g}) s from the impact")
         return HardwareFault(self.kind, max(first, 0), end, tick_s, short_ohm=self.r_short_ohm, sag_to=self.to,
                              sag_ramp_s=self.ramp_s, drift_signal=self.signal,
                              drift_offset=self.offset * self.reference_N, drift_scale=self.scale)
@@ -191,12 +253,13 @@ class FaultDef:
 
 
 def fault_from_table(table: Section, name: str, supplied: Collection[str] = (),
-                     hints: Mapping[str, str] | None = None) -> FaultDef:
-    """A fault table checked (kind, the keys of its kind only, the ranges of faults.toml) as a FaultDef.
+                     hints: Mapping[str, str] | None = None, config: Path | None = None) -> FaultDef:
+    """A fault table checked (kind, the keys of its kind only, the ranges of faults.toml, a start before the end
+    of every run: late_start_reason) as a FaultDef.
 
     supplied: the keys given elsewhere (an envelope's fault axes: `to` by sag_to, `offset` by drift_offset,
     `scale` by drift_scale), so a table may leave them out; hints: per key, how else it may be given (said in
-    the error when it is missing)."""
+    the error when it is missing); config: the config tree whose plant.toml bounds the run (default config/)."""
     hints = hints or {}
     table.check_keys(FAULT_KEYS)
     kind = table.raw("kind")
@@ -208,7 +271,7 @@ def fault_from_table(table: Section, name: str, supplied: Collection[str] = (),
             raise table.error(key, f"belongs to a {' or '.join(kinds)} fault, not {kind}")
     fault = FaultDef(
         name, kind,
-        start_s=table.quantity("start", "time", -10.0, 10.0, default=0.0),
+        start_s=table.quantity("start", "time", *START_LIMITS_S, default=0.0),
         duration_s=table.quantity("duration", "time", 0.0, 10.0, lo_open=True) if table.has("duration") else math.inf,
         r_short_ohm=table.quantity("r_short", "resistance", 0.0, 1e3, lo_open=True, default=0.5),
         to=table.number("to", 0.0, 1.0, default=1.0),
@@ -216,7 +279,11 @@ def fault_from_table(table: Section, name: str, supplied: Collection[str] = (),
         signal=table.string("signal", DRIFT_SIGNALS, default="load_N"),
         offset=table.number("offset", -1.0, 1.0, default=0.0),
         reference_N=table.quantity("reference", "force", 0.0, 1e6, lo_open=True, default=1.0),
-        scale=table.number("scale", -0.5, 0.5, default=0.0))
+        scale=table.number("scale", -0.5, 0.5, default=0.0),
+        run_end_s=run_end_s(config))
+    late = late_start_reason(fault.start_s, fault.run_end_s, plant_file(config))
+    if late is not None:
+        raise table.error("start", late)
     if kind == "supply-sag" and not table.has("to") and "to" not in supplied:
         raise table.error("to", "missing: supply-sag needs the share of the nominal bus voltage it falls to, "
                           f"[0, 1]{hints.get('to', '')}")

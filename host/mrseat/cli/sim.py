@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import argparse
 import tomllib
+from pathlib import Path
 
 from ..analysis.controllers import CONTROLLERS
-from ..analysis.firmware import SCHEMES
 from ..analysis.hardware import FAULT_KEYS, HARDWARE_KINDS, FaultDef, fault_from_table
 from ..config import ConfigError, Section
 from ..control.core import fault_names
@@ -17,6 +17,9 @@ from ..units import INCH
 from .common import PLOT_SUFFIXES, config_dir, json_text, output_file
 from .errors import UsageError
 
+# the controller names of analysis.firmware.SCHEMES, in its order (tests/cli/test_startup.py holds them equal):
+# named here so that building the parser (`mrseat --help`) does not import the firmware-mode engine and scipy
+SCHEMES = ("passive", "fixed-current", "cslc", "oc", "ttc", "ttc-rc", "ttc-cc", "ttc-closed")
 FIRMWARE_ONLY = tuple(name for name in SCHEMES if name not in CONTROLLERS)  # ttc, ttc-closed
 # schemes whose purpose is to use the stroke without striking the end stop (TTC-rc is the rigid solution, which a
 # compliant occupant overshoots by design, SPEC §4; passive, fixed current and CSLC are load limiters)
@@ -81,9 +84,10 @@ def parameter_overrides(items: list[str]) -> dict[str, float]:
 FAULT_EXAMPLE = "e.g. --fault 'kind = \"supply-sag\", to = 0.4, ramp = \"5 ms\", start = \"5 ms\"'"
 
 
-def fault_option(text: str) -> FaultDef:
+def fault_option(text: str, config: Path | None = None) -> FaultDef:
     """--fault TABLE as a FaultDef: the inline table parsed by tomllib, then checked by the validator of the
-    envelope's [faults.NAME] tables (analysis.hardware.fault_from_table: same keys, units and ranges)."""
+    envelope's [faults.NAME] tables (analysis.hardware.fault_from_table: same keys, units and ranges, a start
+    before the end of the run that config's plant.toml allows)."""
     body = text.strip()
     if not body.startswith("{"):
         body = "{ " + body + " }"
@@ -95,8 +99,10 @@ def fault_option(text: str) -> FaultDef:
     if not isinstance(data, dict):
         raise UsageError(f"--fault {text!r}: expected an inline table of keys {list(FAULT_KEYS)}, {FAULT_EXAMPLE}")
     try:
-        return fault_from_table(Section(data, "--fault"), "--fault")
+        return fault_from_table(Section(data, "--fault"), "--fault", config=config)
     except ConfigError as exc:
+        if exc.file != "--fault":  # plant.toml itself is bad: its own error, file and key
+            raise
         raise UsageError(f"--fault: key {exc.key!r}: {exc.reason}") from None
 
 
@@ -114,7 +120,7 @@ def cmd_sim(args: argparse.Namespace) -> int:
         if args.impl == "native":
             raise UsageError("--impl native cannot run --fault: the hardware faults (coil, supply, sensors) are "
                              "modelled in run_loop, not in the native loop; use --impl c (the default) or python")
-        fault = fault_option(args.fault)
+        fault = fault_option(args.fault, args.config)
     plot_path = output_file("--plot", args.plot, PLOT_SUFFIXES)
     csv_path = output_file("--csv", args.csv)
     overrides = {"v0": args.v0, "stroke": args.stroke, "seat_mass": args.seat_mass,

@@ -26,6 +26,7 @@ replays with `mrseat sim ... --fault '{ kind = ... }'` (FaultDef.campaign_table:
 from __future__ import annotations
 
 from dataclasses import replace
+from pathlib import Path
 from typing import Any
 
 from ..analysis.hardware import FaultDef, fault_from_table
@@ -65,10 +66,11 @@ def for_drop(fault: FaultDef, inputs: dict[str, Any]) -> FaultDef:
     return replace(fault, **changes) if changes else fault
 
 
-def load_fault(section: Section, name: str, axes: set[str]) -> FaultDef:
-    """One [faults.NAME] table, checked (the ranges of faults.toml); `axes`: the fault axes [vary] gives, which
-    may supply a key the table leaves out (sag_to for `to`, drift_offset / drift_scale for the drift)."""
+def load_fault(section: Section, name: str, axes: set[str], config: Path | None = None) -> FaultDef:
+    """One [faults.NAME] table, checked (the ranges of faults.toml, a start before the end of the run config's
+    plant.toml allows); `axes`: the fault axes [vary] gives, which may supply a key the table leaves out (sag_to
+    for `to`, drift_offset / drift_scale for the drift)."""
     if name == NONE:
         raise section.error(name, f"{NONE!r} is the fault axis' value for no fault: name the fault otherwise")
     supplied = {key for axis, key in SUPPLYING_AXES.items() if axis in axes}
-    return fault_from_table(section.sub(name), name, supplied, HINTS)
+    return fault_from_table(section.sub(name), name, supplied, HINTS, config)

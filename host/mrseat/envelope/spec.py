@@ -41,6 +41,7 @@ from typing import Any
 import numpy as np
 
 from ..analysis.firmware import SCHEMES
+from ..analysis.hardware import late_start_reason, plant_file, run_end_s
 from ..config import ConfigError, Section, load
 from ..paramschema import load_params
 from ..physics.occupant import occupant_names
@@ -291,7 +292,7 @@ def load_envelope(path: str | Path, config: Path | None = None) -> Envelope:
     if top.has("faults"):
         tables = top.sub("faults")
         given = {k for k in vary.keys() if k in FAULT_AXIS_FIELDS}
-        faults = {name: load_fault(tables, name, given) for name in tables.keys()}
+        faults = {name: load_fault(tables, name, given, config) for name in tables.keys()}
     for key in vary.keys():
         if key == "params":
             params = vary.sub("params")
@@ -324,7 +325,7 @@ def load_envelope(path: str | Path, config: Path | None = None) -> Envelope:
                              "controller ttc would solve a new table per drop; use ttc-closed, cslc, oc or passive")
         axes.append(_axis(vary, key, kind, occupants))
     names = {a.name for a in axes}
-    _check_faults(top, vary, axes, faults)
+    _check_faults(top, vary, axes, faults, config)
     if "occupant" in names and "body_mass" in names:
         raise vary.error("body_mass", "conflicts with occupant: give named occupants or a scaled body mass")
     if "payload_mass" in names and names & {"occupant", "body_mass", "seat_mass"}:
@@ -358,8 +359,10 @@ def load_envelope(path: str | Path, config: Path | None = None) -> Envelope:
                     faults)
 
 
-def _check_faults(top: Section, vary: Section, axes: list[Axis], faults: dict[str, FaultDef]) -> None:
-    """Every [faults.NAME] a value of the fault axis, every fault axis acting on some fault of the drops."""
+def _check_faults(top: Section, vary: Section, axes: list[Axis], faults: dict[str, FaultDef],
+                  config: Path | None = None) -> None:
+    """Every [faults.NAME] a value of the fault axis, every fault axis acting on some fault of the drops, every
+    fault_start a drop may draw before the end of the run (analysis.hardware.late_start_reason)."""
     used = next((set(a.points()) for a in axes if a.name == "fault"), set())
     for name in faults:
         if name not in used:
@@ -376,6 +379,11 @@ def _check_faults(top: Section, vary: Section, axes: list[Axis], faults: dict[st
                 " of signal load_N" if axis.name == "drift_offset" else "")
             raise vary.error(axis.name, f"acts on {which}, and the fault axis has none "
                              f"({sorted(used) or 'no fault axis'}; the faults are [faults.NAME] tables)")
+        if axis.name == "fault_start":  # its largest draw: a uniform's or truncated normal's high, a point
+            latest = max(axis.points()) if axis.discrete else axis.high
+            late = late_start_reason(float(latest), run_end_s(config), plant_file(config))
+            if late is not None:
+                raise vary.error(axis.name, f"{'high ' if not axis.discrete else ''}{late}")
 
 
 def check_samples(env: Envelope, samples: int | None) -> Envelope:

@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from scipy import integrate, signal
 
 from ..config import Section, load_named
 from ..units import G
@@ -72,6 +71,8 @@ def hic(accel_g: np.ndarray, dt: float, max_window_s: float = 0.015):
     dt = _check_step(dt)
     if not (math.isfinite(max_window_s) and max_window_s > 0.0):
         raise ValueError(f"HIC window must be a positive number of seconds, got {max_window_s!r}")
+    from scipy import integrate  # here, not at import: `mrseat --help` must not wait for scipy
+
     n_runs, n_samples = runs.shape
     velocity = integrate.cumulative_trapezoid(runs, dx=dt, axis=-1, initial=0.0)  # g*s
     max_lag = min(math.floor(max_window_s / dt + 1e-9), n_samples - 1)
@@ -146,6 +147,8 @@ def spine_compression_m(accel_ms2: np.ndarray, dt: float, omega: float = 52.9,
     filter assumes the input was 0 before the first sample, so the input is split into
     (a - a[0]), which starts at 0, and the constant a[0] applied from rest.
     """
+    from scipy import signal  # here, not at import: `mrseat --help` must not wait for scipy
+
     runs, single = _as_runs(accel_ms2, "DRI accel_ms2")
     modes = dri_modes(dt, omega, zeta)
     a0 = runs[:, :1]

@@ -32,7 +32,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import brentq
 
 from mrseat.units import G
 
@@ -249,6 +248,8 @@ def bingham_payload(mass, stroke, damping, v0, g=G) -> float:
             f"only for 0 < stroke < m*v0/c, with Bi in ({weight_N / (c * v0):.6g}, inf) "
             f"(f_y > m*g = {weight_N:.6g} N); with f_y <= m*g gravity wins and the mass never stops"
         )
+    from scipy.optimize import brentq  # here, not at import: `mrseat tune --help` must not wait for scipy
+
     def excess_stroke(net_N: float) -> float:
         return _drop_stroke(m, c, net_N, v0) - S
 
@@ -514,6 +515,7 @@ def _compression_yield(m: float, S: float, c: float, k: float, v0: float) -> flo
     """f_y,c [N] of the soft landing; the stroke must be reachable (`_require_soft_landing`)."""
     # at f_y = m v0^2/S the yield work alone would stop the mass within S/2, so the depth is < S
     f_hi_N = m * v0**2 / S
+    from scipy.optimize import brentq  # here, not at import (see bingham_payload)
 
     def excess_depth(f_y_N: float) -> float:
         return -_compression_stop(m, c, f_y_N, k, v0)[1] - S

@@ -10,7 +10,6 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import differential_evolution
 
 from ..physics.integrate import StepSettings, run
 from ..physics.plant import SeatSystem
@@ -69,6 +68,8 @@ def optimise_cubic(system: SeatSystem, v0_m_s: float, stroke_m: float, settings:
     span = 2.0 * max_yield
     bounds = [(-span, span), (-span, span), (-span, span), (0.0, max_yield)]
     x0 = None if start_N is None else [0.0, 0.0, 0.0, float(np.clip(start_N, 0.0, max_yield))]
+    from scipy.optimize import differential_evolution  # here: importing the module must not load scipy
+
     result = differential_evolution(objective, bounds, seed=seed, maxiter=max_generations, popsize=population,
                                     vectorized=True, polish=False, tol=1e-4, updating="deferred", x0=x0)
     p1, p2, p3, p4 = (float(c) for c in result.x)  # the four of bounds
