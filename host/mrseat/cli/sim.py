@@ -58,7 +58,8 @@ def register(verbs) -> None:
     p.add_argument("--fault", metavar="TABLE",
                    help="firmware mode, --impl c or python: inject one hardware fault of the plant, an inline TOML "
                         "table with the keys and units of config/scenarios/faults.toml and of an envelope's "
-                        "[faults.NAME], start counted from the impact, e.g. "
+                        "[faults.NAME], start counted from the impact and before the run's end (plant.toml "
+                        "max_duration after the impact), e.g. "
                         "--fault 'kind = \"coil-open\", start = \"10 ms\"' (braces optional); kind: "
                         f"{', '.join(HARDWARE_KINDS)} (docs/FAULTS.md)")
     p.add_argument("--json", action="store_true", help="print the result record as JSON")
