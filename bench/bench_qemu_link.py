@@ -6,7 +6,9 @@ For each link (--qemu-link gdb | slcan) and each QEMU option tried: one lockstep
 the end of the stroke), its ticks per second and real-time factor at 2 kHz, the CPU time of the QEMU process and
 of this one per tick, and (gdb) the packets and continue/stop cycles a tick, each drop the best (least wall
 time) of --repeat runs (3), the others kept in the JSON, the cases' runs interleaved (a busy moment of the shared
-machine falls on all of them). The gdb drop is run pinned (--qemu-cpu auto: the plant and QEMU on one CPU) and
+machine falls on all of them). The gdb drop is run pinned (--qemu-cpu auto: the plant and QEMU on one CPU), pinned
+with the rings through the gdbstub's packets (direct_ram=False: not in QEMU's memory), pinned on the general path,
+pinned with another build of the image (--image-b, e.g. one built from the committed main.c: an A/B of the image),
 unpinned (none), and (without --quick) with the two processes, or QEMU's two busy threads (its main loop, which
 runs the gdbstub, and the vCPU thread), placed on the two CPUs apart; then the pieces: an `m` round trip,
 a round of the image's loop with nothing to do, QEMU's USART intake in bytes/s (what a binary framing on the same
@@ -74,15 +76,19 @@ def _place(node, placement: tuple[int, int, int]) -> dict:
 
 
 def one_drop(link: str, extra: tuple[str, ...], settings, workdir: Path, cpu: str = "auto",
-             placement: tuple[int, int, int] | None = None, lean: bool = True) -> dict:
+             placement: tuple[int, int, int] | None = None, lean: bool = True, direct_ram: bool = True,
+             image: Path | None = None) -> dict:
     """One drop; cpu: --qemu-cpu's choice; placement: (plant, QEMU main loop, vCPU thread) placed by hand instead
-    (QEMU started with cpu "none"); lean: False for the general path of every tick (PlantLink, GdbMailboxBus)."""
+    (QEMU started with cpu "none"); lean: False for the general path of every tick (PlantLink, GdbMailboxBus);
+    direct_ram: False for the rings through the gdbstub's packets only; image: another ELF (an A/B)."""
     scenario = build("drop-tower", {"payload_mass": 340 * LB, "drop_height": 35 * INCH})
     fw, params, lut = prepare(scenario, "ttc", settings)
     tick_s = 1.0 / float(params.ctl_rate_hz)
     if placement is not None:
         cpu, extra = "none", (*extra, "-name", "mrseat,debug-threads=on")
-    node, bus = start_qemu(params, lut, Path(tempfile.mkdtemp(dir=workdir)), 10.0, link, extra_args=extra, cpu=cpu)
+    kwargs = {"image": image} if image is not None else {}
+    node, bus = start_qemu(params, lut, Path(tempfile.mkdtemp(dir=workdir)), 10.0, link, extra_args=extra, cpu=cpu,
+                           direct_ram=direct_ram, **kwargs)
     placed = _place(node, placement) if placement is not None else None
     try:
         plant = PlantLink(bus, tick_s, 1.0, None, lean=lean)
@@ -98,7 +104,8 @@ def one_drop(link: str, extra: tuple[str, ...], settings, workdir: Path, cpu: st
         if placed is not None:
             os.sched_setaffinity(0, placed.pop("previous"))
     ticks = len(trace.tick_t_s)
-    out = {"link": link, "qemu_args": " ".join(extra), "qemu_cpu": cpu, "lean": lean,
+    out = {"link": link, "qemu_args": " ".join(extra), "qemu_cpu": cpu, "lean": lean, "direct_ram": direct_ram,
+           "image": str(image) if image is not None else "build/stm32f405/mrseat.elf",
            "lockstep_cpu": placed if placed is not None else record["lockstep_cpu"],
            "load_average_1min": os.getloadavg()[0], "ticks": ticks, "wall_s": wall, "ticks_per_s": ticks / wall,
            "real_time_factor": ticks * tick_s / wall, "wall_us_per_tick": 1e6 * wall / ticks,
@@ -110,7 +117,8 @@ def one_drop(link: str, extra: tuple[str, ...], settings, workdir: Path, cpu: st
         out.update(packets_per_tick=record["packets"] / ticks, replies_per_tick=record["replies"] / ticks,
                    continue_stop_cycles_per_tick=rounds / ticks, batches_per_tick=record["batches"] / ticks,
                    stop_wait_us_per_tick=1e6 * record["stop_wait_s"] / ticks,
-                   ring_bytes_per_tick=record["ring_bytes"] / ticks, out_bytes_per_tick=record["out_bytes"] / ticks)
+                   ring_bytes_per_tick=record["ring_bytes"] / ticks, out_bytes_per_tick=record["out_bytes"] / ticks,
+                   guest_ram=record["guest_ram"])
     return out
 
 
@@ -134,42 +142,58 @@ def gdb_pieces(settings, workdir: Path, n: int = 500) -> dict:
             bus.recv(0.0)
         round_us = 1e6 * (time.perf_counter() - started) / n
         qemu1 = qemu_cpu_s(node.proc.pid)
+        straight = bus.ram is not None
     finally:
         node.stop()
         bus.shutdown()
     return {"m_round_trip_us": read_us, "round_us": round_us,
             "round_qemu_cpu_us": 1e6 * (qemu1 - qemu0) / n if qemu0 is not None and qemu1 is not None else None,
-            "round": "M (ring words + 22 bytes), M (mrs_loop_count), c ADDR, stop, m (ring words), m (transmit window)"}
+            "round": ("ring words + 22 bytes and mrs_loop_count written, c ADDR, stop, the ring words and the transmit "
+                      "window read: the memory straight in QEMU's process (GuestRam)" if straight else
+                      "M (ring words + 22 bytes), M (mrs_loop_count), c ADDR, stop, m (ring words), m (transmit window)")}
 
 
 def plant_side_alone(settings, workdir: Path, repeat: int) -> dict:
-    """The plant's side of the gdb link without QEMU: one drop's gdbstub traffic recorded, then the same drop run
-    `repeat` times against the recording (its writes checked byte for byte, its ticks against the recorded run's),
-    so the plant's CPU time a tick is its Python alone, no system call and no wake-up; beside it run_loop with the
-    C core called directly (the plant's physics and the controller, no link)."""
+    """The plant's side of the gdb link without QEMU: one drop's gdbstub traffic (and the RAM's, reached straight)
+    recorded, then the same drop run `repeat` times against the recording (its writes checked byte for byte, its
+    ticks against the recorded run's), so the plant's CPU time a tick is its Python alone, no system call and no
+    wake-up; three paths: the lean tick with the RAM straight (recorded so), the lean tick and the general one with
+    the RAM through the gdbstub (recorded so: the two write the same); beside them run_loop with the C core called
+    directly (the plant's physics and the controller, no link)."""
     import copy
 
     from mrseat.control.impl import make_controller
+    from mrseat_hil.gdb_replay import RamRecorder, RamReplayer
     from mrseat_hil.qemu import LockstepCpu
     from mrseat_hil.qemu_gdb import GdbRemote, GdbStats
 
     scenario = build("drop-tower", {"payload_mass": 340 * LB, "drop_height": 35 * INCH})
     fw, params, lut = prepare(scenario, "ttc", settings)
     tick_s = 1.0 / float(params.ctl_rate_hz)
-    node, bus = start_qemu(params, lut, Path(tempfile.mkdtemp(dir=workdir)), 10.0, "gdb")
-    try:
-        start = copy.deepcopy((bus.mailbox, bus.slcan._buffer, bus.gdb._buffer))  # noqa: SLF001
-        recorder = Recorder(bus.gdb.sock)
-        bus.gdb.sock = recorder
-        recorded = run_loop(fw, PlantLink(bus, tick_s, 1.0, None), settings, tick_s)
-    finally:
-        bus.gdb.sock = recorder.sock
-        node.stop()
-        bus.shutdown()
-    alone, general, floor = [], [], []
+    recordings = {}
+    for direct in (True, False):
+        node, bus = start_qemu(params, lut, Path(tempfile.mkdtemp(dir=workdir)), 10.0, "gdb", direct_ram=direct)
+        try:
+            if direct and bus.ram is None:
+                raise SystemExit(f"the guest's RAM is not reachable here: {bus.ram_why}")
+            start = copy.deepcopy((bus.mailbox, bus.slcan._buffer, bus.gdb._buffer))  # noqa: SLF001
+            recorder = Recorder(bus.gdb.sock)
+            bus.gdb.sock = recorder
+            ram = bus.ram = RamRecorder(bus.ram) if bus.ram is not None else None
+            recorded = run_loop(fw, PlantLink(bus, tick_s, 1.0, None), settings, tick_s)
+        finally:
+            bus.gdb.sock = recorder.sock
+            node.stop()
+            bus.shutdown()
+        recordings[direct] = (bus, start, recorder, ram, recorded)
+    paths = {"lean, RAM straight": (True, True), "lean, RAM through the gdbstub": (True, False),
+             "general, RAM through the gdbstub": (False, False)}
+    alone: dict[str, list[float]] = {name: [] for name in paths}
+    floor = []
     pin = LockstepCpu("auto")  # on one CPU, as the drop was
     for _ in range(repeat):
-        for lean, out in ((True, alone), (False, general)):  # the lean tick and the general one: the same writes
+        for name, (lean, direct) in paths.items():
+            bus, start, recorder, ram, recorded = recordings[direct]
             # the bus as it stood after the attach, its socket the recording (built without connecting anything)
             gdb = GdbRemote.__new__(GdbRemote)
             gdb.timeout_s, gdb.stats, gdb._recv_timeout_s, gdb._can_fill = 1.0, GdbStats(), -1.0, True  # noqa: SLF001
@@ -178,23 +202,29 @@ def plant_side_alone(settings, workdir: Path, repeat: int) -> dict:
             replay = copy.copy(bus)
             replay.gdb, replay.mailbox, replay._pending, replay._replies = gdb, mailbox, bytearray(), []  # noqa: SLF001
             replay.lean = lean
+            replay.ram = RamReplayer(ram.ops) if ram is not None else None
             replay._made_once()  # noqa: SLF001
             replay.slcan = copy.copy(bus.slcan)
             replay.slcan._buffer, replay.slcan._frames = slcan_buffer, type(bus.slcan._frames)()  # noqa: SLF001
             started = time.process_time()
             trace = run_loop(fw, PlantLink(replay, tick_s, 1.0, None, lean=lean), settings, tick_s)
-            out.append(1e6 * (time.process_time() - started) / len(trace.tick_t_s))
+            alone[name].append(1e6 * (time.process_time() - started) / len(trace.tick_t_s))
             if any(not (trace.ticks[k] == recorded.ticks[k]).all() for k in recorded.ticks):
                 raise SystemExit("the replayed drop's ticks differ from the recorded drop's")
+            if gdb.sock.i != len(recorder.batches) or (ram is not None and replay.ram.i != len(ram.ops)):
+                raise SystemExit(f"the replay ({name}) made fewer writes than the recording")
         started = time.process_time()
-        direct = run_loop(fw, make_controller("c", params, lut), settings, tick_s)
-        floor.append(1e6 * (time.process_time() - started) / len(direct.tick_t_s))
+        direct_loop = run_loop(fw, make_controller("c", params, lut), settings, tick_s)
+        floor.append(1e6 * (time.process_time() - started) / len(direct_loop.tick_t_s))
     pin.release()
-    return {"plant_cpu_us_per_tick_alone": alone, "plant_cpu_us_per_tick_alone_general_path": general,
+    return {"plant_cpu_us_per_tick_alone": alone["lean, RAM straight"],
+            "plant_cpu_us_per_tick_alone_ram_through_gdbstub": alone["lean, RAM through the gdbstub"],
+            "plant_cpu_us_per_tick_alone_general_path": alone["general, RAM through the gdbstub"],
             "run_loop_with_c_core_us_per_tick": floor,
-            "cpu": pin.cpu, "load_average_1min": os.getloadavg()[0], "ticks": len(recorded.tick_t_s), "runs": repeat,
-            "method": "one drop's gdbstub traffic recorded, the plant's side replayed against it (its writes equal "
-                      "to the recording byte for byte, its ticks to the recorded drop's)"}
+            "cpu": pin.cpu, "load_average_1min": os.getloadavg()[0], "ticks": len(recordings[True][4].tick_t_s),
+            "runs": repeat,
+            "method": "one drop's gdbstub traffic (and RAM reads and writes) recorded, the plant's side replayed "
+                      "against it (its writes equal to the recording byte for byte, its ticks to the recorded drop's)"}
 
 
 def usart_intake(settings, workdir: Path) -> dict:
@@ -216,28 +246,37 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--quick", action="store_true", help="no campaign, no QEMU options, no slcan drop")
     parser.add_argument("--repeat", type=int, default=3, help="runs of each drop, the best kept (default 3)")
+    parser.add_argument("--image-b", type=Path, default=None,
+                        help="another build of the image (e.g. the committed main.c's) run pinned beside the default")
     args = parser.parse_args()
     settings = load_step_settings()
     workdir = Path(tempfile.mkdtemp(prefix="mrseat-bench-qemu-link-"))
     if args.repeat < 1:
         parser.error("--repeat must be at least 1")
+    if args.image_b is not None and not args.image_b.is_file():
+        parser.error(f"--image-b {args.image_b}: no such file (an ELF of the image, e.g. made with make -C firmware "
+                     "stm32f405 BUILD=DIR)")
     results = {"date": datetime.now(timezone.utc).isoformat(timespec="seconds"), "machine": machine(),
                "load_average_before": os.getloadavg(), "control_rate_hz": 2000.0, "drops": []}
     print(f"load average {results['load_average_before'][0]:.2f} (1 min) on {os.cpu_count()} cores")
-    # (label, link, QEMU option, --qemu-cpu, placement, lean tick)
-    cases = [("pinned (auto)", "gdb", "", "auto", None, True), ("unpinned (none)", "gdb", "", "none", None, True),
-             ("pinned (auto), general path (lean=False)", "gdb", "", "auto", None, False)]
+    # (label, link, QEMU option, --qemu-cpu, placement, lean tick, RAM straight, image)
+    cases = [("pinned (auto)", "gdb", "", "auto", None, True, True, None),
+             ("pinned (auto), RAM through the gdbstub", "gdb", "", "auto", None, True, False, None),
+             ("unpinned (none)", "gdb", "", "none", None, True, True, None),
+             ("pinned (auto), general path (lean=False)", "gdb", "", "auto", None, False, True, None)]
+    if args.image_b is not None:
+        cases += [(f"pinned (auto), image {args.image_b}", "gdb", "", "auto", None, True, True, args.image_b)]
     if not args.quick:
-        cases += [(name, "gdb", "", "none", placement, True) for name, placement in PLACEMENTS.items()]
-        cases += [("pinned (auto)", "gdb", o, "auto", None, True) for o in OPTIONS if o]
-        cases += [("pinned (auto)", "slcan", "", "auto", None, True),
-                  ("unpinned (none)", "slcan", "", "none", None, True)]
+        cases += [(name, "gdb", "", "none", placement, True, True, None) for name, placement in PLACEMENTS.items()]
+        cases += [("pinned (auto)", "gdb", o, "auto", None, True, True, None) for o in OPTIONS if o]
+        cases += [("pinned (auto)", "slcan", "", "auto", None, True, True, None),
+                  ("unpinned (none)", "slcan", "", "none", None, True, True, None)]
     print("one drop, 340 lb from 35 in, TTC, to the end of the stroke (the cases' runs interleaved):")
     runs: list[list[dict]] = [[] for _ in cases]
     for _ in range(args.repeat):
-        for i, (_, link, option, cpu, placement, lean) in enumerate(cases):
-            runs[i].append(one_drop(link, OPTIONS[option], settings, workdir, cpu, placement, lean))
-    for (label, link, option, _, _, _), case_runs in zip(cases, runs, strict=True):
+        for i, (_, link, option, cpu, placement, lean, direct, image) in enumerate(cases):
+            runs[i].append(one_drop(link, OPTIONS[option], settings, workdir, cpu, placement, lean, direct, image))
+    for (label, link, option, *_), case_runs in zip(cases, runs, strict=True):
         r = best_of(case_runs)
         r["case"] = label
         results["drops"].append(r)
@@ -252,7 +291,8 @@ def main() -> None:
           f"ignored line {pieces['round_us']:.0f} us (QEMU {pieces['round_qemu_cpu_us']:.0f} us CPU)")
     results["plant_side_alone"] = alone = plant_side_alone(settings, workdir, max(3, args.repeat))
     print(f"the plant's side alone (gdb link replayed, no QEMU, no system call): "
-          f"{min(alone['plant_cpu_us_per_tick_alone']):.0f} us CPU a tick (best of {alone['runs']}; the general path "
+          f"{min(alone['plant_cpu_us_per_tick_alone']):.0f} us CPU a tick (best of {alone['runs']}; the RAM through "
+          f"the gdbstub {min(alone['plant_cpu_us_per_tick_alone_ram_through_gdbstub']):.0f} us, the general path "
           f"{min(alone['plant_cpu_us_per_tick_alone_general_path']):.0f} us); run_loop with the C "
           f"core called directly {min(alone['run_loop_with_c_core_us_per_tick']):.0f} us")
     results["usart"] = usart = usart_intake(settings, workdir)

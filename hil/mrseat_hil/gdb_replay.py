@@ -1,6 +1,7 @@
 """A recording of the gdbstub link's socket and its replay: the plant's side of a QEMU drop run again without
 QEMU, its writes checked byte for byte against the recording (tests/hil/test_qemu_lean.py: the lean tick against
-the general one; bench/bench_qemu_link.py: the plant side's own cost)."""
+the general one; bench/bench_qemu_link.py: the plant side's own cost), and of the guest's RAM where the lean round
+reaches it straight (RamRecorder, RamReplayer)."""
 from __future__ import annotations
 
 from typing import Any
@@ -53,6 +54,58 @@ class Replayer:
 
     def setsockopt(self, *args: Any) -> None:
         return None
+
+    def close(self) -> None:
+        return None
+
+
+class RamRecorder:
+    """The guest's RAM reached straight (qemu_gdb.GuestRam): each read and write kept in order (ops: ("r", address,
+    bytes read) or ("w", address, bytes written)), so the lean round's RAM traffic can be replayed with the
+    gdbstub's."""
+
+    def __init__(self, ram: Any):
+        self.ram = ram
+        self.ops: list[tuple[str, int, bytes]] = []
+
+    def read(self, address: int, n: int) -> bytes:
+        data = self.ram.read(address, n)
+        self.ops.append(("r", address, data))
+        return data
+
+    def write(self, address: int, data: bytes) -> None:
+        self.ops.append(("w", address, bytes(data)))
+        self.ram.write(address, data)
+
+    def close(self) -> None:
+        self.ram.close()
+
+
+class RamReplayer:
+    """A RAM giving the recorded reads, each in its turn, once every write before it was made again the same."""
+
+    def __init__(self, ops: list[tuple[str, int, bytes]]):
+        self.ops, self.i = ops, 0
+
+    def _next(self, kind: str, address: int) -> bytes:
+        if self.i >= len(self.ops):
+            raise ReplayMismatch(f"RAM op {self.i}: one more than the recording has ({kind} at {address:#x})")
+        got_kind, got_address, data = self.ops[self.i]
+        if (got_kind, got_address) != (kind, address):
+            raise ReplayMismatch(f"RAM op {self.i}: {kind} at {address:#x} where the recording has {got_kind} at "
+                                 f"{got_address:#x}")
+        self.i += 1
+        return data
+
+    def read(self, address: int, n: int) -> bytes:
+        data = self._next("r", address)
+        if len(data) != n:
+            raise ReplayMismatch(f"RAM op {self.i - 1}: a read of {n} bytes where the recording has {len(data)}")
+        return data
+
+    def write(self, address: int, data: bytes) -> None:
+        if bytes(data) != self._next("w", address):
+            raise ReplayMismatch(f"RAM op {self.i - 1}: wrote {bytes(data)[:40]!r}, not the recording's")
 
     def close(self) -> None:
         return None

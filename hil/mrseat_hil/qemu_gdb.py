@@ -5,21 +5,26 @@ lockstep tick carries 55-77 bytes of SLCAN: the SLCAN link runs at about 0.1x re
 Its transmit side is not slow: a write to USARTx_DR goes to the chardev at once. So this link leaves the
 image's output where it is (SLCAN lines on USART1, over the TCP chardev) and replaces only the input:
 
-  1. The VM is stopped at the end of a main-loop round: a write watchpoint on `mrs_loop_count` (main.c counts
-     its rounds there for a debugger), which ARM QEMU reports before the store. By then the round has read
-     every byte of USART1's receive ring and drained its transmit ring: both are empty. There the plant
+  1. The VM is stopped once a main-loop round: a write watchpoint on `mrs_loop_count` (main.c counts its rounds
+     there for a debugger, after the round's work and before USART1's transmit ring is drained), which ARM QEMU
+     reports before the store. By then the round has read every byte of USART1's receive ring, and its output
+     is in the transmit ring, not yet sent. There the plant
      writes the tick's SLCAN lines (the bytes the USART would have delivered) into `can_link.rx` and sets
      `can_link.rx_head` past them, the rings' indices rewound to 0 (the same empty rings), in one `M` packet:
      what the receive interrupt would have done, byte for byte.
   2. The watched store (`str rT, [rN]`, checked in the disassembly and the registers) is done by the debugger,
      `mrs_loop_count = rT`, and `c ADDR` resumes after it, so the watchpoint is not hit again at once. The
-     next round parses the lines (mrs_slcan_feed), steps on SYNC, writes STATUS and COMMAND to USART1 (to the
-     TCP socket) and stops at the same store: the stop packet says "command ready".
+     next round parses the lines (mrs_slcan_feed), steps on SYNC, queues STATUS and COMMAND for USART1 and
+     stops at the same store: the stop packet says "command ready".
   3. The plant reads the round's output from the transmit ring `can_link.tx` (two `m` in one write: the rings'
-     words, and the ring up to a window past its tail), and parses it as SLCAN lines. The SLCAN socket is
-     closed after the set-up, so QEMU drops what USART1 transmits at no cost (over TCP it costs a system call
-     and a segment a byte). With the VM stopped nothing more can come: the plant never waits for an answer
-     that cannot come.
+     words, and the ring up to a window past its head), parses it as SLCAN lines and takes it from the ring
+     (the next round's write rewinds it), as an RTT host takes its up-buffer: the image never sends it byte
+     by byte (under QEMU each status read of USART1 wakes QEMU's main loop: ~44 wake-ups a tick). The SLCAN
+     socket is closed after the set-up, so QEMU drops anything else USART1 transmits at no cost. With the VM
+     stopped nothing more can come: the plant never waits for an answer that cannot come.
+  4. Where the kernel allows it (QEMU is this process's child), the usual round reads and writes those same
+     bytes straight in QEMU's memory (GuestRam, /proc/PID/mem: the guest's RAM found and checked both ways at
+     attach), so the gdbstub carries only the continue and its stop: one packet and one round trip a tick.
 
 Why a watchpoint and not a breakpoint: QEMU 7.2 flushes all translated code at every breakpoint stop
 (gdb_vm_state_change) and translates the breakpoint's page one instruction at a time, which made a tick cost
@@ -27,7 +32,7 @@ Why a watchpoint and not a breakpoint: QEMU 7.2 flushes all translated code at e
 parses its input in order; a byte that arrives while the VM runs would stop it, so nothing follows the `c`):
 one continue/stop cycle a tick. Where the answers' length is known (the OKs and a stop as long as the last one;
 the two reads), the plant waits for all of them in one blocking read (GdbRemote.fill): 4 system calls a tick on
-the socket. The flashed image is unchanged: its addresses come from arm-none-eabi-nm and
+the socket (2 with the RAM reached straight). The image is the flashed one: its addresses come from arm-none-eabi-nm and
 -objdump at run time, the ring's layout from compiling a probe against port/stm32f405/mrs_usart.h (checked
 against the symbol's size). The way SEGGER RTT moves data through a debug probe.
 """
@@ -57,7 +62,7 @@ from .slcan_tcp import SlcanTcpBus, hex_digits_value, slcan_line
 LINKS = ("gdb", "slcan")
 DEFAULT_LINK = "gdb"  # docs/QEMU_LINK.md: several times the SLCAN link's ticks per second, same ticks
 RING_SYMBOL = "can_link"  # main.c: USART1's mrs_usart_t, the SLCAN link
-COUNTER_SYMBOL = "mrs_loop_count"  # main.c: written once at the end of every main-loop round
+COUNTER_SYMBOL = "mrs_loop_count"  # main.c: written once every main-loop round, before USART1 is drained
 FIELDS = ("rx_head", "rx_tail", "tx_head", "tx_tail", "rx_overflows", "tx_overflows", "rx", "tx")
 HEADER = FIELDS[:6]  # the words before rx, in this order: written in one packet with the tick's bytes
 OUT_WINDOW = 64  # bytes of the transmit ring read with its tail: a tick's STATUS and COMMAND lines (44)
@@ -207,6 +212,8 @@ class GdbStats:
     ring_bytes: int = 0  # SLCAN bytes written into the receive ring
     out_bytes: int = 0  # SLCAN bytes read from the transmit ring
     stop_wait_s: float = 0.0  # wall time from the write of a batch to its stop packet
+    ram_writes: int = 0  # straight into the guest's RAM (GuestRam), not through the gdbstub
+    ram_reads: int = 0
 
     def as_dict(self) -> dict[str, Any]:
         return dict(self.__dict__)
@@ -423,19 +430,130 @@ def words(reply: str, n: int) -> list[int]:
     return list(struct.unpack(f"<{n}I", raw))
 
 
+# ---------------------------------------------------------------- the guest's RAM, reached directly
+
+NONCE_BYTES = 32  # written through the gdbstub and looked for in QEMU's memory: found once, or not used
+RAM_MAP_MAX_BYTES = 64 << 20  # QEMU's mappings searched for the guest's RAM: private, writable, not code, <= this
+
+
+class GuestRam:
+    """The guest's RAM as QEMU's process holds it (a private anonymous mapping), read and written through
+    /proc/PID/mem while the VM is stopped, as a debugger reads its inferior: the same bytes the gdbstub's `m` and
+    `M` move, in one system call on this side and none on QEMU's (no packet, no ack, no hand-off to its main
+    loop). QEMU is this process's child, so the kernel allows it (ptrace access: same user, its parent); where
+    it does not (a container's seccomp, another user), find() says why and the gdbstub's packets are used.
+    Only RAM that holds no code is written (the image runs from flash: no translated block to invalidate)."""
+
+    def __init__(self, fd: int, delta: int, path: str):
+        self.fd, self.delta, self.path = fd, delta, path  # host address = guest address + delta
+
+    @classmethod
+    def find(cls, pid: int, gdb: GdbRemote, scratch: int, lo: int, hi: int) -> tuple[GuestRam | None, str]:
+        """(the RAM, how it was found) or (None, why not). With the VM stopped: NONCE_BYTES random bytes written
+        at guest address `scratch` through the gdbstub are looked for in QEMU's writable private mappings (found
+        exactly once, with [lo, hi) inside the same mapping), then other random bytes written there directly are
+        read back through the gdbstub; the scratch bytes are put back as they were."""
+        path = f"/proc/{pid}/mem"
+        try:
+            fd = os.open(path, os.O_RDWR | os.O_CLOEXEC)
+        except OSError as exc:
+            return None, f"{path}: {exc.strerror}"
+        try:
+            gdb.send([f"m{scratch:x},{NONCE_BYTES:x}"])
+            original = memory(gdb.expect("a read of the scratch bytes"), NONCE_BYTES)
+            nonce = os.urandom(NONCE_BYTES)
+            gdb.send([f"M{scratch:x},{NONCE_BYTES:x}:{nonce.hex()}"])
+            if gdb.expect("a write of the scratch bytes") != "OK":
+                raise GdbLinkError("gdbstub refused the scratch write")
+            found: list[tuple[int, int, int]] = []  # (host address, mapping start, mapping end)
+            for start, end in cls._candidates(pid):
+                try:
+                    data = os.pread(fd, end - start, start)
+                except OSError:
+                    continue
+                at = data.find(nonce)
+                while at >= 0:
+                    found.append((start + at, start, end))
+                    at = data.find(nonce, at + 1)
+            why = ""
+            if len(found) != 1:
+                why = f"the scratch bytes found {len(found)} times in QEMU's memory, not once"
+            else:
+                host, start, end = found[0]
+                delta = host - scratch
+                if not (start <= lo + delta and hi + delta <= end):
+                    why = f"guest {lo:#x}-{hi:#x} is not in the mapping that holds {scratch:#x}"
+                else:
+                    check = os.urandom(NONCE_BYTES)
+                    os.pwrite(fd, check, scratch + delta)
+                    gdb.send([f"m{scratch:x},{NONCE_BYTES:x}"])
+                    if memory(gdb.expect("a read of the scratch bytes"), NONCE_BYTES) != check:
+                        why = "bytes written to the mapping were not what the gdbstub read back"
+            gdb.send([f"M{scratch:x},{NONCE_BYTES:x}:{original.hex()}"])
+            if gdb.expect("a write of the scratch bytes") != "OK":
+                raise GdbLinkError("gdbstub refused the scratch write")
+        except BaseException:
+            os.close(fd)
+            raise
+        if why:
+            os.close(fd)
+            return None, why
+        return cls(fd, delta, path), f"{path} (guest {lo:#x} at host {lo + delta:#x})"
+
+    @staticmethod
+    def _candidates(pid: int) -> list[tuple[int, int]]:
+        """QEMU's private writable mappings without a file, not executable (its translated code), not its heap,
+        at most RAM_MAP_MAX_BYTES: where memory_region_init_ram puts a board's SRAM."""
+        out: list[tuple[int, int]] = []
+        try:
+            lines = Path(f"/proc/{pid}/maps").read_text().splitlines()
+        except OSError:
+            return out
+        for line in lines:
+            parts = line.split()
+            if len(parts) < 5 or parts[1] != "rw-p" or parts[4] != "0" or len(parts) > 5:
+                continue
+            start, end = (int(x, 16) for x in parts[0].split("-"))
+            if end - start <= RAM_MAP_MAX_BYTES:
+                out.append((start, end))
+        return out
+
+    def read(self, address: int, n: int) -> bytes:
+        try:
+            data = os.pread(self.fd, n, address + self.delta)
+        except OSError as exc:
+            raise GdbLinkError(f"{self.path}: {exc.strerror}") from exc
+        if len(data) != n:
+            raise GdbLinkError(f"{self.path}: read {len(data)} bytes for {n}")
+        return data
+
+    def write(self, address: int, data: bytes) -> None:
+        try:
+            done = os.pwrite(self.fd, data, address + self.delta)
+        except OSError as exc:
+            raise GdbLinkError(f"{self.path}: {exc.strerror}") from exc
+        if done != len(data):
+            raise GdbLinkError(f"{self.path}: wrote {done} bytes for {len(data)}")
+
+    def close(self) -> None:
+        if self.fd >= 0:
+            os.close(self.fd)
+            self.fd = -1
+
+
 # ---------------------------------------------------------------- the plant's bus
 
 @dataclass
 class _State:
     head: int = 0  # can_link.rx_head as this side wrote it last (before the round)
-    tx_pos: int = 0  # can_link.tx_tail when the transmit ring was last read: what is after it is new
+    tx_pos: int = 0  # where the transmit ring was last read to (its head at the store, else its tail): after it is new
     at_store: bool = False  # stopped before the watched store (else: stopped by ^C, anywhere)
     store_pc: int | None = None  # the store's address (learnt at the first stop there)
     store_reg: int = 0  # its source register
     count: int = 0  # the value it stores at the present stop (mrs_loop_count of this round)
     overflows: tuple[int, int] = (0, 0)  # can_link.rx_overflows, tx_overflows at the last read
     rx: tuple[int, int] = (0, 0)  # can_link.rx_head, rx_tail at the last read
-    empty: bool = False  # both rings empty at the last read
+    empty: bool = False  # at the last read: rx empty, tx empty or (at the store) read and taken by this side
     stop_bytes: int = 0  # bytes of the continue's ack and the last watch stop: what the next round waits for
     stop_frame: bytes = b""  # the last watch stop as it came ($...#cs): the next round's, when it is the same
     stop_payload: str = ""  # and its payload
@@ -454,7 +572,11 @@ class GdbMailboxBus(can.BusABC):
     lean = True  # the usual round as _steady_round makes it (False: _deliver's general loop, the reference)
 
     def __init__(self, slcan: SlcanTcpBus, gdb: GdbRemote, layout: MailboxLayout, stop_timeout_s: float,
-                 **kwargs):
+                 qemu_pid: int | None = None, direct_ram: bool = True, **kwargs):
+        """qemu_pid, direct_ram: the lean round reads and writes the rings and the counter in QEMU's memory
+        (GuestRam) where it can be found and checked, the gdbstub carrying only the continue and its stop."""
+        self.ram: GuestRam | None = None
+        self.ram_why = "not asked (direct_ram False)" if not direct_ram else "QEMU's process not known"
         self.slcan = slcan
         self.gdb = gdb
         self.layout = layout
@@ -466,6 +588,11 @@ class GdbMailboxBus(can.BusABC):
         self.channel_info = f"gdbstub mailbox on {RING_SYMBOL} (was {slcan.channel_info})"
         super().__init__(channel=slcan.channel_info, **kwargs)
         self._attach()
+        if direct_ram and qemu_pid is not None:
+            layout = self.layout
+            self.ram, self.ram_why = GuestRam.find(qemu_pid, self.gdb, layout.address("rx"), min(
+                layout.ring_address, layout.counter_address), max(layout.address("tx") + layout.tx_size,
+                                                                  layout.counter_address + 4))
 
     def _made_once(self) -> None:
         """What every round would otherwise make again from the layout."""
@@ -476,6 +603,7 @@ class GdbMailboxBus(can.BusABC):
         self._go: tuple[int | None, bytes, str] = (None, b"", "")  # the store's place, `c` past it framed, as text
         self._labels: dict[int, tuple[str, str, str]] = {}  # the steady round's packets' labels, by bytes written
         self._usual: tuple[tuple[int, bytes], bytes] = ((0, b""), b"")  # _usual_answers' last (key, answers)
+        self._tx_offset = layout.address("tx") - layout.address("rx_head")  # in _collect's one read of the ring
 
     # -- set up
     def _attach(self) -> None:
@@ -490,9 +618,12 @@ class GdbMailboxBus(can.BusABC):
         self._learn_store(self._registers())
         head, tail, tx_head, tx_tail, *overflows = self._indices()
         state.overflows = (overflows[0], overflows[1])
-        if head != tail or tx_head != tx_tail:
-            raise GdbLinkError(f"the image ends a round with rings not empty (rx {head}/{tail}, tx {tx_head}/{tx_tail})")
-        state.head, state.tx_pos = head, tx_tail
+        if head != tail:
+            raise GdbLinkError(f"the image reaches its round's count with USART1's receive ring not empty (rx "
+                               f"{head}/{tail})")
+        # what the transmit ring holds at the store (the setup's, not yet drained) is not read: the first
+        # round's rewind takes it with the rest
+        state.head, state.tx_pos = head, tx_head
         state.rx, state.empty = (head, tail), True
         self.slcan.sock.close()  # what the setup's replies left on it is not read: the ring's tail is the start
 
@@ -616,6 +747,8 @@ class GdbMailboxBus(can.BusABC):
                 packets.append(f"M{layout.address('rx_head'):x},4:{hex_word(new_head)}")
             if at_store:
                 assert state.store_pc is not None
+                if not rewind:  # the output read at this stop taken from the transmit ring (its tail past it)
+                    packets.append(f"M{layout.address('tx_tail'):x},4:{hex_word(state.tx_pos)}")
                 # the watched store, done here, and on after it; QEMU takes bit 0 of the address as the Thumb bit
                 packets.append(f"M{layout.counter_address:x},4:{hex_word(state.count)}")
                 packets.append(f"c{(state.store_pc + 2) | 1:x}")
@@ -635,20 +768,27 @@ class GdbMailboxBus(can.BusABC):
         layout, state = self.layout, self.mailbox
         assert state.store_pc is not None
         n = len(chunk)
-        ring = b"M%x,%x:%s%s" % (self._rx_head_address, 4 * len(HEADER) + n,
-                                 binascii.hexlify(struct.pack("<6I", n, 0, 0, 0, *state.overflows)),
-                                 binascii.hexlify(chunk))
-        store = b"M%x,4:%s" % (layout.counter_address, binascii.hexlify(struct.pack("<I", state.count)))
+        words = struct.pack("<6I", n, 0, 0, 0, *state.overflows)
+        count = struct.pack("<I", state.count)
         if self._go[0] != state.store_pc:
             go = f"c{(state.store_pc + 2) | 1:x}"
             self._go = (state.store_pc, frame(go), go)
-        labels = self._labels.get(n)
-        if labels is None:
-            labels = self._labels[n] = (ring[:12].decode(), store[:12].decode(), self._go[2])
         state.tx_pos = 0
         state.count = (state.count + 1) & 0xFFFFFFFF
         state.head, state.steady = n, True
-        self._round(b"+" + frame(ring) + frame(store) + self._go[1], labels, None, True)
+        if self.ram is not None:  # the same two writes straight into the guest's RAM, then `c` alone
+            self.ram.write(self._rx_head_address, words + chunk)
+            self.ram.write(layout.counter_address, count)
+            self.gdb.stats.ram_writes += 2
+            self._round(b"+" + self._go[1], (self._go[2],), None, True)
+        else:
+            ring = b"M%x,%x:%s%s" % (self._rx_head_address, 4 * len(HEADER) + n, binascii.hexlify(words),
+                                     binascii.hexlify(chunk))
+            store = b"M%x,4:%s" % (layout.counter_address, binascii.hexlify(count))
+            labels = self._labels.get(n)
+            if labels is None:
+                labels = self._labels[n] = (ring[:12].decode(), store[:12].decode(), self._go[2])
+            self._round(b"+" + frame(ring) + frame(store) + self._go[1], labels, None, True)
         self.gdb.stats.ring_bytes += n
         self._collect()
 
@@ -664,6 +804,9 @@ class GdbMailboxBus(can.BusABC):
         # the header and the transmit window in two `m` packets of one write (the receive ring between them,
         # 512 bytes, is not wanted: reading it cost both sides more than the second packet does); the same
         # bytes every round that starts at the same place (pos 0 after a rewind): framed once
+        if self.ram is not None and self.lean and not regs_due:
+            self._collect_ram(pos, window)
+            return
         reads = self._reads.get((pos, regs_due))
         if reads is None:
             packets = [f"m{layout.address('rx_head'):x},{4 * len(HEADER):x}", f"m{layout.address('tx') + pos:x},{window:x}"]
@@ -682,7 +825,6 @@ class GdbMailboxBus(can.BusABC):
             head, tail, tx_head, tx_tail, rx_overflows, tx_overflows = words(got[0], len(HEADER))
             data = memory(got[1], window)
         state.rx, state.overflows = (head, tail), (rx_overflows, tx_overflows)
-        state.empty = head == tail and tx_head == tx_tail
         if regs_due:
             regs = words(gdb.expect("a read of the registers"), PC + 1)
             if state.store_pc is None:
@@ -693,19 +835,52 @@ class GdbMailboxBus(can.BusABC):
             elif (regs[PC], regs[state.store_reg]) != (state.store_pc, state.count):
                 raise GdbLinkError(f"stopped at {regs[PC]:#x} storing {regs[state.store_reg]}, not at "
                                    f"{state.store_pc:#x} storing {state.count}")
+        # at the store the round's output is still in the transmit ring (main.c counts the round before it
+        # drains USART1): read up to its head and taken by this side (the next round's packets move the tail
+        # past it), so the image never sends it byte by byte; stopped anywhere else (^C), only what the image
+        # has drained itself (up to the tail) is read, the rest is its own to send and read when drained
+        end = tx_head if state.at_store else tx_tail
+        state.empty = head == tail and (state.at_store or tx_head == tx_tail)  # once what is read is taken
         if state.steady and state.at_store and not (state.empty and head == state.head):
             raise GdbLinkError(f"can_link after a round: rx {head}/{tail} (this side wrote {state.head}), tx "
                                f"{tx_head}/{tx_tail}: not a finished round, or something else fed USART1")
-        n = (tx_tail - state.tx_pos) & mask
+        self._take_output(end, data)
+
+    def _take_output(self, end: int, data: bytes) -> None:
+        """The transmit ring from the last read to `end`, of which `data` was read already: the rest read, all of
+        it parsed as the image's SLCAN lines."""
+        gdb, layout, state = self.gdb, self.layout, self.mailbox
+        mask = layout.tx_size - 1
+        n = (end - state.tx_pos) & mask
         while len(data) < n:
             at = (state.tx_pos + len(data)) & mask
             more = min(n - len(data), layout.tx_size - at)
-            gdb.send([f"m{layout.address('tx') + at:x},{more:x}"])
-            data += memory(gdb.expect("a read of the transmit ring"), more)
-        state.tx_pos = tx_tail
+            if self.ram is not None and self.lean:
+                data += self.ram.read(layout.address("tx") + at, more)
+                gdb.stats.ram_reads += 1
+            else:
+                gdb.send([f"m{layout.address('tx') + at:x},{more:x}"])
+                data += memory(gdb.expect("a read of the transmit ring"), more)
+        state.tx_pos = end
         gdb.stats.out_bytes += n
         if n:
             self.slcan.feed(data[:n])
+
+    def _collect_ram(self, pos: int, window: int) -> None:
+        """_collect's reads and checks with the rings read straight from the guest's RAM: the ring words and the
+        transmit window in one read (the receive ring between them comes along: 512 bytes of a copy)."""
+        state, ram = self.mailbox, self.ram
+        assert ram is not None
+        span = ram.read(self._rx_head_address, self._tx_offset + pos + window)
+        self.gdb.stats.ram_reads += 1
+        head, tail, tx_head, tx_tail, rx_overflows, tx_overflows = struct.unpack_from(f"<{len(HEADER)}I", span)
+        state.rx, state.overflows = (head, tail), (rx_overflows, tx_overflows)
+        end = tx_head if state.at_store else tx_tail  # as _collect: the store's output is taken by this side
+        state.empty = head == tail and (state.at_store or tx_head == tx_tail)
+        if state.steady and state.at_store and not (state.empty and head == state.head):
+            raise GdbLinkError(f"can_link after a round: rx {head}/{tail} (this side wrote {state.head}), tx "
+                               f"{tx_head}/{tx_tail}: not a finished round, or something else fed USART1")
+        self._take_output(end, span[self._tx_offset + pos:])
 
     # -- can.BusABC
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
@@ -730,7 +905,8 @@ class GdbMailboxBus(can.BusABC):
                 "watchpoint": f"{COUNTER_SYMBOL} at {self.layout.counter_address:#x}"
                               + (f", store at {store:#x}" if store is not None else ""),
                 "ring": f"{RING_SYMBOL} at {self.layout.ring_address:#x} (rx {self.layout.rx_size}, tx "
-                        f"{self.layout.tx_size} bytes)"}
+                        f"{self.layout.tx_size} bytes)",
+                "guest_ram": self.ram_why if self.ram is not None else f"through the gdbstub: {self.ram_why}"}
 
     def shutdown(self) -> None:
         """Take the watchpoint out and let the VM go (best effort: QEMU may be gone already)."""
@@ -741,6 +917,8 @@ class GdbMailboxBus(can.BusABC):
             self.gdb.reply(0.5)
         except can.CanError:
             pass
+        if self.ram is not None:
+            self.ram.close()
         self.gdb.close()
         self.slcan.sock.close()
         can.BusABC.shutdown(self.slcan)  # its socket is closed: no 'C' to send
@@ -767,7 +945,8 @@ def check_link(link: str) -> str:
 
 
 def start_qemu(params, lut, workdir: Path, ready_timeout_s: float, link: str = DEFAULT_LINK,
-               stop_timeout_s: float = 1.0, cpu: str | int = DEFAULT_CPU, **node_kwargs) -> tuple[QemuNode, can.BusABC]:
+               stop_timeout_s: float = 1.0, cpu: str | int = DEFAULT_CPU, direct_ram: bool = True,
+               **node_kwargs) -> tuple[QemuNode, can.BusABC]:
     """The image under QEMU and the plant's bus to it: SLCAN both ways (link "slcan") or the gdbstub mailbox in
     and SLCAN out (link "gdb"). The gdbstub listens on a Unix socket in a fresh directory (no port to race for;
     a short path, as sun_path holds 108 bytes), unlinked once connected.
@@ -776,14 +955,14 @@ def start_qemu(params, lut, workdir: Path, ready_timeout_s: float, link: str = D
     check_link(link)
     pin = LockstepCpu(cpu)
     try:
-        return _start(params, lut, workdir, ready_timeout_s, link, stop_timeout_s, pin, **node_kwargs)
+        return _start(params, lut, workdir, ready_timeout_s, link, stop_timeout_s, pin, direct_ram, **node_kwargs)
     except BaseException:
         pin.release()
         raise
 
 
 def _start(params, lut, workdir: Path, ready_timeout_s: float, link: str, stop_timeout_s: float, pin: LockstepCpu,
-           **node_kwargs) -> tuple[QemuNode, can.BusABC]:
+           direct_ram: bool = True, **node_kwargs) -> tuple[QemuNode, can.BusABC]:
     if link == "slcan":
         node = QemuNode(params, lut, workdir, ready_timeout_s, **node_kwargs)
         node.cpu_pin = pin
@@ -806,7 +985,8 @@ def _start(params, lut, workdir: Path, ready_timeout_s: float, link: str, stop_t
     try:
         slcan = node.open_plant_bus()
         gdb = GdbRemote(path, ready_timeout_s)
-        return node, GdbMailboxBus(slcan, gdb, layout, stop_timeout_s)
+        return node, GdbMailboxBus(slcan, gdb, layout, stop_timeout_s, qemu_pid=node.proc.pid,
+                                   direct_ram=direct_ram)
     except BaseException:
         if gdb is not None:
             gdb.close()

@@ -208,14 +208,17 @@ def test_ring_layout_matches_the_image():
 # ---- the image under QEMU ---------------------------------------------------------------------------------------
 
 @needs_qemu
-def test_gdb_link_reproduces_the_host_c_tick_for_tick(drop_ttc, settings, tmp_path):
+@pytest.mark.parametrize("direct_ram", [True, False], ids=["ram-direct", "ram-through-gdbstub"])
+def test_gdb_link_reproduces_the_host_c_tick_for_tick(direct_ram, drop_ttc, settings, tmp_path):
+    """Both ways of reaching the rings: straight in QEMU's memory (the default, a continue and its stop the only
+    packets of a usual round) and through the gdbstub's `M` and `m` (where the first is not allowed)."""
     from mrseat.analysis.firmware import run_loop
     from mrseat.control.impl import make_controller
     from mrseat_hil.link import PlantLink
 
     fw, params, lut, tick_s = drop_ttc
     host = run_loop(fw, make_controller("c", params, lut), settings, tick_s, 0.03)
-    node, bus = qemu_gdb.start_qemu(params, lut, tmp_path, 10.0, "gdb")
+    node, bus = qemu_gdb.start_qemu(params, lut, tmp_path, 10.0, "gdb", direct_ram=direct_ram)
     try:
         link = PlantLink(bus, tick_s, 1.0, None)
         image = run_loop(fw, link, settings, tick_s, 0.03)
@@ -230,6 +233,51 @@ def test_gdb_link_reproduces_the_host_c_tick_for_tick(drop_ttc, settings, tmp_pa
     ticks = len(image.tick_t_s)
     assert stats["link"] == "gdb" and stats["stops"] >= ticks and stats["interrupts"] == 1  # the attach's ^C only
     assert stats["ring_bytes"] >= 22 * 2 * ticks  # SENSORS and SYNC lines every tick
+    assert stats["out_bytes"] >= 22 * ticks  # a COMMAND line every tick, taken from the transmit ring
+    if direct_ram:
+        assert stats["guest_ram"].startswith("/proc/") and stats["ram_writes"] >= 2 * (ticks - 2)
+        assert stats["packets"] < 2 * ticks  # the continue, and the registers every CHECK_EVERY rounds
+    else:
+        assert stats["guest_ram"].startswith("through the gdbstub") and stats["ram_writes"] == 0
+        assert stats["packets"] >= 5 * ticks
+
+
+@needs_qemu
+def test_the_guest_ram_found_is_the_images_both_ways(drop_ttc, tmp_path):
+    """What is written straight into QEMU's memory the gdbstub reads back at the same guest address, and what the
+    gdbstub writes is read there straight: the whole ring (receive and transmit halves) and the counter."""
+    import os
+
+    _, params, lut, _ = drop_ttc
+    node, bus = qemu_gdb.start_qemu(params, lut, tmp_path, 10.0, "gdb")
+    try:
+        ram, layout, gdb = bus.ram, bus.layout, bus.gdb
+        assert ram is not None, bus.ram_why
+        for address, n in ((layout.address("rx") + layout.rx_size - 16, 16), (layout.address("tx"), 32),
+                           (layout.address("tx") + layout.tx_size - 8, 8)):
+            gdb.send([f"m{address:x},{n:x}"])
+            before = qemu_gdb.memory(gdb.expect("a read"), n)
+            assert ram.read(address, n) == before
+            mine = os.urandom(n)
+            ram.write(address, mine)
+            gdb.send([f"m{address:x},{n:x}"])
+            assert qemu_gdb.memory(gdb.expect("a read"), n) == mine
+            theirs = os.urandom(n)
+            gdb.send([f"M{address:x},{n:x}:{theirs.hex()}"])
+            assert gdb.expect("a write") == "OK"
+            assert ram.read(address, n) == theirs
+            ram.write(address, before)
+        gdb.send([f"m{layout.counter_address:x},4"])
+        assert ram.read(layout.counter_address, 4) == qemu_gdb.memory(gdb.expect("a read"), 4)
+    finally:
+        node.stop()
+        bus.shutdown()
+
+
+def test_guest_ram_not_reachable_says_why_and_touches_nothing():
+    """No such process: no /proc/PID/mem, so (None, the reason) before any packet is sent (gdb is not used)."""
+    ram, why = qemu_gdb.GuestRam.find(2 ** 31 - 1, None, 0x20000000, 0x20000000, 0x20000400)
+    assert ram is None and "/proc/2147483647/mem" in why
 
 
 @pytest.fixture(scope="module")

@@ -1,6 +1,7 @@
 """The gdb link's lean tick (PlantLink._step_lean, GdbMailboxBus.exchange and its steady round), the deferred
 BLF log and the pieces they rest on, each against the general path it shortcuts: the same bytes to the gdbstub,
-the same ticks, the same counts, the same log file; plus campaign.Progress writing to the stderr of the moment
+the same ticks, the same counts, the same log file; the guest's RAM written straight against the gdbstub's `M`
+packets; plus campaign.Progress writing to the stderr of the moment
 and run_loop's command view of a link's answer (issue 17, part 1; docs/QEMU_LINK.md)."""
 from __future__ import annotations
 
@@ -296,6 +297,7 @@ def test_the_lean_tick_writes_what_the_general_tick_writes(drop, settings, tmp_p
     mailbox, slcan_buffer, gdb._buffer = copy.deepcopy(start)  # noqa: SLF001
     replay = copy.copy(bus)
     replay.gdb, replay.mailbox, replay._pending, replay.lean = gdb, mailbox, bytearray(), True  # noqa: SLF001
+    replay.ram = None  # no QEMU to reach: the lean round's RAM through the gdbstub, as the recording has it
     replay._made_once()  # noqa: SLF001
     replay.slcan = copy.copy(bus.slcan)
     replay.slcan._buffer, replay.slcan._frames = slcan_buffer, type(bus.slcan._frames)()  # noqa: SLF001
@@ -316,6 +318,70 @@ def test_the_lean_tick_writes_what_the_general_tick_writes(drop, settings, tmp_p
     assert (lean.tick, lean.steps_asked, lean.tx_counter, lean.command, lean.status) == \
         (general.tick, general.steps_asked, general.tx_counter, general.command, general.status)
     assert not math.isnan(trace.ticks["duty"][-1])
+
+
+def _m_writes(batches):
+    """(address, bytes) of every `M` packet written to the gdbstub, in order, and the `c` packets' text."""
+    import re
+
+    writes, continues = [], []
+    for sent, _ in batches:
+        for body in re.findall(rb"\$([^#$]*)#[0-9a-f]{2}", sent):
+            if body[:1] == b"M":
+                head, data = body[1:].split(b":", 1)
+                address, length = (int(x, 16) for x in head.split(b","))
+                assert len(data) == 2 * length
+                writes.append((address, bytes.fromhex(data.decode())))
+            elif body[:1] == b"c":
+                continues.append(body)
+    return writes, continues
+
+
+@needs_qemu
+def test_the_ram_written_straight_is_what_the_gdbstub_packets_write(drop, settings, tmp_path):
+    """The same drop twice: its rings through the gdbstub (direct_ram=False), then straight in QEMU's memory.
+    Every write straight into the guest's RAM is, in order, an `M` packet of the first drop (same address, same
+    bytes), the continues are the same, and the ticks are the same: only the way to the memory differs."""
+    from mrseat_hil.gdb_replay import RamRecorder
+
+    fw, params, lut, tick_s = drop
+    runs = {}
+    for direct in (False, True):
+        node, bus = qemu_gdb.start_qemu(params, lut, tmp_path / str(direct), 10.0, "gdb", direct_ram=direct)
+        try:
+            assert (bus.ram is not None) == direct, bus.ram_why
+            recorder = Recorder(bus.gdb.sock)
+            bus.gdb.sock = recorder
+            if direct:
+                bus.ram = RamRecorder(bus.ram)
+            trace = run_loop(fw, PlantLink(bus, tick_s, 1.0, None), settings, tick_s, 0.03)
+            ram_ops = bus.ram.ops if direct else []
+        finally:
+            bus.gdb.sock = recorder.sock
+            node.stop()
+            bus.shutdown()
+        runs[direct] = (trace, recorder.batches, ram_ops)
+    (packets_trace, packets, _), (ram_trace, ram_batches, ops) = runs[False], runs[True]
+    packet_writes, packet_continues = _m_writes(packets)
+    straight_writes = [(address, data) for kind, address, data in ops if kind == "w"]
+    assert len(ram_trace.tick_t_s) == len(packets_trace.tick_t_s) > 200
+    assert len(straight_writes) == len(packet_writes) >= 2 * len(ram_trace.tick_t_s)
+    # mrs_loop_count: each run's own count since boot (the attach comes when it comes), then one more a round
+    counter = bus.layout.counter_address
+
+    def counts(writes):
+        return [int.from_bytes(data, "little") for address, data in writes if address == counter]
+
+    for run in (packet_writes, straight_writes):
+        seen = counts(run)
+        assert seen == list(range(seen[0], seen[0] + len(seen)))
+    assert len(counts(straight_writes)) == len(counts(packet_writes))
+    assert [w for w in straight_writes if w[0] != counter] == [w for w in packet_writes if w[0] != counter]
+    ram_packet_writes, ram_continues = _m_writes(ram_batches)
+    assert ram_packet_writes == [] and ram_continues == packet_continues
+    assert sum(kind == "r" for kind, _, _ in ops) > 0.9 * len(ram_trace.tick_t_s)
+    for key in packets_trace.ticks:
+        np.testing.assert_array_equal(ram_trace.ticks[key], packets_trace.ticks[key], err_msg=key)
 
 
 def _spec(tmp_path):

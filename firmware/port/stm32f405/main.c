@@ -363,11 +363,14 @@ int main(void)
         service_can();
         service_bus();
         serve_tick();
+        /* counted before USART1 is drained: a debugger stopped at this store finds the round's SLCAN output
+         * still in can_link.tx and may take it from there (qemu_gdb.py, as RTT's host reads its up-buffer);
+         * under QEMU each status read of the drain wakes the emulator's main loop (docs/QEMU_LINK.md) */
+        mrs_loop_count = mrs_loop_count + 1u;
         mrs_usart_poll_tx(&can_link);
         service_mav();
         mrs_usart_poll_tx(&mav_link);
         mrs_board_fault_led(node.core.faults != 0u);
-        mrs_loop_count = mrs_loop_count + 1u;
         /* sleep only with nothing queued: an emulator without a TXE interrupt drains tx from this loop */
         mrs_irq_disable();
         if (can_link.rx_head == can_link.rx_tail && can_link.tx_head == can_link.tx_tail &&
