@@ -6,7 +6,9 @@ sink-rate drop (50th male, study device, TTC, 7.5 m/s) and a drop-tower drop (24
 
 Two times per case and impl, each the best of --repeat runs, in CPU seconds of this process (time.process_time:
 one core's work, less disturbed by other processes than the wall clock, which is recorded too), each run on a
-fresh scenario and set-up (built untimed before it: nothing packed or solved by an earlier repeat is reused):
+fresh scenario and set-up (built untimed before it: its occupant is packed and its equilibrium solved afresh; what
+the drops of an envelope share is reused as there, by value: the absorber's force law, the parameter set and table's
+C structs, the sensor model, the CAN signals):
   loop   the closed loop alone (native_loop.run / firmware.run_loop) on a prepared set-up
   run    simulate_firmware whole: prepare (parameters, TTC table), the loop, the record (metrics, injury)
 The real-time factor is the simulated time (ticks x tick) over that time. For --impl native the loop's time is
@@ -62,7 +64,7 @@ class TimedLibrary:
 def best(make, repeat: int, timed: TimedLibrary | None = None) -> tuple[float, float, Any, float | None]:
     """(CPU s, wall s, result, CPU s in the C call or None) of the fastest of `repeat` calls (by CPU time) of the
     callable make() returns; make() itself (a fresh scenario and set-up, untimed) runs before each, so no repeat
-    reuses what a previous one packed or solved (an envelope's drops each have their own occupant and device)."""
+    reuses the occupant a previous one packed or solved (an envelope's drops each have their own occupant)."""
     cpu, wall, result, in_c = float("inf"), float("inf"), None, None
     for _ in range(repeat):
         fn = make()

@@ -4,12 +4,13 @@ power_of (the proposed law's |x|^q without libm's pow) against pow itself (numpy
 exact for the exponents 1 and 2, within 1e-13 relative at any other exponent of the occupant laws' range, pow's own
 answer where the fast path does not apply; its tables the correctly rounded values their comment names; a link's
 two powers at once (power_pair) the same bits as one at a time;
-saturating_tanh and the interpolation's segment hint change no bit; and a 4-DOF drop's first 20 ms in the compiled
+saturating_tanh within 3 ulp of libm's tanh; the interpolation's segment hint changes no bit; and a 4-DOF drop's first 20 ms in the compiled
 plant stay with the numpy kernel. The static functions are reached through a wrapper that includes plant.c.
 """
 from __future__ import annotations
 
 import ctypes
+import math
 import re
 import shutil
 import subprocess
@@ -88,12 +89,22 @@ def test_tables_are_the_correctly_rounded_values():
         return [float.fromhex(v) for v in re.findall(r"-?0x[0-9a-fA-Fp.+-]+", body.group(1))]
 
     inverse, centre, fraction = table("LOG_INVERSE"), table("LOG2_OF_CENTRE"), table("EXP2_FRACTION")
-    assert len(inverse) == len(centre) == len(fraction) == 32
+    tail = table("EXP2_TAIL")
+    assert len(inverse) == len(centre) == len(fraction) == len(tail) == 32
     ln2 = Decimal(2).ln()
     for i in range(32):
         assert inverse[i] == 1.0 / (1.0 + (i + 0.5) / 32.0)  # the double nearest 1 / centre (one rounding)
         assert centre[i] == float(-Decimal(inverse[i]).ln() / ln2)
         assert fraction[i] == float((ln2 * i / 32).exp())
+        assert tail[i] == float((ln2 * i / 32).exp() - Decimal(fraction[i]))  # what rounding the fraction left
+    # saturating_tanh's ln 2 / 32 in two parts: a 32-bit head (n times it is exact for n < 2^21) and the rest
+    constants = {name: float.fromhex(value) for name, value in
+                 re.findall(r"#define (MRS_LN2_32_HI|MRS_LN2_32_LO|MRS_32_LOG2E) (-?0x[0-9a-fA-Fp.+-]+)", text)}
+    head, rest = constants["MRS_LN2_32_HI"], constants["MRS_LN2_32_LO"]
+    mantissa = math.frexp(head)[0] * 2.0 ** 32
+    assert mantissa == int(mantissa)  # 32 significant bits
+    assert abs(Decimal(head) + Decimal(rest) - ln2 / 32) <= Decimal(math.ulp(rest)) / 2  # the rest, rounded once
+    assert constants["MRS_32_LOG2E"] == float(32 / ln2)
 
 
 def test_power_is_pow_within_1e_13(lib):
@@ -139,12 +150,23 @@ def test_a_pair_is_two_single_powers_bit_for_bit(lib):
         np.testing.assert_array_equal(out, [lib.test_power_general(x0, q0), lib.test_power_general(x1, q1)])
 
 
-def test_saturating_tanh_is_tanh_bit_for_bit(lib):
-    import math
-
-    values = np.concatenate([np.linspace(-30.0, 30.0, 2001), [21.999999999, 22.0, -22.0, 1e300, -np.inf, np.inf]])
-    for x in values:
-        assert lib.test_tanh(float(x)) == math.tanh(float(x)), x
+def test_saturating_tanh_is_tanh_within_3_ulp(lib):
+    """plant.c's tanh (issue 16: libm's tanh and expm1 were ~7 % of a 4-DOF drop) against libm's (math.tanh,
+    within half an ulp of the exact value): at most 3 ulp apart over |x| < 22 (densely, both branches and the
+    switch between them at 1/16), +-1 exactly beyond, odd, signed zeros and NaN kept."""
+    rng = np.random.default_rng(16)
+    x = np.concatenate([np.geomspace(1e-300, 22.0, 40001), rng.uniform(0.0, 22.0, 40000),
+                        np.nextafter(0.0625, [0.0, 1.0]), [0.0625, 2.0 ** -28, 1e-8, 0.1015, 21.999999999]])
+    worst = 0.0
+    for value in x:
+        got, want = lib.test_tanh(float(value)), math.tanh(float(value))
+        ulp = math.ulp(want)
+        worst = max(worst, abs(got - want) / ulp)
+        assert lib.test_tanh(-float(value)) == -got
+    assert worst <= 3.0, worst
+    for value in (22.0, 23.5, 1e300, math.inf):
+        assert lib.test_tanh(value) == 1.0 and lib.test_tanh(-value) == -1.0
+    assert math.copysign(1.0, lib.test_tanh(-0.0)) == -1.0 and lib.test_tanh(0.0) == 0.0
     assert math.isnan(lib.test_tanh(float("nan")))
 
 

@@ -34,6 +34,7 @@ from ..canmsg import SENSOR_SIGNALS, SignalCodec, message_set
 from ..config import REPO_ROOT, config_dir
 from ..control import core
 from ..control.cimpl import FIRMWARE_DIR, configured, load_library
+from ..control.params import FIELDS as PARAM_FIELDS
 from ..physics import native
 from ..physics.actuated import ActuatedPlant
 from ..physics.integrate import StepSettings
@@ -54,6 +55,8 @@ INTEGER_COLUMNS = ("mode", "faults", "v0_source")
 LOST_SENSORS, LOST_AUX, LOST_VEHICLE = 0x01, 0x02, 0x04  # native_loop.c FIL_LOST_*
 MESSAGE_BITS = {"SENSORS": LOST_SENSORS, "SENSORS_AUX": LOST_AUX, "VEHICLE": LOST_VEHICLE}
 FRESH_OF = {LOST_SENSORS: core.FRESH_SENSORS, LOST_AUX: core.FRESH_AUX, LOST_VEHICLE: core.FRESH_VEHICLE}
+_PARAM_NAMES = tuple(name for name, _ in PARAM_FIELDS)  # Params' fields, in table order
+_PARAM_KEYS = tuple(name.upper() for name in _PARAM_NAMES)
 SUPPORTED_FAULTS = ("stuck-sensor", "nan-burst", "vehicle-out-of-range", "lost-frames", "corrupt-crc")
 
 
@@ -322,19 +325,31 @@ def _representable(codec: SignalCodec, value: float, what: str) -> int:
 
 
 # What a run reads of the configuration, made once per content (a run is a few ms: parsing firmware_mode.toml and
-# converting ten CAN signals cost ~0.2 ms of it): the sensor model by the bytes of its file (an edited file is read
-# again, as config.load_named's cache does), the signals' C form by the message set (message_set: one per path).
-_SENSOR_MODELS: dict[tuple[Path | None, str, bytes], Any] = {}
+# converting ten CAN signals cost ~0.2 ms of it): the sensor model by its file's os.stat (modification time in ns,
+# size, inode: importlib's test of a stale .pyc; an edited or replaced file is read again), the signals' C form by the
+# message set (message_set: one per path).
+_SENSOR_MODELS: dict[tuple, Any] = {}
 _SIGNALS: dict[int, tuple[Any, dict[tuple[str, str], bytes]]] = {}
 _CACHE_LOCK = threading.Lock()  # a worker's threads may run drops at once
 
 
+_SENSOR_PATHS: dict[tuple[Path | None, str | None], str] = {}  # (config, $MRSEAT_CONFIG) -> the file's path
+
+
 def _sensor_model(config: Path | None):
-    path = (config or config_dir()) / "controller" / "firmware_mode.toml"
+    where = (config, os.environ.get("MRSEAT_CONFIG"))  # what config_dir() and the path depend on
+    path = _SENSOR_PATHS.get(where)
+    if path is None:
+        path = str((config or config_dir()) / "controller" / "firmware_mode.toml")
+        with _CACHE_LOCK:
+            if len(_SENSOR_PATHS) >= 64:
+                _SENSOR_PATHS.clear()
+            _SENSOR_PATHS[where] = path
     try:
-        key = (config, str(path), path.read_bytes())
+        st = os.stat(path)
     except OSError:
         return load_sensor_model(config)  # its error names the file
+    key = (config, path, st.st_mtime_ns, st.st_size, st.st_ino, st.st_dev)
     model = _SENSOR_MODELS.get(key)
     if model is None:
         model = load_sensor_model(config)
@@ -373,6 +388,35 @@ def _noise(sensors, n_rows: int) -> np.ndarray:
                 _NOISE.pop(next(iter(_NOISE)))
             _NOISE[key] = noise
     return noise
+
+
+_SETUPS: dict[tuple[int, int], tuple[Any, Any, bytes]] = {}
+
+
+def _setup_template(messages, sensors) -> bytes:
+    """A CSetup with what depends only on the message set and the sensor model filled (the ten signals' C form,
+    the noise scales), as bytes: a run copies it and fills the rest."""
+    key = (id(messages), id(sensors))
+    entry = _SETUPS.get(key)
+    if entry is None or entry[0] is not messages or entry[1] is not sensors:
+        setup = CSetup()
+        for i, key_ in enumerate(SENSOR_KEYS):
+            setup.sensor[i] = _signal_of(messages, *SENSOR_SIGNALS[key_])
+        setup.duty = _signal_of(messages, "COMMAND", "duty")
+        setup.current_cmd = _signal_of(messages, "COMMAND", "current_cmd_A")
+        setup.yield_cmd = _signal_of(messages, "COMMAND", "yield_cmd_N")
+        setup.v0_est, setup.mass_est = _signal_of(messages, "STATUS", "v0_est_m_s"), _signal_of(messages, "STATUS",
+                                                                                                "mass_est_kg")
+        scales = (sensors.load_noise_N, sensors.stroke_noise_m, sensors.accel_noise_ms2, sensors.current_noise_A)
+        for i, scale in enumerate(scales):
+            setup.noise_scale[i] = scale
+        setup.bus_voltage = _signal_of(messages, "SENSORS_AUX", "bus_voltage_V")
+        entry = (messages, sensors, bytes(setup))
+        with _CACHE_LOCK:
+            if len(_SETUPS) >= 8:
+                _SETUPS.pop(next(iter(_SETUPS)))
+            _SETUPS[key] = entry
+    return entry[2]
 
 
 def max_ticks(impact_tick: int, tick_s: float, max_after_s: float) -> int:
@@ -419,7 +463,9 @@ def run(fw, params, lut, settings: StepSettings, tick_s: float, max_after_impact
         second = (plant.packed, plant.max_substep_s)
     except native.Unsupported as exc:
         raise NativeLoopError(str(exc)) from None
-    setup = CSetup()
+    messages = message_set(config)
+    sensors = _sensor_model(config)
+    setup = CSetup.from_buffer_copy(_setup_template(messages, sensors))  # the signals and noise scales
     for i, (packed, max_substep_s) in enumerate((first, second)):
         setup.plant[i] = ctypes.addressof(packed.struct)
         setup.max_substep_s[i] = max_substep_s
@@ -439,7 +485,6 @@ def run(fw, params, lut, settings: StepSettings, tick_s: float, max_after_impact
     schedule = fw.schedule
     setup.sensors_every, setup.aux_every = schedule.every_ticks["SENSORS"], schedule.every_ticks["SENSORS_AUX"]
     setup.vehicle_every = max(1, int(round(fw.vehicle_period_s / tick_s)))
-    messages = message_set(config)
     vehicle = messages["VEHICLE"].signals
     sink_codec = vehicle["sink_rate_m_s"]
     if fw.vehicle_sink_m_s is not None:
@@ -447,18 +492,6 @@ def run(fw, params, lut, settings: StepSettings, tick_s: float, max_after_impact
         setup.vehicle_sink_raw = sink_codec.raw_of(fw.vehicle_sink_m_s)
         setup.vehicle_mass_raw = vehicle["occupant_mass_kg"].raw_of(fw.vehicle_mass_kg or 0.0)
         setup.vehicle_flags = core.VEH_SINK_VALID | (core.VEH_MASS_VALID if fw.vehicle_mass_kg is not None else 0)
-    for i, key in enumerate(SENSOR_KEYS):
-        setup.sensor[i] = _signal_of(messages, *SENSOR_SIGNALS[key])
-    setup.duty, setup.current_cmd = _signal_of(messages, "COMMAND", "duty"), _signal_of(messages, "COMMAND",
-                                                                                          "current_cmd_A")
-    setup.yield_cmd = _signal_of(messages, "COMMAND", "yield_cmd_N")
-    setup.v0_est, setup.mass_est = _signal_of(messages, "STATUS", "v0_est_m_s"), _signal_of(messages, "STATUS",
-                                                                                            "mass_est_kg")
-    sensors = _sensor_model(config)
-    scales = (sensors.load_noise_N, sensors.stroke_noise_m, sensors.accel_noise_ms2, sensors.current_noise_A)
-    for i, scale in enumerate(scales):
-        setup.noise_scale[i] = scale
-    setup.bus_voltage = _signal_of(messages, "SENSORS_AUX", "bus_voltage_V")
     per_tick_V: np.ndarray | None = None
     if bus_voltage_V is None:
         setup.bus_voltage_V = float(phase.systems[0].device.coil.bus_voltage_V)
@@ -484,7 +517,8 @@ def run(fw, params, lut, settings: StepSettings, tick_s: float, max_after_impact
         keep += arrays
         ticks.stuck, ticks.nan, ticks.lost, ticks.corrupt, ticks.sink_set, ticks.sink_raw = (a.ctypes.data
                                                                                              for a in arrays)
-    c_params, c_lut, lut_ptr, crc = configured(lib, {k.upper(): v for k, v in params.as_dict().items()}, lut, None)
+    values = dict(zip(_PARAM_KEYS, map(params.__getattribute__, _PARAM_NAMES), strict=True))  # as_dict, upper case
+    c_params, c_lut, lut_ptr, crc = configured(lib, values, lut, None)
     y = np.ascontiguousarray(plant.state.ravel().copy())
     width = native.record_width(nb)
     max_records = n_max * native.records_per_tick(tick_s, plant.record_interval_s)

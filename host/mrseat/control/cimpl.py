@@ -20,6 +20,7 @@ import ctypes
 import os
 import shutil
 import subprocess
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -378,13 +379,49 @@ def lut_struct(lut: Any) -> MrsLut:
 
 # ---------------------------------------------------------------------------------------- controller
 
+# configured's structs by what they are made from (an envelope's drops share the parameter set and often the table:
+# 54 ctypes sets and a CRC were ~0.1 ms of a 4 ms native drop), as bytes, copied out per call. The parameters' key is
+# their names and their values as float64 bytes: exact for every value _set_param takes (a float32, an int below
+# 2^16, a float64), and a float -0.0 is not taken for 0.0 (another float32); what does not convert is not cached.
+_CONFIGURED: dict[tuple, tuple[ctypes.CDLL, bytes, bytes, int]] = {}
+_CONFIGURED_KEPT = 8
+_CONFIGURED_LOCK = threading.Lock()  # a worker's threads may configure at once
+
+
+def _lut_key(lut: Any) -> tuple | None:
+    """The table's values as a key (None: a table not cached, the generated MRS_LUT or an MrsLut)."""
+    if lut is None or isinstance(lut, MrsLut):
+        return None
+    table = np.asarray(lut.current_A, dtype=np.float32).reshape(-1)
+    return (int(lut.n_v), int(lut.n_m), float(lut.v0_min_m_s), float(lut.v0_step_m_s), float(lut.mass_min_kg),
+            float(lut.mass_step_kg), int(lut.crc), table.size, table.astype("<f4").tobytes())
+
+
+def _values_key(params_values: Mapping[str, Any] | None) -> tuple | None:
+    if not params_values:
+        return ((), b"")
+    try:
+        values = np.fromiter(params_values.values(), dtype=np.float64, count=len(params_values))
+    except (TypeError, ValueError, OverflowError):
+        return None
+    return (tuple(params_values), values.tobytes())
+
+
 def configured(lib: ctypes.CDLL, params_values: Mapping[str, Any] | None, lut: Any, params_crc: int | None):
     """(MrsParams, MrsLut, pointer to it, params CRC) from the generated defaults with overrides: what
-    mrs_init and mrs_node_init take. The caller keeps the MrsLut alive: the core holds a pointer to it."""
+    mrs_init and mrs_node_init take. The caller keeps the MrsLut alive: the core holds a pointer to it.
+    Fresh structs each call (made once per parameter values, table and CRC, then copied)."""
+    values_key = _values_key(params_values)
+    lut_key = _lut_key(lut)
+    key = (id(lib), values_key, lut_key, params_crc) if values_key is not None and lut_key is not None else None
+    entry = _CONFIGURED.get(key) if key is not None else None
+    if entry is not None and entry[0] is lib:
+        table = MrsLut.from_buffer_copy(entry[2])
+        return MrsParams.from_buffer_copy(entry[1]), table, ctypes.pointer(table), entry[3]
     params = MrsParams()
     lib.mrs_params_defaults(ctypes.byref(params))
-    for key, value in (params_values or {}).items():
-        _set_param(params, key, value)
+    for key_, value in (params_values or {}).items():
+        _set_param(params, key_, value)
     if lut is None:
         lut_ptr = lib.mrs_host_lut()
         table = lut_ptr.contents
@@ -392,6 +429,11 @@ def configured(lib: ctypes.CDLL, params_values: Mapping[str, Any] | None, lut: A
         table = lut_struct(lut)
         lut_ptr = ctypes.pointer(table)
     crc = int(lib.mrs_params_crc(ctypes.byref(params))) if params_crc is None else int(params_crc) & 0xFFFFFFFF
+    if key is not None:
+        with _CONFIGURED_LOCK:
+            if len(_CONFIGURED) >= _CONFIGURED_KEPT:
+                _CONFIGURED.pop(next(iter(_CONFIGURED)))
+            _CONFIGURED[key] = (lib, bytes(params), bytes(table), crc)
     return params, table, lut_ptr, crc
 
 

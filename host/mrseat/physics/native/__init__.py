@@ -222,25 +222,60 @@ def _pulse(c: CPlant, pulse, keep: list) -> None:
 
 # The force law's fields by the law's identity (frozen dataclasses, the law held so its id is not reused): a BPM law's
 # constants (its largest yield, through the fluid's table) cost ~0.1 ms to derive, and a run packs its law 2-3 times.
+# A law not seen by identity is looked up by value next (frozen dataclasses compare and hash by their fields, and
+# everything packed is derived from them: an envelope's drops build equal laws, each a new object).
 _LAWS: dict[int, tuple[Any, bytes, list]] = {}
+_LAWS_BY_VALUE: dict[Any, tuple[Any, bytes, list]] = {}
 _LAWS_KEPT = 8
 _CACHE_LOCK = threading.Lock()  # a worker's threads may pack at once
 _LAW_FIELDS = tuple(name for name in (f[0] for f in CPlant._fields_)
                     if name.startswith(("viscous_", "yield_", "fluid_")) or name in ("max_current_A", "max_yield_N"))
 
 
+_BY_VALUE_TYPES: dict[type, bool] = {}  # a law type -> it may be cached by value
+
+
+def _law_value_key(law) -> Any:
+    """The law itself as a key when it is a hashable frozen dataclass compared on all its fields (None: by identity
+    only: another kind of law, or a field left out of its comparison that the pack might read)."""
+    kind = type(law)
+    allowed = _BY_VALUE_TYPES.get(kind)
+    if allowed is None:
+        params = getattr(kind, "__dataclass_params__", None)
+        allowed = bool(params is not None and params.frozen and params.eq
+                       and all(f.compare for f in getattr(kind, "__dataclass_fields__", {}).values()))
+        _BY_VALUE_TYPES[kind] = allowed
+    if not allowed:
+        return None
+    try:
+        hash(law)
+    except TypeError:
+        return None
+    return (type(law), law)
+
+
+def _remember(cache: dict, key: Any, entry: tuple) -> None:
+    with _CACHE_LOCK:
+        if len(cache) >= _LAWS_KEPT:
+            cache.pop(next(iter(cache)))
+        cache[key] = entry
+
+
 def _force_law(c: CPlant, law, keep: list) -> None:
-    """The absorber's force law into c (cached by the law's identity; the values as _pack_force_law writes them)."""
+    """The absorber's force law into c (cached by the law's identity, then its value; the values as _pack_force_law
+    writes them)."""
     entry = _LAWS.get(id(law))
     if entry is None or entry[0] is not law:
-        fresh = CPlant()
-        arrays: list = []
-        _pack_force_law(fresh, law, arrays)
-        entry = (law, bytes(fresh), arrays)
-        with _CACHE_LOCK:
-            if len(_LAWS) >= _LAWS_KEPT:
-                _LAWS.pop(next(iter(_LAWS)))
-            _LAWS[id(law)] = entry
+        value_key = _law_value_key(law)
+        entry = _LAWS_BY_VALUE.get(value_key) if value_key is not None else None
+        if entry is None:
+            fresh = CPlant()
+            arrays: list = []
+            _pack_force_law(fresh, law, arrays)
+            entry = (law, bytes(fresh), arrays)
+            if value_key is not None:
+                _remember(_LAWS_BY_VALUE, value_key, entry)
+        _remember(_LAWS, id(law), (law, entry[1], entry[2]))
     template = CPlant.from_buffer_copy(entry[1])
     for name in _LAW_FIELDS:
         setattr(c, name, getattr(template, name))
@@ -324,15 +359,25 @@ def pack(system: SeatSystem, drop: int | None = None) -> Packed:
     return Packed(c, system.n_bodies, system.n_state, keep)
 
 
+def _masses(system: SeatSystem, drop: int | None) -> list[float]:
+    """One drop's body masses, the values of system.masses_kg's column (without its broadcasting for one drop)."""
+    occupant = system.occupant
+    seat, rigid = np.asarray(system.seat_mass_kg, dtype=float), np.asarray(occupant.rigid_mass_kg, dtype=float)
+    segments = np.asarray(occupant.masses_kg, dtype=float)
+    if seat.ndim == 0 and rigid.ndim == 0 and segments.ndim == 1:
+        return [float(seat + rigid), *segments.tolist()]
+    masses = np.asarray(system.masses_kg, dtype=float)
+    return (masses[:, 0] if masses.shape[1] == 1 else masses[:, drop or 0]).tolist()
+
+
 def _pack_without_pulse(system: SeatSystem, drop: int | None) -> CPlant:
     c = CPlant()
     keep: list = []
     nb = system.n_bodies
     if nb > MAX_BODIES:
         raise Unsupported(f"{nb} bodies: plant.c models at most {MAX_BODIES}")
-    masses = np.asarray(system.masses_kg, dtype=float)
     c.n_bodies = nb
-    c.mass_kg[:nb] = (masses[:, 0] if masses.shape[1] == 1 else masses[:, drop or 0]).tolist()
+    c.mass_kg[:nb] = _masses(system, drop)
     c.gravity_ms2 = system.gravity_ms2
     occupant = system.occupant
     link = 0
@@ -344,8 +389,8 @@ def _pack_without_pulse(system: SeatSystem, drop: int | None) -> CPlant:
         columns = []
         for name in LAWS[group.law].params:
             value = np.asarray(group.params[name], dtype=float)
-            columns.append(value if value.ndim == 1 else value[drop or 0])
-        rows = np.stack(columns, axis=1).tolist() if columns else [[] for _ in group.upper]
+            columns.append((value if value.ndim == 1 else value[drop or 0]).tolist())
+        rows = [list(row) for row in zip(*columns, strict=True)] if columns else [[] for _ in group.upper]
         for row, (upper, lower) in enumerate(zip(map(int, group.upper), map(int, group.lower), strict=True)):
             if link >= MAX_LINKS:
                 raise Unsupported(f"more than {MAX_LINKS} links")

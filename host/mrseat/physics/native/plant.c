@@ -14,7 +14,7 @@
  * a call of the API (reciprocal masses, weights, how each link exponent is raised) is prepared once in an mrs_run;
  * the proposed law's |x|^q, ten a derivative, is power_of() below, not libm's pow (~85 instructions inline against
  * pow's ~140 and a call): exact for the exponents 1 and 2, sqrt for 0.5, otherwise 2^(q log2 x) from short tables,
- * within 1e-13 relative of pow, a link's two in one SSE2 register (power_pair); tanh's saturation is inline; the
+ * within 1e-13 relative of pow, a link's two in one SSE2 register (power_pair); tanh is inline (within 3 ulp); the
  * table look-ups start from the last segment. tests/physics/test_native_power.py holds each against what it
  * replaces, test_native.py the plant to numpy.
  */
@@ -143,7 +143,8 @@ static double clip(double x, double lo, double hi)
  * y = q log2 x: 2.2e-16 (|y| + 8) relative at most over 2e7 samples of x in [1e-12, 10], q in [0.1, 10] (so < 1e-13
  * there; pow is ~1e-16). Anything not a positive normal x, or |y| >= 1000, goes to pow. The tables: LOG_INVERSE[i]
  * the double nearest 1 / (1 + (i + 1/2) / 32), LOG2_OF_CENTRE[i] = -log2(LOG_INVERSE[i]), EXP2_FRACTION[j] =
- * 2^(j / 32), each correctly rounded (tests/physics/test_native_power.py recomputes them with decimal). */
+ * 2^(j / 32), each correctly rounded, and EXP2_TAIL[j] = 2^(j / 32) - EXP2_FRACTION[j] rounded (saturating_tanh's
+ * e^u - 1; tests/physics/test_native_power.py recomputes them with decimal). */
 static const double LOG_INVERSE[32] = {
     0x1.f81f81f81f820p-1, 0x1.e9131abf0b767p-1, 0x1.dae6076b981dbp-1, 0x1.cd85689039b0bp-1, 0x1.c0e070381c0e0p-1,
     0x1.b4e81b4e81b4fp-1, 0x1.a98ef606a63bep-1, 0x1.9ec8e951033d9p-1, 0x1.948b0fcd6e9e0p-1, 0x1.8acb90f6bf3aap-1,
@@ -172,7 +173,44 @@ static const double EXP2_FRACTION[32] = {
     0x1.ea4afa2a490dap+0, 0x1.f50765b6e4540p+0,
 };
 
-#define MRS_LOG2E 0x1.71547652b82fep0 /* 1 / ln 2 */
+static const double EXP2_TAIL[32] = {
+    0x0.0p+0,
+    0x1.d73e2a475b465p-55,
+    0x1.8a62e4adc610bp-54,
+    -0x1.6c51039449b3ap-54,
+    -0x1.19041b9d78a76p-55,
+    0x1.e016e00a2643cp-54,
+    0x1.9b07eb6c70573p-54,
+    0x1.612e8afad1255p-55,
+    0x1.6f46ad23182e4p-55,
+    -0x1.63aeabf42eae2p-54,
+    0x1.ada0911f09ebcp-55,
+    0x1.89b7a04ef80d0p-59,
+    0x1.d4397afec42e2p-56,
+    -0x1.07abe1db13cadp-55,
+    0x1.6324c054647adp-54,
+    -0x1.383c17e40b497p-54,
+    -0x1.bdd3413b26456p-54,
+    -0x1.16e4786887a99p-55,
+    -0x1.41577ee04992fp-55,
+    -0x1.d4c1dd41532d8p-54,
+    0x1.6e9f156864b27p-54,
+    -0x1.75fc781b57ebcp-57,
+    0x1.c7c46b071f2bep-56,
+    -0x1.d2f6edb8d41e1p-54,
+    0x1.7a1cd345dcc81p-54,
+    -0x1.5584f7e54ac3bp-56,
+    0x1.11065895048ddp-55,
+    0x1.503cbd1e949dbp-56,
+    0x1.2ed02d75b3707p-55,
+    -0x1.1a5cd4f184b5cp-54,
+    -0x1.e9c23179c2893p-54,
+    0x1.9d3e12dd8a18bp-54,
+};
+#define MRS_LOG2E 0x1.71547652b82fep0        /* 1 / ln 2 */
+#define MRS_32_LOG2E 0x1.71547652b82fep+5    /* 32 / ln 2 */
+#define MRS_LN2_32_HI 0x1.62e42ff000000p-6   /* ln 2 / 32 in 32 bits (n x it is exact) */
+#define MRS_LN2_32_LO -0x1.718432a1b0e26p-40 /* the rest of ln 2 / 32 */
 #define MRS_LN2 0x1.62e42fefa39efp-1
 
 static double power_general(double x, double q)
@@ -301,10 +339,51 @@ static double power_of(double x, double q, int32_t kind)
 }
 
 /* tanh, with its saturation inline: libm returns +-1 exactly for |x| >= 22 (and so does any correctly rounded
- * tanh: 1 - tanh(22) < 2^-63), which is most of a stroke at 100 s/m; the call is the rest. */
+ * tanh: 1 - tanh(22) < 2^-63), which is most of a stroke at 100 s/m. Below that (44 % of a 4-DOF drop's records:
+ * before the impact and once the stroke ends) libm's tanh and its expm1 took ~7 % of the drop; this is ~35 % faster,
+ * within 3 ulp of it (0.26 ulp on average; tests/physics/test_native_power.py). |x| < 1/16: the odd series to
+ * x^13 (the next term is below 2^-60 relative). Otherwise tanh = m / (m + 2) with m = e^u - 1, u = 2|x|:
+ * u = n ln2/32 + r (Cody-Waite, |r| <= ln2/64), e^u = 2^(n/32) e^r, and m = (S - 1) + (S p + S_tail (1 + p)) with
+ * S = 2^(n/32) from EXP2_FRACTION, S_tail its rounding error (EXP2_TAIL) and p = e^r - 1 (degree 6), so m keeps
+ * its relative accuracy as u falls. */
 static double saturating_tanh(double x)
 {
-    return fabs(x) >= 22.0 ? copysign(1.0, x) : tanh(x);
+    const double a = fabs(x);
+    if (!(a < 22.0)) {
+        return a >= 22.0 ? copysign(1.0, x) : x; /* +-1, or the NaN */
+    }
+    double z;
+    if (a < 0.0625) {
+        const double s = a * a;
+        const double s2 = s * s;
+        const double s4 = s2 * s2;
+        /* tanh(a) / a - 1 = -s/3 + 2 s^2/15 - 17 s^3/315 + 62 s^4/2835 - 1382 s^5/155925 + 21844 s^6/6081075 */
+        const double series = s * ((-1.0 / 3.0 + s * (2.0 / 15.0)) + s2 * (-17.0 / 315.0 + s * (62.0 / 2835.0)) +
+                                   s4 * (-1382.0 / 155925.0 + s * (21844.0 / 6081075.0)));
+        z = a + a * series;
+    } else {
+        const double u = 2.0 * a;
+        const double shifter = 0x1.8p52; /* its ulp is 1: u 32 / ln2 + shifter rounds to an integer */
+        const double shifted = u * MRS_32_LOG2E + shifter;
+        const double n_real = shifted - shifter;
+        uint64_t shifted_bits, shifter_bits;
+        memcpy(&shifted_bits, &shifted, sizeof shifted_bits);
+        memcpy(&shifter_bits, &shifter, sizeof shifter_bits);
+        const int64_t n = (int64_t)(shifted_bits - shifter_bits); /* 0 <= n < 2032 */
+        const double r = (u - n_real * MRS_LN2_32_HI) - n_real * MRS_LN2_32_LO;
+        const double r2 = r * r;
+        const double r4 = r2 * r2;
+        const double p =
+            (r + r2 * (0.5 + r * (1.0 / 6.0))) + r4 * ((1.0 / 24.0 + r * (1.0 / 120.0)) + r2 * (1.0 / 720.0));
+        const uint64_t scale_bits = (uint64_t)((n >> 5) + 1023) << 52;
+        double scale;
+        memcpy(&scale, &scale_bits, sizeof scale);
+        const double big = EXP2_FRACTION[n & 31] * scale;
+        const double small = EXP2_TAIL[n & 31] * scale;
+        const double m = (big - 1.0) + (big * p + small * (1.0 + p));
+        z = m / (m + 2.0);
+    }
+    return copysign(z, x);
 }
 
 /* What one API call computes once, not every derivative (the plant is constant over the call), and the segments
