@@ -56,6 +56,28 @@ def test_an_edited_sensor_model_is_read_again(tmp_path, settings):
     assert second is not first and second.load_noise_N == 30.0 and first.load_noise_N == 20.0
 
 
+def test_a_sensor_model_edited_within_one_mtime_tick_is_read_again(tmp_path, settings):
+    """An in-place edit of the same size that leaves os.stat as it was (the file's clock ticks coarsely: a few ms
+    on Linux, 2 s on FAT): the file was modified about when it was read, so its bytes are compared. The mtime is set
+    an hour ahead so that "about when it was read" does not depend on how fast the test runs."""
+    import time
+
+    config = tmp_path / "config"
+    shutil.copytree(REPO_ROOT / "config", config)
+    path = config / "controller" / "firmware_mode.toml"
+    stamp_ns = time.time_ns() + 3600 * 10**9
+    os.utime(path, ns=(stamp_ns, stamp_ns))
+    first = native_loop._sensor_model(config)
+    assert native_loop._sensor_model(config) is first  # unchanged bytes: still the cached model
+    before = os.stat(path)
+    path.write_text(path.read_text().replace('load_noise = "20 N"', 'load_noise = "30 N"'))  # the same size
+    os.utime(path, ns=(stamp_ns, stamp_ns))  # the same tick of the file's clock
+    after = os.stat(path)
+    assert (after.st_mtime_ns, after.st_size, after.st_ino) == (before.st_mtime_ns, before.st_size, before.st_ino)
+    second = native_loop._sensor_model(config)
+    assert second.load_noise_N == 30.0 and first.load_noise_N == 20.0
+
+
 def test_a_changed_sensor_model_changes_the_drop(tmp_path, settings):
     config = tmp_path / "config"
     shutil.copytree(REPO_ROOT / "config", config)

@@ -24,9 +24,9 @@ AXIS = '[vary]\nfault = { dist = "list", values = ["none", "open"] }\n'
     (HEAD + OPEN + 'start = "5 s"\n' + AXIS, "faults.open.start", "5 s is at or past the end of every run"),
     (HEAD + OPEN + 'start = "1 s"\n' + AXIS, "faults.open.start", "1 s is at or past the end of every run"),
     (HEAD + OPEN + AXIS + 'fault_start = { dist = "uniform", low = "0 ms", high = "2 s" }\n', "vary.fault_start",
-     "high 2 s is at or past"),
+     "its largest draw (its high, the axis limit unless given): 2 s is at or past"),
     (HEAD + OPEN + AXIS + 'fault_start = { dist = "normal", mean = "10 ms", sd = "5 ms" }\n', "vary.fault_start",
-     "high 10 s is at or past"),  # untruncated: the axis' limit, 10 s, is a draw it may make
+     "its largest draw (its high, the axis limit unless given): 10 s is at or past"),  # untruncated: the axis' limit, 10 s, is a draw it may make
     (HEAD + OPEN + AXIS + 'fault_start = { dist = "list", values = ["5 ms", "1.5 s"] }\n', "vary.fault_start",
      "1.5 s is at or past"),
     (HEAD + OPEN + AXIS + 'fault_start = "3 s"\n', "vary.fault_start", "3 s is at or past"),

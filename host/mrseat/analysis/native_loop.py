@@ -24,6 +24,7 @@ import shutil
 import subprocess
 import tempfile
 import threading
+import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any, Callable, Sequence
@@ -326,9 +327,12 @@ def _representable(codec: SignalCodec, value: float, what: str) -> int:
 
 # What a run reads of the configuration, made once per content (a run is a few ms: parsing firmware_mode.toml and
 # converting ten CAN signals cost ~0.2 ms of it): the sensor model by its file's os.stat (modification time in ns,
-# size, inode: importlib's test of a stale .pyc; an edited or replaced file is read again), the signals' C form by the
-# message set (message_set: one per path).
-_SENSOR_MODELS: dict[tuple, Any] = {}
+# size, inode: an edited or replaced file is read again), the signals' C form by the message set (message_set: one
+# per path). A file's clock ticks coarsely (a few ms on Linux, 2 s on FAT), so a same-size edit within the tick of the
+# last one leaves os.stat as it was: an entry read less than _RACY_NS after the file's mtime has its bytes compared
+# (git's "racily clean" index entries), an older one is trusted on os.stat alone.
+_SENSOR_MODELS: dict[tuple, tuple[Any, bytes, int]] = {}  # stat key -> (model, the bytes it was read from, when)
+_RACY_NS = 2_000_000_000
 _SIGNALS: dict[int, tuple[Any, dict[tuple[str, str], bytes]]] = {}
 _CACHE_LOCK = threading.Lock()  # a worker's threads may run drops at once
 
@@ -350,13 +354,22 @@ def _sensor_model(config: Path | None):
     except OSError:
         return load_sensor_model(config)  # its error names the file
     key = (config, path, st.st_mtime_ns, st.st_size, st.st_ino, st.st_dev)
-    model = _SENSOR_MODELS.get(key)
-    if model is None:
+    entry = _SENSOR_MODELS.get(key)
+    if entry is not None and st.st_mtime_ns + _RACY_NS < entry[2]:
+        return entry[0]  # modified well before it was read: a later edit would have moved the mtime
+    read_ns = time.time_ns()  # before the read: an edit after it has an mtime at or past this, less a tick
+    try:
+        content = Path(path).read_bytes()
+    except OSError:
+        return load_sensor_model(config)  # its error names the file
+    if entry is not None and entry[1] == content:
+        model = entry[0]
+    else:  # read from the file again (the model may be newer than content if the file changes now: read again next)
         model = load_sensor_model(config)
-        with _CACHE_LOCK:
-            if len(_SENSOR_MODELS) >= 8:
-                _SENSOR_MODELS.pop(next(iter(_SENSOR_MODELS)))
-            _SENSOR_MODELS[key] = model
+    with _CACHE_LOCK:
+        if key not in _SENSOR_MODELS and len(_SENSOR_MODELS) >= 8:
+            _SENSOR_MODELS.pop(next(iter(_SENSOR_MODELS)))
+        _SENSOR_MODELS[key] = (model, content, read_ns)
     return model
 
 

@@ -383,7 +383,7 @@ def _check_faults(top: Section, vary: Section, axes: list[Axis], faults: dict[st
             latest = max(axis.points()) if axis.discrete else axis.high
             late = late_start_reason(float(latest), run_end_s(config), plant_file(config))
             if late is not None:
-                raise vary.error(axis.name, f"{'high ' if not axis.discrete else ''}{late}")
+                raise vary.error(axis.name, f"its largest draw ({'its high, the axis limit unless given' if not axis.discrete else 'its largest point'}): {late}")
 
 
 def check_samples(env: Envelope, samples: int | None) -> Envelope:
