@@ -433,6 +433,9 @@ def words(reply: str, n: int) -> list[int]:
 # ---------------------------------------------------------------- the guest's RAM, reached directly
 
 NONCE_BYTES = 32  # written through the gdbstub and looked for in QEMU's memory: found once, or not used
+# what the kernel answers where it does not let this process into its child's memory (Yama's ptrace_scope 2 or 3,
+# a container's seccomp): an environment's refusal, said in the run's record, not a fault of the link
+KERNEL_REFUSALS = ("Permission denied", "Operation not permitted")
 RAM_MAP_MAX_BYTES = 64 << 20  # QEMU's mappings searched for the guest's RAM: private, writable, not code, <= this
 
 
@@ -444,8 +447,9 @@ class GuestRam:
     it does not (a container's seccomp, another user), find() says why and the gdbstub's packets are used.
     Only RAM that holds no code is written (the image runs from flash: no translated block to invalidate)."""
 
-    def __init__(self, fd: int, delta: int, path: str):
+    def __init__(self, fd: int, delta: int, path: str, lo: int, hi: int):
         self.fd, self.delta, self.path = fd, delta, path  # host address = guest address + delta
+        self.lo, self.hi = lo, hi  # the guest addresses found and checked: nothing outside them is touched
 
     @classmethod
     def find(cls, pid: int, gdb: GdbRemote, scratch: int, lo: int, hi: int) -> tuple[GuestRam | None, str]:
@@ -498,7 +502,7 @@ class GuestRam:
         if why:
             os.close(fd)
             return None, why
-        return cls(fd, delta, path), f"{path} (guest {lo:#x} at host {lo + delta:#x})"
+        return cls(fd, delta, path, lo, hi), f"{path} (guest {lo:#x} at host {lo + delta:#x})"
 
     @staticmethod
     def _candidates(pid: int) -> list[tuple[int, int]]:
@@ -518,7 +522,14 @@ class GuestRam:
                 out.append((start, end))
         return out
 
+    def _check(self, address: int, n: int) -> None:
+        """A caller's slip must not reach QEMU's own memory: only [lo, hi) of the guest, as found."""
+        if not (self.lo <= address and address + n <= self.hi):
+            raise GdbLinkError(f"{self.path}: guest {address:#x}+{n} is outside {self.lo:#x}-{self.hi:#x}, the RAM "
+                               "found and checked")
+
     def read(self, address: int, n: int) -> bytes:
+        self._check(address, n)
         try:
             data = os.pread(self.fd, n, address + self.delta)
         except OSError as exc:
@@ -528,6 +539,7 @@ class GuestRam:
         return data
 
     def write(self, address: int, data: bytes) -> None:
+        self._check(address, len(data))
         try:
             done = os.pwrite(self.fd, data, address + self.delta)
         except OSError as exc:

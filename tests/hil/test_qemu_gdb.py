@@ -193,6 +193,8 @@ def test_unknown_link_is_refused_naming_the_flag():
         qemu_gdb.check_link("dma")
 
 
+
+
 @needs_qemu
 def test_ring_layout_matches_the_image():
     """The probe's offsets against the header's declaration order and the symbol's size in the built image."""
@@ -209,7 +211,7 @@ def test_ring_layout_matches_the_image():
 
 @needs_qemu
 @pytest.mark.parametrize("direct_ram", [True, False], ids=["ram-direct", "ram-through-gdbstub"])
-def test_gdb_link_reproduces_the_host_c_tick_for_tick(direct_ram, drop_ttc, settings, tmp_path):
+def test_gdb_link_reproduces_the_host_c_tick_for_tick(direct_ram, drop_ttc, settings, tmp_path, skip_without_guest_ram):
     """Both ways of reaching the rings: straight in QEMU's memory (the default, a continue and its stop the only
     packets of a usual round) and through the gdbstub's `M` and `m` (where the first is not allowed)."""
     from mrseat.analysis.firmware import run_loop
@@ -220,6 +222,7 @@ def test_gdb_link_reproduces_the_host_c_tick_for_tick(direct_ram, drop_ttc, sett
     host = run_loop(fw, make_controller("c", params, lut), settings, tick_s, 0.03)
     node, bus = qemu_gdb.start_qemu(params, lut, tmp_path, 10.0, "gdb", direct_ram=direct_ram)
     try:
+        skip_without_guest_ram(bus)
         link = PlantLink(bus, tick_s, 1.0, None)
         image = run_loop(fw, link, settings, tick_s, 0.03)
         stats = qemu_gdb.link_record(node, bus)
@@ -243,7 +246,7 @@ def test_gdb_link_reproduces_the_host_c_tick_for_tick(direct_ram, drop_ttc, sett
 
 
 @needs_qemu
-def test_the_guest_ram_found_is_the_images_both_ways(drop_ttc, tmp_path):
+def test_the_guest_ram_found_is_the_images_both_ways(drop_ttc, tmp_path, skip_without_guest_ram):
     """What is written straight into QEMU's memory the gdbstub reads back at the same guest address, and what the
     gdbstub writes is read there straight: the whole ring (receive and transmit halves) and the counter."""
     import os
@@ -252,6 +255,7 @@ def test_the_guest_ram_found_is_the_images_both_ways(drop_ttc, tmp_path):
     node, bus = qemu_gdb.start_qemu(params, lut, tmp_path, 10.0, "gdb")
     try:
         ram, layout, gdb = bus.ram, bus.layout, bus.gdb
+        skip_without_guest_ram(bus)
         assert ram is not None, bus.ram_why
         for address, n in ((layout.address("rx") + layout.rx_size - 16, 16), (layout.address("tx"), 32),
                            (layout.address("tx") + layout.tx_size - 8, 8)):
@@ -349,3 +353,26 @@ def test_a_round_that_overruns_its_time_is_interrupted_and_the_run_goes_on(drop_
     # how many rounds the ^C cuts short is the machine's timing (20-55 % of the ticks held on this one): only
     # that commands still arrive in their tick is asserted, not how often
     assert link.stats.commands_held < ticks
+
+
+def test_guest_ram_touches_nothing_outside_what_was_found(tmp_path):
+    """A read or write past [lo, hi) of the guest (a caller's slip) is a GdbLinkError, never a write into QEMU's
+    own memory; inside, the bytes go to guest address + delta (here a file stands for QEMU's memory)."""
+    import os
+
+    backing = tmp_path / "mem"
+    backing.write_bytes(bytes(256))
+    fd = os.open(backing, os.O_RDWR)
+    ram = qemu_gdb.GuestRam(fd, delta=-0x20000000 + 64, path=str(backing), lo=0x20000000, hi=0x20000080)
+    try:
+        ram.write(0x20000010, b"\x01\x02")
+        assert ram.read(0x2000000F, 4) == b"\x00\x01\x02\x00" and backing.read_bytes()[64 + 16:64 + 18] == b"\x01\x02"
+        ram.read(0x2000007C, 4)  # the last word inside
+        for address, n in ((0x1FFFFFFF, 1), (0x2000007D, 4), (0x20000080, 1)):
+            with pytest.raises(qemu_gdb.GdbLinkError, match="outside"):
+                ram.read(address, n)
+            with pytest.raises(qemu_gdb.GdbLinkError, match="outside"):
+                ram.write(address, bytes(n))
+        assert backing.read_bytes()[:64] == bytes(64) and backing.read_bytes()[64 + 128:] == bytes(64)
+    finally:
+        ram.close()

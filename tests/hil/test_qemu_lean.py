@@ -271,6 +271,8 @@ def test_command_view_of_a_decoded_command_is_itself_only_in_the_firmwares_range
 
 # ---- the image under QEMU: the lean tick against the general one, byte for byte -------------------------------
 
+
+
 @needs_qemu
 def test_the_lean_tick_writes_what_the_general_tick_writes(drop, settings, tmp_path):
     """A drop over the gdb link on the general path (PlantLink and GdbMailboxBus with lean=False), its gdbstub
@@ -338,7 +340,7 @@ def _m_writes(batches):
 
 
 @needs_qemu
-def test_the_ram_written_straight_is_what_the_gdbstub_packets_write(drop, settings, tmp_path):
+def test_the_ram_written_straight_is_what_the_gdbstub_packets_write(drop, settings, tmp_path, skip_without_guest_ram):
     """The same drop twice: its rings through the gdbstub (direct_ram=False), then straight in QEMU's memory.
     Every write straight into the guest's RAM is, in order, an `M` packet of the first drop (same address, same
     bytes), the continues are the same, and the ticks are the same: only the way to the memory differs."""
@@ -349,6 +351,7 @@ def test_the_ram_written_straight_is_what_the_gdbstub_packets_write(drop, settin
     for direct in (False, True):
         node, bus = qemu_gdb.start_qemu(params, lut, tmp_path / str(direct), 10.0, "gdb", direct_ram=direct)
         try:
+            skip_without_guest_ram(bus)
             assert (bus.ram is not None) == direct, bus.ram_why
             recorder = Recorder(bus.gdb.sock)
             bus.gdb.sock = recorder
