@@ -15,6 +15,9 @@ from collections import deque
 
 import can
 
+STANDARD_ID_MAX, EXTENDED_ID_MAX = 0x7FF, 0x1FFFFFFF  # 11- and 29-bit CAN identifiers
+HEX_DIGITS = frozenset("0123456789abcdefABCDEF")
+
 
 class SlcanTcpBus(can.BusABC):
     """channel: 'HOST:PORT' (127.0.0.1 only). Opens the channel ('C', 'S8', 'O') once connected."""
@@ -62,6 +65,9 @@ class SlcanTcpBus(can.BusABC):
             except ValueError:
                 pass  # the general parse says what is wrong with it
             else:
+                if frame_id > STANDARD_ID_MAX:
+                    self.bad_lines += 1  # as the general parse counts it
+                    return
                 self._frames.append(can.Message(timestamp=time.time(), arbitration_id=frame_id, is_extended_id=False,
                                                 is_remote_frame=False, dlc=8, data=payload,
                                                 channel=self.channel_info))
@@ -77,9 +83,15 @@ class SlcanTcpBus(can.BusABC):
                 frame_id = hex_digits_value(text[1:1 + width].encode("ascii"))
                 dlc = int(text[1 + width], 10)
                 remote = kind in ("r", "R")
-                payload = b"" if remote else binascii.unhexlify(text[2 + width:2 + width + 2 * dlc])
+                end = 2 + width + (0 if remote else 2 * dlc)
+                payload = b"" if remote else binascii.unhexlify(text[2 + width:end])
                 if dlc > 8 or (not remote and len(payload) != dlc):
                     raise ValueError("length")
+                if frame_id > (EXTENDED_ID_MAX if width == 8 else STANDARD_ID_MAX):
+                    raise ValueError("identifier out of range")
+                rest = text[end:]  # nothing, or Lawicel's 4-hex-digit timestamp (Z1): anything else is damage
+                if rest and (len(rest) != 4 or not all(c in HEX_DIGITS for c in rest)):
+                    raise ValueError("trailing characters")
                 self._frames.append(can.Message(timestamp=time.time(), arbitration_id=frame_id,
                                                 is_extended_id=kind in ("T", "R"), is_remote_frame=remote,
                                                 dlc=dlc, data=payload, channel=self.channel_info))

@@ -130,7 +130,9 @@ def test_slcan_parse_of_a_usual_frame_is_the_general_parse(lines):
     assert fields(quick) == fields(general)
 
 
-@pytest.mark.parametrize("line", [b"t 128" + b"00" * 8, b"t1_28" + b"00" * 8, b"t+1a8" + b"00" * 8,
+@pytest.mark.parametrize("line", [b"t8008" + b"00" * 8, b"T200000001" + b"00", b"t1231" + b"00" + b"x",
+                                  b"t1231" + b"00" + b"12345", b"t1231" + b"00" + b"12 4", b"r1232" + b"zz",
+                                  b"t 128" + b"00" * 8, b"t1_28" + b"00" * 8, b"t+1a8" + b"00" * 8,
                                   b"t1238" + b"00 " * 5 + b"0", b"T 0000001" + b"1" + b"00", b"t1232 0ff"])
 def test_slcan_line_with_what_is_not_a_hex_digit_is_a_bad_line(line):
     """int(x, 16) and bytes.fromhex take spaces, signs and '_': a damaged line would read as a frame. Both parses
@@ -139,6 +141,20 @@ def test_slcan_line_with_what_is_not_a_hex_digit_is_a_bad_line(line):
         bus = _slcan_parser()
         getattr(bus, parse)(line)
         assert (list(bus._frames), bus.bad_lines) == ([], 1), parse  # noqa: SLF001
+
+
+def test_slcan_line_with_a_timestamp_or_the_largest_identifiers_is_a_frame():
+    """Lawicel's optional 4-hex-digit timestamp (Z1) after the data is read, and 0x7FF / 0x1FFFFFFF are
+    identifiers; one past them, or any other trailing characters, are bad lines (the test above)."""
+    for line, frame_id, extended, data in ((b"t7FF8" + b"01" * 8, 0x7FF, False, b"\x01" * 8),
+                                           (b"t1231AB" + b"1f2e", 0x123, False, b"\xab"),
+                                           (b"T1FFFFFFF0", 0x1FFFFFFF, True, b""), (b"r0000", 0, False, b"")):
+        for parse in ("_parse", "_parse_general"):
+            bus = _slcan_parser()
+            getattr(bus, parse)(line)
+            assert bus.bad_lines == 0 and len(bus._frames) == 1, (line, parse)  # noqa: SLF001
+            msg = bus._frames[0]  # noqa: SLF001
+            assert (msg.arbitration_id, msg.is_extended_id, bytes(msg.data)) == (frame_id, extended, data), line
 
 
 def test_memory_reply_with_what_is_not_a_hex_digit_is_refused():
