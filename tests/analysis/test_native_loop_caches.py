@@ -214,3 +214,30 @@ def test_warm_caches_drop_equals_cold_caches_drop(settings):
         cache.clear()
     cold = _run(settings)
     assert _equal(warm, again) and _equal(warm, cold)
+
+
+def test_a_law_with_a_field_hidden_from_its_comparison_is_not_cached_by_value():
+    """Equal laws share a packed entry only when == sees all of them, nested dataclasses included: a field with
+    compare=False at any depth (the pack might read it) leaves the law to its identity."""
+    from dataclasses import dataclass, field
+
+    @dataclass(frozen=True)
+    class Inner:
+        a: float
+        hidden: float = field(default=0.0, compare=False)
+
+    @dataclass(frozen=True)
+    class Open:
+        a: float
+
+    @dataclass(frozen=True)
+    class Law:
+        inner: Any
+        parts: tuple = ()
+
+    assert native._law_value_key(Law(Open(1.0), (Open(2.0),))) is not None
+    assert native._law_value_key(Law(Inner(1.0))) is None  # nested
+    assert native._law_value_key(Law(Open(1.0), (Inner(2.0),))) is None  # inside a tuple
+    assert native._law_value_key(Inner(1.0)) is None  # at the top
+    assert native._law_value_key(Law(np.zeros(2))) is None  # unhashable
+    assert native._law_value_key(object()) is None  # not a dataclass

@@ -232,20 +232,32 @@ _LAW_FIELDS = tuple(name for name in (f[0] for f in CPlant._fields_)
                     if name.startswith(("viscous_", "yield_", "fluid_")) or name in ("max_current_A", "max_yield_N"))
 
 
-_BY_VALUE_TYPES: dict[type, bool] = {}  # a law type -> it may be cached by value
+_BY_VALUE_TYPES: dict[type, bool] = {}  # a dataclass type -> frozen and compared on all its fields
+
+
+def _compared_fully(value: Any) -> bool:
+    """value's == sees everything in it: a frozen dataclass compared on all its fields, the same for every
+    dataclass inside it (its fields' values and tuples of them); anything else compares as it does (by identity
+    without an __eq__ of its own)."""
+    if isinstance(value, tuple):
+        return all(_compared_fully(v) for v in value)
+    kind = type(value)
+    params = getattr(kind, "__dataclass_params__", None)
+    if params is None:
+        return True
+    allowed = _BY_VALUE_TYPES.get(kind)
+    if allowed is None:
+        allowed = bool(params.frozen and params.eq
+                       and all(f.compare for f in getattr(kind, "__dataclass_fields__", {}).values()))
+        _BY_VALUE_TYPES[kind] = allowed
+    return allowed and all(_compared_fully(getattr(value, name)) for name in getattr(kind, "__dataclass_fields__", {}))
 
 
 def _law_value_key(law) -> Any:
-    """The law itself as a key when it is a hashable frozen dataclass compared on all its fields (None: by identity
-    only: another kind of law, or a field left out of its comparison that the pack might read)."""
-    kind = type(law)
-    allowed = _BY_VALUE_TYPES.get(kind)
-    if allowed is None:
-        params = getattr(kind, "__dataclass_params__", None)
-        allowed = bool(params is not None and params.frozen and params.eq
-                       and all(f.compare for f in getattr(kind, "__dataclass_fields__", {}).values()))
-        _BY_VALUE_TYPES[kind] = allowed
-    if not allowed:
+    """The law itself as a key when it is a hashable frozen dataclass compared on all its fields, and so is every
+    dataclass inside it (None: by identity only: another kind of law, or a field left out of a comparison that the
+    pack might read)."""
+    if getattr(type(law), "__dataclass_params__", None) is None or not _compared_fully(law):
         return None
     try:
         hash(law)
