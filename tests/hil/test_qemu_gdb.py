@@ -207,6 +207,21 @@ def test_ring_layout_matches_the_image():
     assert layout.ring_address % 4 == 0 and layout.counter_address % 4 == 0
 
 
+@needs_qemu
+def test_no_code_of_the_image_runs_from_ram():
+    """GuestRam writes the guest's RAM behind QEMU's back, which is sound only where no translated code comes from
+    it (nothing would invalidate it): every CODE section of the image is in flash, none in SRAM or CCM."""
+    import subprocess
+
+    from mrseat_hil.qemu import image_path
+
+    out = subprocess.run(["arm-none-eabi-objdump", "-h", str(image_path())], capture_output=True, text=True,
+                         check=True).stdout.splitlines()
+    code = [(line.split()[1], int(line.split()[3], 16)) for line, flags in zip(out, out[1:], strict=False)
+            if line.split()[:1] and line.split()[0].isdigit() and "CODE" in flags]
+    assert code and all(0x08000000 <= vma < 0x08100000 for _, vma in code), code  # the F405's 1 MB of flash
+
+
 # ---- the image under QEMU ---------------------------------------------------------------------------------------
 
 @needs_qemu
