@@ -6,12 +6,10 @@ import numpy as np
 import pytest
 
 from mrseat import canmsg
-from mrseat.analysis.firmware import prepare, run_loop
+from mrseat.analysis.firmware import run_loop
 from mrseat.control import core
 from mrseat.control.impl import make_controller
 from mrseat.link.store import store_image
-from mrseat.physics.scenarios import build
-from mrseat.units import INCH, LB
 from mrseat_hil.link import PlantLink
 from mrseat_hil.qemu import QemuNode, qemu_available
 
@@ -19,15 +17,8 @@ ok, reason = qemu_available()
 pytestmark = pytest.mark.skipif(not ok, reason=reason)
 
 
-@pytest.fixture(scope="module")
-def drop(settings):
-    scenario = build("drop-tower", {"payload_mass": 340 * LB, "drop_height": 35 * INCH})
-    fw, params, lut = prepare(scenario, "ttc", settings)
-    return fw, params, lut, 1.0 / float(params.ctl_rate_hz)
-
-
-def test_image_under_qemu_reproduces_the_host_c_tick_for_tick(drop, settings, tmp_path):
-    fw, params, lut, tick_s = drop
+def test_image_under_qemu_reproduces_the_host_c_tick_for_tick(pil_drop, settings, tmp_path):
+    fw, params, lut, tick_s = pil_drop
     host = run_loop(fw, make_controller("c", params, lut), settings, tick_s, 0.03)
     node = QemuNode(params, lut, tmp_path)
     try:
@@ -44,9 +35,9 @@ def test_image_under_qemu_reproduces_the_host_c_tick_for_tick(drop, settings, tm
     assert int(image.ticks["mode"][-1]) == core.MODE_STROKING
 
 
-def test_corrupt_store_sector_is_refused_on_defaults(drop, tmp_path):
+def test_corrupt_store_sector_is_refused_on_defaults(pil_drop, tmp_path):
     """Issue 18: a corrupt sector is refused whole: the defaults, STORE (not critical), never FAULT on PARAM."""
-    _, params, lut, _ = drop
+    _, params, lut, _ = pil_drop
     store = bytearray(store_image(params, lut))
     store[20] ^= 0x01  # a parameter value: the image CRC no longer matches
     node = QemuNode(params, lut, tmp_path, store=bytes(store))
@@ -124,12 +115,12 @@ STEP_ON_SYNC, STEP_ON_TICK = 1, 2  # main.c step_source_t
 BXCAN_NO_INIT_ACK = 2  # mrs_bxcan_status_t
 
 
-def test_lockstep_drives_the_pwm_and_latches_sync(drop, settings, tmp_path):
+def test_lockstep_drives_the_pwm_and_latches_sync(pil_drop, settings, tmp_path):
     """After a lockstep drop the H-bridge timer holds the last COMMAND's duty (TIM3 read back through the QEMU
     monitor), the image says SYNC drives its steps, and bxCAN reported no controller (QEMU has none)."""
     from mrseat_hil.qemu import image_path, symbol_address
 
-    fw, params, lut, tick_s = drop
+    fw, params, lut, tick_s = pil_drop
     node = QemuNode(params, lut, tmp_path, icount_shift=0)
     try:
         bus = node.open_plant_bus()
@@ -150,14 +141,14 @@ def test_lockstep_drives_the_pwm_and_latches_sync(drop, settings, tmp_path):
     assert bxcan == BXCAN_NO_INIT_ACK
 
 
-def test_without_sync_the_tick_timer_steps_the_image(drop, tmp_path):
+def test_without_sync_the_tick_timer_steps_the_image(pil_drop, tmp_path):
     """A seat's bus has SENSORS but no SYNC: after 200 SENSORS frames the image steps on its own TIM2 tick,
     reads its coil current and bus voltage from its ADC (which never converts under QEMU: NaN) and so reports
     FAULT_CURRENT in FAULT mode, holding the fallback current open loop: a defined safe state; SUPPLY says the bus
     voltage is not measured (CUR_VBUS_V is assumed in the feedforward)."""
     import can
 
-    _, params, lut, _ = drop
+    _, params, lut, _ = pil_drop
     ms = canmsg.message_set()
     sensors = ms["SENSORS"]
     raw = {"load_N": sensors.signals["load_N"].raw_of(500.0), "stroke_m": sensors.signals["stroke_m"].raw_of(0.0),

@@ -226,14 +226,14 @@ def test_no_code_of_the_image_runs_from_ram():
 
 @needs_qemu
 @pytest.mark.parametrize("direct_ram", [True, False], ids=["ram-direct", "ram-through-gdbstub"])
-def test_gdb_link_reproduces_the_host_c_tick_for_tick(direct_ram, drop_ttc, settings, tmp_path, skip_without_guest_ram):
+def test_gdb_link_reproduces_the_host_c_tick_for_tick(direct_ram, pil_drop, settings, tmp_path, skip_without_guest_ram):
     """Both ways of reaching the rings: straight in QEMU's memory (the default, a continue and its stop the only
     packets of a usual round) and through the gdbstub's `M` and `m` (where the first is not allowed)."""
     from mrseat.analysis.firmware import run_loop
     from mrseat.control.impl import make_controller
     from mrseat_hil.link import PlantLink
 
-    fw, params, lut, tick_s = drop_ttc
+    fw, params, lut, tick_s = pil_drop
     host = run_loop(fw, make_controller("c", params, lut), settings, tick_s, 0.03)
     node, bus = qemu_gdb.start_qemu(params, lut, tmp_path, 10.0, "gdb", direct_ram=direct_ram)
     try:
@@ -261,12 +261,12 @@ def test_gdb_link_reproduces_the_host_c_tick_for_tick(direct_ram, drop_ttc, sett
 
 
 @needs_qemu
-def test_the_guest_ram_found_is_the_images_both_ways(drop_ttc, tmp_path, skip_without_guest_ram):
+def test_the_guest_ram_found_is_the_images_both_ways(pil_drop, tmp_path, skip_without_guest_ram):
     """What is written straight into QEMU's memory the gdbstub reads back at the same guest address, and what the
     gdbstub writes is read there straight: the whole ring (receive and transmit halves) and the counter."""
     import os
 
-    _, params, lut, _ = drop_ttc
+    _, params, lut, _ = pil_drop
     node, bus = qemu_gdb.start_qemu(params, lut, tmp_path, 10.0, "gdb")
     try:
         ram, layout, gdb = bus.ram, bus.layout, bus.gdb
@@ -297,17 +297,6 @@ def test_guest_ram_not_reachable_says_why_and_touches_nothing():
     """No such process: no /proc/PID/mem, so (None, the reason) before any packet is sent (gdb is not used)."""
     ram, why = qemu_gdb.GuestRam.find(2 ** 31 - 1, None, 0x20000000, 0x20000000, 0x20000400)
     assert ram is None and "/proc/2147483647/mem" in why
-
-
-@pytest.fixture(scope="module")
-def drop_ttc(settings):
-    from mrseat.analysis.firmware import prepare
-    from mrseat.physics.scenarios import build
-    from mrseat.units import INCH, LB
-
-    scenario = build("drop-tower", {"payload_mass": 340 * LB, "drop_height": 35 * INCH})
-    fw, params, lut = prepare(scenario, "ttc", settings)
-    return fw, params, lut, 1.0 / float(params.ctl_rate_hz)
 
 
 def _spec(text: str, tmp_path, name: str):
@@ -345,14 +334,14 @@ def test_campaign_run_over_gdb_equals_impl_c(fault, tmp_path):
 
 
 @needs_qemu
-def test_a_round_that_overruns_its_time_is_interrupted_and_the_run_goes_on(drop_ttc, settings, tmp_path):
+def test_a_round_that_overruns_its_time_is_interrupted_and_the_run_goes_on(pil_drop, settings, tmp_path):
     """With no time for a round (stop timeout 0) the VM is stopped by ^C wherever it is: the tick's COMMAND may
     be lost or late, as on a slow bus, but the link goes on from there (the rings read again, the watched store
     learnt again) and the image keeps answering."""
     from mrseat.analysis.firmware import run_loop
     from mrseat_hil.link import PlantLink
 
-    fw, params, lut, tick_s = drop_ttc
+    fw, params, lut, tick_s = pil_drop
     node, bus = qemu_gdb.start_qemu(params, lut, tmp_path, 10.0, "gdb", stop_timeout_s=0.0)
     try:
         link = PlantLink(bus, tick_s, 1.0, None)

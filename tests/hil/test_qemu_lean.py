@@ -28,17 +28,6 @@ ok, reason = qemu_available()
 needs_qemu = pytest.mark.skipif(not ok, reason=reason)
 
 
-@pytest.fixture(scope="module")
-def drop(settings):
-    from mrseat.analysis.firmware import prepare
-    from mrseat.physics.scenarios import build
-    from mrseat.units import INCH, LB
-
-    scenario = build("drop-tower", {"payload_mass": 340 * LB, "drop_height": 35 * INCH})
-    fw, params, lut = prepare(scenario, "ttc", settings)
-    return fw, params, lut, 1.0 / float(params.ctl_rate_hz)
-
-
 # ---- pieces without QEMU ----------------------------------------------------------------------------------------
 
 @given(st.binary(max_size=700))
@@ -214,11 +203,11 @@ def test_the_lean_tick_only_without_a_wire_fault_and_without_an_immediate_log(tm
         link.bus.shutdown()
 
 
-def _in_process_drop(drop, settings, log, defer):
+def _in_process_drop(pil_drop, settings, log, defer):
     from mrseat_hil.bus import open_bus
     from mrseat_hil.nodes import InProcessNode, make_node
 
-    fw, params, lut, tick_s = drop
+    fw, params, lut, tick_s = pil_drop
     url = "virtual:mrseat-lean-log"
     plant = open_bus(url, role="plant")
     node = InProcessNode(make_node("c", params, lut), open_bus(url, role="firmware"), wait_s=0.0)
@@ -233,11 +222,11 @@ def _in_process_drop(drop, settings, log, defer):
     return trace
 
 
-def test_a_deferred_log_is_the_same_file(drop, settings, tmp_path):
+def test_a_deferred_log_is_the_same_file(pil_drop, settings, tmp_path):
     """The BLF written at the end of the run (defer_log, as the campaign writes it) is, byte for byte, the one
     written frame by frame during the run."""
-    now = _in_process_drop(drop, settings, can.BLFWriter(str(tmp_path / "now.blf")), False)
-    later = _in_process_drop(drop, settings, can.BLFWriter(str(tmp_path / "later.blf")), True)
+    now = _in_process_drop(pil_drop, settings, can.BLFWriter(str(tmp_path / "now.blf")), False)
+    later = _in_process_drop(pil_drop, settings, can.BLFWriter(str(tmp_path / "later.blf")), True)
     assert len(now.tick_t_s) == len(later.tick_t_s) > 100
     data = (tmp_path / "now.blf").read_bytes()
     assert data == (tmp_path / "later.blf").read_bytes()
@@ -290,11 +279,11 @@ def test_command_view_of_a_decoded_command_is_itself_only_in_the_firmwares_range
 
 
 @needs_qemu
-def test_the_lean_tick_writes_what_the_general_tick_writes(drop, settings, tmp_path):
+def test_the_lean_tick_writes_what_the_general_tick_writes(pil_drop, settings, tmp_path):
     """A drop over the gdb link on the general path (PlantLink and GdbMailboxBus with lean=False), its gdbstub
     traffic recorded; the same drop on the lean path against the recording: every write to the gdbstub the same bytes, every tick, every count of
     the link and of the gdbstub the same, and the lean tick taken at every tick."""
-    fw, params, lut, tick_s = drop
+    fw, params, lut, tick_s = pil_drop
     node, bus = qemu_gdb.start_qemu(params, lut, tmp_path, 10.0, "gdb")
     try:
         start = copy.deepcopy((bus.mailbox, bus.slcan._buffer, bus.gdb._buffer))  # noqa: SLF001
@@ -356,13 +345,13 @@ def _m_writes(batches):
 
 
 @needs_qemu
-def test_the_ram_written_straight_is_what_the_gdbstub_packets_write(drop, settings, tmp_path, skip_without_guest_ram):
+def test_the_ram_written_straight_is_what_the_gdbstub_packets_write(pil_drop, settings, tmp_path, skip_without_guest_ram):
     """The same drop twice: its rings through the gdbstub (direct_ram=False), then straight in QEMU's memory.
     Every write straight into the guest's RAM is, in order, an `M` packet of the first drop (same address, same
     bytes), the continues are the same, and the ticks are the same: only the way to the memory differs."""
     from mrseat_hil.gdb_replay import RamRecorder
 
-    fw, params, lut, tick_s = drop
+    fw, params, lut, tick_s = pil_drop
     runs = {}
     for direct in (False, True):
         node, bus = qemu_gdb.start_qemu(params, lut, tmp_path / str(direct), 10.0, "gdb", direct_ram=direct)
