@@ -200,3 +200,17 @@ def test_the_last_tick_bound_is_run_loops_own(capsys):
         replace(last, start_s=ticks * tick_s).hardware(trace.impact_tick, tick_s)
     assert replace(last, start_s=(ticks - 0.6) * tick_s).hardware(trace.impact_tick, tick_s).first_tick == \
         trace.impact_tick + ticks - 1
+
+
+def test_a_run_cut_short_bounds_its_fault_by_its_own_end():
+    """A fault read against plant.toml (run_end_s = max_duration, 1 s) in a run that stops 10 ms after the impact
+    (max_after_impact_s): a start past that run's last tick is refused as never acting, naming the run's limit,
+    not run as an empty hardware record; one on its last tick acts."""
+    settings = load_step_settings()
+    scenario = build("drop-tower", {"payload_mass": 108.86, "drop_height": 0.762})
+    fault = FaultDef("--fault", "coil-open", start_s=0.02, run_end_s=settings.max_duration_s)
+    with pytest.raises(InputError, match=r"key 'start'.*this run stops 0.01 s after the impact.*never act"):
+        simulate_firmware(scenario, "ttc", "c", settings, max_after_impact_s=0.01, fault=fault)
+    _, trace, record = simulate_firmware(scenario, "ttc", "c", settings, max_after_impact_s=0.01,
+                                         fault=replace(fault, start_s=0.0095))
+    assert record["hardware"]["onset_tick"] == len(trace.tick_t_s) - 1  # the run's last tick

@@ -528,7 +528,7 @@ def simulate_firmware(scenario: Scenario, controller: str, impl: str, settings: 
     fw, params, lut = prepare(scenario, controller, settings, current_A, overrides, config, vehicle)
     tick_s = 1.0 / float(params.ctl_rate_hz)
     if fault is not None:
-        hardware = fault.hardware(impact_tick(fw, tick_s), tick_s)
+        hardware = fault.hardware(impact_tick(fw, tick_s), tick_s, max_after_impact_s)
     if impl == "native":
         trace = run_native(fw, params, lut, settings, tick_s, max_after_impact_s, inject, config)
     else:

@@ -196,11 +196,12 @@ class FaultDef:
     # so hardware() can refuse a start that falls past the run's last tick; not part of the fault as written
     run_end_s: float = field(default=math.inf, compare=False)
 
-    def hardware(self, impact_tick: int, tick_s: float) -> HardwareFault:
+    def hardware(self, impact_tick: int, tick_s: float, max_after_impact_s: float | None = None) -> HardwareFault:
         """The plant-side model of this fault for a run whose impact is at control tick impact_tick: ticks
         [impact + round(start / tick), + round(duration / tick)), as the campaign's window_of puts it. Refused
         (InputError naming the fault) when no tick of the run is in that window: it ends before the run's first
-        tick (t = -impact_tick x tick_s), or it starts after the run's last possible tick (run_end_s)."""
+        tick (t = -impact_tick x tick_s), or it starts after the run's last possible tick (run_end_s, or the
+        run's own max_after_impact_s where that is sooner)."""
         first = impact_tick + int(round(self.start_s / tick_s))
         # a duration shorter than half a tick still acts on one tick (it is accepted as > 0)
         end = math.inf if math.isinf(self.duration_s) else first + max(1, int(round(self.duration_s / tick_s)))
@@ -210,13 +211,16 @@ class FaultDef:
                              f"ends before this run's first tick, {pre_impact_s:g} s before the impact (its "
                              f"pre-impact time), so the fault would never act: the window must end after "
                              f"{-pre_impact_s:g} s from the impact")
-        if math.isfinite(self.run_end_s):
-            after = ticks_after_impact(self.run_end_s, tick_s)  # ticks impact .. impact + after - 1
+        run_end_s, bound = self.run_end_s, f"max_duration = {self.run_end_s:g} s of plant.toml"
+        if max_after_impact_s is not None and max_after_impact_s < run_end_s:
+            run_end_s, bound = max_after_impact_s, f"this run stops {max_after_impact_s:g} s after the impact"
+        if math.isfinite(run_end_s):
+            after = ticks_after_impact(run_end_s, tick_s)  # ticks impact .. impact + after - 1
             if first - impact_tick >= after:
                 latest_s = (after - 0.5) * tick_s  # a start rounding to the last tick is below this
                 raise InputError(self.name, f"key 'start': {self.start_s:g} s falls on tick {first - impact_tick} "
                                  f"after the impact, past the run's last one ({after - 1}, {tick_s:g} s ticks, "
-                                 f"max_duration = {self.run_end_s:g} s of plant.toml), so the fault would never act: "
+                                 f"{bound}), so the fault would never act: "
                                  f"allowed [{START_LIMITS_S[0]:g}, {latest_s:g}) s from the impact")
         return HardwareFault(self.kind, max(first, 0), end, tick_s, short_ohm=self.r_short_ohm, sag_to=self.to,
                              sag_ramp_s=self.ramp_s, drift_signal=self.signal,
