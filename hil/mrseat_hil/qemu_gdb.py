@@ -847,21 +847,21 @@ class GdbMailboxBus(can.BusABC):
             elif (regs[PC], regs[state.store_reg]) != (state.store_pc, state.count):
                 raise GdbLinkError(f"stopped at {regs[PC]:#x} storing {regs[state.store_reg]}, not at "
                                    f"{state.store_pc:#x} storing {state.count}")
-        # at the store the round's output is still in the transmit ring (main.c counts the round before it
-        # drains USART1): read up to its head and taken by this side (the next round's packets move the tail
-        # past it), so the image never sends it byte by byte; stopped anywhere else (^C), only what the image
-        # has drained itself (up to the tail) is read, the rest is its own to send and read when drained
+        self._take_output(head, tail, tx_head, tx_tail, data)
+
+    def _take_output(self, head: int, tail: int, tx_head: int, tx_tail: int, data: bytes) -> None:
+        """The round's rings judged (a steady round ends with rx where this side left it and the output all read)
+        and the transmit ring read from the last read on, of which `data` was read already: the rest read, all
+        of it parsed as the image's SLCAN lines. At the store the round's output is still in the transmit ring
+        (main.c counts the round before it drains USART1): read up to its head and taken by this side (the next
+        round's packets move the tail past it), so the image never sends it byte by byte; stopped anywhere else
+        (^C), only what the image has drained itself (up to the tail) is read, the rest is its own to send."""
+        gdb, layout, state = self.gdb, self.layout, self.mailbox
         end = tx_head if state.at_store else tx_tail
         state.empty = head == tail and (state.at_store or tx_head == tx_tail)  # once what is read is taken
         if state.steady and state.at_store and not (state.empty and head == state.head):
             raise GdbLinkError(f"can_link after a round: rx {head}/{tail} (this side wrote {state.head}), tx "
                                f"{tx_head}/{tx_tail}: not a finished round, or something else fed USART1")
-        self._take_output(end, data)
-
-    def _take_output(self, end: int, data: bytes) -> None:
-        """The transmit ring from the last read to `end`, of which `data` was read already: the rest read, all of
-        it parsed as the image's SLCAN lines."""
-        gdb, layout, state = self.gdb, self.layout, self.mailbox
         mask = layout.tx_size - 1
         n = (end - state.tx_pos) & mask
         while len(data) < n:
@@ -887,12 +887,7 @@ class GdbMailboxBus(can.BusABC):
         self.gdb.stats.ram_reads += 1
         head, tail, tx_head, tx_tail, rx_overflows, tx_overflows = struct.unpack_from(f"<{len(HEADER)}I", span)
         state.rx, state.overflows = (head, tail), (rx_overflows, tx_overflows)
-        end = tx_head if state.at_store else tx_tail  # as _collect: the store's output is taken by this side
-        state.empty = head == tail and (state.at_store or tx_head == tx_tail)
-        if state.steady and state.at_store and not (state.empty and head == state.head):
-            raise GdbLinkError(f"can_link after a round: rx {head}/{tail} (this side wrote {state.head}), tx "
-                               f"{tx_head}/{tx_tail}: not a finished round, or something else fed USART1")
-        self._take_output(end, span[self._tx_offset + pos:])
+        self._take_output(head, tail, tx_head, tx_tail, span[self._tx_offset + pos:])
 
     # -- can.BusABC
     def send(self, msg: can.Message, timeout: float | None = None) -> None:
