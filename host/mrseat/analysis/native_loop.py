@@ -36,6 +36,7 @@ from ..config import REPO_ROOT, config_dir
 from ..control import core
 from ..control.cimpl import FIRMWARE_DIR, configured, load_library
 from ..control.params import FIELDS as PARAM_FIELDS
+from ..memo import Recent
 from ..physics import native
 from ..physics.actuated import ActuatedPlant
 from ..physics.integrate import StepSettings
@@ -331,7 +332,7 @@ def _representable(codec: SignalCodec, value: float, what: str) -> int:
 # per path). A file's clock ticks coarsely (a few ms on Linux, 2 s on FAT), so a same-size edit within the tick of the
 # last one leaves os.stat as it was: an entry read less than _RACY_NS after the file's mtime has its bytes compared
 # (git's "racily clean" index entries), an older one is trusted on os.stat alone.
-_SENSOR_MODELS: dict[tuple, tuple[Any, bytes, int]] = {}  # stat key -> (model, the bytes it was read from, when)
+_SENSOR_MODELS = Recent(8)  # stat key -> (model, the bytes it was read from, when)
 _RACY_NS = 2_000_000_000
 _SIGNALS: dict[int, tuple[Any, dict[tuple[str, str], bytes]]] = {}
 _CACHE_LOCK = threading.Lock()  # a worker's threads may run drops at once
@@ -366,10 +367,7 @@ def _sensor_model(config: Path | None):
         model = entry[0]
     else:  # read from the file again (the model may be newer than content if the file changes now: read again next)
         model = load_sensor_model(config)
-    with _CACHE_LOCK:
-        if key not in _SENSOR_MODELS and len(_SENSOR_MODELS) >= 8:
-            _SENSOR_MODELS.pop(next(iter(_SENSOR_MODELS)))
-        _SENSOR_MODELS[key] = (model, content, read_ns)
+    _SENSOR_MODELS.put(key, (model, content, read_ns))
     return model
 
 
@@ -385,7 +383,7 @@ def _signal_of(messages, message: str, name: str) -> CSignal:
     return CSignal.from_buffer_copy(raw)
 
 
-_NOISE: dict[tuple[int, int], np.ndarray] = {}
+_NOISE = Recent(4)  # (seed, rows) -> the standard normals, read-only
 
 
 def _noise(sensors, n_rows: int) -> np.ndarray:
@@ -396,14 +394,11 @@ def _noise(sensors, n_rows: int) -> np.ndarray:
     if noise is None:
         noise = np.ascontiguousarray(sensors.generator().standard_normal((n_rows, 4)))
         noise.setflags(write=False)
-        with _CACHE_LOCK:
-            if len(_NOISE) >= 4:
-                _NOISE.pop(next(iter(_NOISE)))
-            _NOISE[key] = noise
+        _NOISE.put(key, noise)
     return noise
 
 
-_SETUPS: dict[tuple[int, int], tuple[Any, Any, bytes]] = {}
+_SETUPS = Recent(8)  # (id(messages), id(sensors)) -> (messages, sensors, the CSetup as bytes)
 
 
 def _setup_template(messages, sensors) -> bytes:
@@ -425,10 +420,7 @@ def _setup_template(messages, sensors) -> bytes:
             setup.noise_scale[i] = scale
         setup.bus_voltage = _signal_of(messages, "SENSORS_AUX", "bus_voltage_V")
         entry = (messages, sensors, bytes(setup))
-        with _CACHE_LOCK:
-            if len(_SETUPS) >= 8:
-                _SETUPS.pop(next(iter(_SETUPS)))
-            _SETUPS[key] = entry
+        _SETUPS.put(key, entry)
     return entry[2]
 
 

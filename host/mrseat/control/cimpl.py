@@ -20,7 +20,6 @@ import ctypes
 import os
 import shutil
 import subprocess
-import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any, Mapping
@@ -28,6 +27,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from ..config import REPO_ROOT
+from ..memo import Recent
 from . import core
 from .params import FIELDS as PARAM_FIELDS
 
@@ -383,9 +383,7 @@ def lut_struct(lut: Any) -> MrsLut:
 # 54 ctypes sets and a CRC were ~0.1 ms of a 4 ms native drop), as bytes, copied out per call. The parameters' key is
 # their names and their values as float64 bytes: exact for every value _set_param takes (a float32, an int below
 # 2^16, a float64), and a float -0.0 is not taken for 0.0 (another float32); what does not convert is not cached.
-_CONFIGURED: dict[tuple, tuple[ctypes.CDLL, bytes, bytes, int]] = {}
-_CONFIGURED_KEPT = 8
-_CONFIGURED_LOCK = threading.Lock()  # a worker's threads may configure at once
+_CONFIGURED = Recent(8)  # key -> (the library, MrsParams as bytes, MrsLut as bytes, the CRC)
 
 
 def _lut_key(lut: Any) -> tuple | None:
@@ -430,10 +428,7 @@ def configured(lib: ctypes.CDLL, params_values: Mapping[str, Any] | None, lut: A
         lut_ptr = ctypes.pointer(table)
     crc = int(lib.mrs_params_crc(ctypes.byref(params))) if params_crc is None else int(params_crc) & 0xFFFFFFFF
     if key is not None:
-        with _CONFIGURED_LOCK:
-            if len(_CONFIGURED) >= _CONFIGURED_KEPT:
-                _CONFIGURED.pop(next(iter(_CONFIGURED)))
-            _CONFIGURED[key] = (lib, bytes(params), bytes(table), crc)
+        _CONFIGURED.put(key, (lib, bytes(params), bytes(table), crc))
     return params, table, lut_ptr, crc
 
 

@@ -28,7 +28,6 @@ import math
 import os
 import shutil
 import subprocess
-import threading
 from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
@@ -38,6 +37,7 @@ from typing import Any
 import numpy as np
 
 from ...config import REPO_ROOT
+from ...memo import Recent
 from ...units import G
 from .. import injury
 from ..absorber import VISCOUS_TABLE_MAX_M_S, EmpiricalFit, LinearBingham, TabulatedViscous
@@ -224,10 +224,8 @@ def _pulse(c: CPlant, pulse, keep: list) -> None:
 # constants (its largest yield, through the fluid's table) cost ~0.1 ms to derive, and a run packs its law 2-3 times.
 # A law not seen by identity is looked up by value next (frozen dataclasses compare and hash by their fields, and
 # everything packed is derived from them: an envelope's drops build equal laws, each a new object).
-_LAWS: dict[int, tuple[Any, bytes, list]] = {}
-_LAWS_BY_VALUE: dict[Any, tuple[Any, bytes, list]] = {}
-_LAWS_KEPT = 8
-_CACHE_LOCK = threading.Lock()  # a worker's threads may pack at once
+_LAWS = Recent(8)  # id(law) -> (law, its fields as bytes, the arrays they point to)
+_LAWS_BY_VALUE = Recent(8)  # (type, law) -> the same
 _LAW_FIELDS = tuple(name for name in (f[0] for f in CPlant._fields_)
                     if name.startswith(("viscous_", "yield_", "fluid_")) or name in ("max_current_A", "max_yield_N"))
 
@@ -266,13 +264,6 @@ def _law_value_key(law) -> Any:
     return (type(law), law)
 
 
-def _remember(cache: dict, key: Any, entry: tuple) -> None:
-    with _CACHE_LOCK:
-        if len(cache) >= _LAWS_KEPT:
-            cache.pop(next(iter(cache)))
-        cache[key] = entry
-
-
 def _force_law(c: CPlant, law, keep: list) -> None:
     """The absorber's force law into c (cached by the law's identity, then its value; the values as _pack_force_law
     writes them)."""
@@ -286,8 +277,8 @@ def _force_law(c: CPlant, law, keep: list) -> None:
             _pack_force_law(fresh, law, arrays)
             entry = (law, bytes(fresh), arrays)
             if value_key is not None:
-                _remember(_LAWS_BY_VALUE, value_key, entry)
-        _remember(_LAWS, id(law), (law, entry[1], entry[2]))
+                _LAWS_BY_VALUE.put(value_key, entry)
+        _LAWS.put(id(law), (law, entry[1], entry[2]))
     template = CPlant.from_buffer_copy(entry[1])
     for name in _LAW_FIELDS:
         setattr(c, name, getattr(template, name))
@@ -349,8 +340,7 @@ class Packed:
 # occupant, a device, the seat mass object, and the system's scalars) with those objects held, so an id cannot be
 # reused: a firmware run packs one occupant and device two or three times (its static equilibrium, the phases of the
 # plant), ~0.2 ms each in Python; a copy of the struct is ~2 us. The pulse is packed every time (systems differ in it).
-_PACKS: dict[tuple, tuple[tuple, bytes, list]] = {}
-_PACKS_KEPT = 4
+_PACKS = Recent(4)  # key -> (what it was made from, the struct as bytes, the arrays it points to)
 
 
 def pack(system: SeatSystem, drop: int | None = None) -> Packed:
@@ -361,10 +351,7 @@ def pack(system: SeatSystem, drop: int | None = None) -> Packed:
     if entry is None:
         c = _pack_without_pulse(system, drop)
         entry = (held, bytes(c), c._keep)
-        with _CACHE_LOCK:
-            if len(_PACKS) >= _PACKS_KEPT:
-                _PACKS.pop(next(iter(_PACKS)))
-            _PACKS[key] = entry
+        _PACKS.put(key, entry)
     c = CPlant.from_buffer_copy(entry[1])
     keep = list(entry[2])
     _pulse(c, system.pulse, keep)
