@@ -44,7 +44,7 @@ def test_building_the_parser_and_every_help_leaves_the_heavy_packages_unimported
 
 
 def test_sim_names_the_firmware_schemes_of_analysis_firmware_in_its_order():
-    """sim.py names the schemes itself (so its parser does not import the firmware-mode engine); they must stay
-    the names analysis.firmware.SCHEMES accepts, in its order (the order of --controller's help)."""
+    """sim.py offers the names analysis.firmware.SCHEMES accepts, in its order (the order of --controller's help):
+    the engine is cheap to import (its scipy is imported where fsolve is used)."""
     assert sim.SCHEMES == tuple(FIRMWARE_SCHEMES)
     assert sim.FIRMWARE_ONLY == ("ttc", "ttc-closed")

@@ -17,7 +17,6 @@ from pathlib import Path
 from typing import Any, Callable, Protocol
 
 import numpy as np
-from scipy.optimize import fsolve
 
 from ..canmsg import BusSchedule, CommandView, load_schedule, message_set
 from ..config import load_named
@@ -190,6 +189,8 @@ def static_equilibrium(system: SeatSystem) -> np.ndarray:
 
 def _fsolve_equilibrium(system: SeatSystem, guess: np.ndarray) -> np.ndarray:
     """static_equilibrium by fsolve on numpy's kernel (the reference)."""
+    from scipy.optimize import fsolve  # here, not at import: the CLI's start-up and native runs need no scipy
+
     nb = system.n_bodies
     kernel = system.kernel()
     rest = system.initial_state(0.0, 1)

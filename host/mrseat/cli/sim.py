@@ -7,6 +7,7 @@ import tomllib
 from pathlib import Path
 
 from ..analysis.controllers import CONTROLLERS
+from ..analysis.firmware import SCHEMES as FIRMWARE_SCHEMES
 from ..analysis.hardware import FAULT_KEYS, HARDWARE_KINDS, FaultDef, fault_from_table
 from ..config import ConfigError, Section
 from ..control.core import fault_names
@@ -17,9 +18,7 @@ from ..units import INCH
 from .common import PLOT_SUFFIXES, config_dir, json_text, output_file
 from .errors import UsageError
 
-# the controller names of analysis.firmware.SCHEMES, in its order (tests/cli/test_startup.py holds them equal):
-# named here so that building the parser (`mrseat --help`) does not import the firmware-mode engine and scipy
-SCHEMES = ("passive", "fixed-current", "cslc", "oc", "ttc", "ttc-rc", "ttc-cc", "ttc-closed")
+SCHEMES = tuple(FIRMWARE_SCHEMES)  # the firmware-mode controllers, in their order
 FIRMWARE_ONLY = tuple(name for name in SCHEMES if name not in CONTROLLERS)  # ttc, ttc-closed
 # schemes whose purpose is to use the stroke without striking the end stop (TTC-rc is the rigid solution, which a
 # compliant occupant overshoots by design, SPEC §4; passive, fixed current and CSLC are load limiters)
